@@ -1,0 +1,117 @@
+"""The one place that raises input errors.
+
+Every public function validates its arguments through these helpers, so that a bad call fails with a
+message that names the argument, the expected shape (in the library's shape letters B, V, C, D, H, W)
+and what was received. Shape patterns are matched by :func:`kornia.core.check.KORNIA_CHECK_SHAPE`;
+the helpers add the argument name and raise :class:`ValueError` / :class:`TypeError`.
+
+Value checks (finite, positive, invertible) read tensor values and therefore synchronise with the
+device. Public functions run them; internal hot loops call the private ``_unchecked`` variants.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import torch
+from kornia.core.check import KORNIA_CHECK_SHAPE
+
+__all__ = [
+    "check_choice",
+    "check_dim_size",
+    "check_finite",
+    "check_floating",
+    "check_increasing",
+    "check_invertible",
+    "check_positive",
+    "check_positive_int",
+    "check_shape",
+    "check_tensor",
+    "format_shape",
+]
+
+
+def format_shape(pattern: Sequence[str]) -> str:
+    """Format a shape pattern such as ``["B", "C", "H", "W"]`` as ``(B, C, H, W)``."""
+    return "(" + ", ".join(pattern) + ")"
+
+
+def check_tensor(x: Any, name: str) -> None:
+    """Raise ``TypeError`` unless ``x`` is a :class:`torch.Tensor`."""
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"`{name}` must be a torch.Tensor, got {type(x).__name__}")
+
+
+def check_shape(x: Any, name: str, *patterns: Sequence[str]) -> None:
+    """Raise ``ValueError`` unless ``x`` matches one of the shape ``patterns``.
+
+    A pattern entry made of digits must equal that dimension; any other entry (``"B"``) matches any
+    size. Example: ``check_shape(t, "depth_hypotheses", ["B", "D"], ["B", "D", "H", "W"])``.
+    """
+    check_tensor(x, name)
+    for pattern in patterns:
+        if KORNIA_CHECK_SHAPE(x, list(pattern), raises=False):
+            return
+    expected = " or ".join(format_shape(p) for p in patterns)
+    raise ValueError(f"`{name}` must have shape {expected}, got {tuple(x.shape)}")
+
+
+def check_dim_size(x: torch.Tensor, name: str, dim: int, size: int, letter: str, other: str) -> None:
+    """Raise ``ValueError`` unless ``x.shape[dim] == size`` (a size shared with argument ``other``)."""
+    if x.shape[dim] != size:
+        raise ValueError(
+            f"`{name}` has {letter}={x.shape[dim]} at dim {dim} but `{other}` has {letter}={size} "
+            f"(got shape {tuple(x.shape)})"
+        )
+
+
+def check_floating(x: torch.Tensor, name: str) -> None:
+    """Raise ``TypeError`` unless ``x`` has a floating-point dtype."""
+    if not x.is_floating_point():
+        raise TypeError(f"`{name}` must be a floating-point tensor, got dtype {x.dtype}")
+
+
+def check_finite(x: torch.Tensor, name: str) -> None:
+    """Raise ``ValueError`` if ``x`` holds NaN or ±inf."""
+    if not bool(torch.isfinite(x).all()):
+        raise ValueError(f"`{name}` must be finite, but it contains NaN or inf")
+
+
+def check_positive(x: torch.Tensor, name: str) -> None:
+    """Raise ``ValueError`` unless every entry of ``x`` is finite and > 0."""
+    check_finite(x, name)
+    if not bool((x > 0).all()):
+        raise ValueError(f"`{name}` must be strictly positive, got min {float(x.min()):.6g}")
+
+
+def check_increasing(x: torch.Tensor, name: str, dim: int = -1) -> None:
+    """Raise ``ValueError`` unless ``x`` is strictly increasing along ``dim``."""
+    if x.shape[dim] > 1 and not bool((x.diff(dim=dim) > 0).all()):
+        raise ValueError(f"`{name}` must be strictly increasing along dim {dim}")
+
+
+def check_invertible(matrix: torch.Tensor, name: str) -> torch.Tensor:
+    """Return the inverse of the square matrices ``matrix (..., N, N)``; raise if any is singular."""
+    matrix64 = matrix.double()
+    inverse, info = torch.linalg.inv_ex(matrix64)
+    eye = torch.eye(matrix.shape[-1], dtype=torch.float64, device=matrix.device)
+    residual = (inverse @ matrix64 - eye).abs().amax(dim=(-2, -1))
+    bad = (info != 0) | ~torch.isfinite(inverse).all(dim=(-2, -1)) | ~(residual < 1e-6)
+    if bool(bad.any()):
+        index = tuple(int(i) for i in bad.nonzero()[0])
+        raise ValueError(f"`{name}` must be invertible, but the matrix at index {index} is singular")
+    return inverse.to(matrix.dtype)
+
+
+def check_choice(value: Any, name: str, choices: Iterable[Any]) -> None:
+    """Raise ``ValueError`` unless ``value`` is one of ``choices``."""
+    choices = tuple(choices)
+    if value not in choices:
+        raise ValueError(f"`{name}` must be one of {choices}, got {value!r}")
+
+
+def check_positive_int(value: Any, name: str, minimum: int = 1) -> None:
+    """Raise ``ValueError`` unless ``value`` is an ``int`` >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"`{name}` must be an integer >= {minimum}, got {value!r}")

@@ -1,0 +1,104 @@
+"""Aggregation of warped source volumes with the reference features, one source view at a time.
+
+Each aggregator consumes an iterator of warped source volumes ``(B, C, d, H, W)`` (a depth chunk) and the
+reference features ``(B, C, 1, H, W)`` broadcast over depth, so neither all ``V`` warped volumes nor a
+``D``-times repeated reference are ever materialised.
+
+With ``inplace=True`` (used when autograd is off) the warped volumes are consumed in place and the
+result is written into ``out``; otherwise every operation is out-of-place and differentiable.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Optional
+
+import torch
+from einops import reduce
+
+__all__ = ["groupwise_correlation", "variance_aggregation"]
+
+
+def variance_aggregation(
+    ref: torch.Tensor,
+    warped: Iterator[torch.Tensor],
+    num_views: int,
+    out: Optional[torch.Tensor] = None,
+    inplace: bool = False,
+) -> torch.Tensor:
+    """Per-channel variance over the reference and the warped source views (MVSNet's cost metric).
+
+    ``Var = Σ x² / V - (Σ x / V)²``, clamped at 0 so that rounding never makes it negative.
+
+    Args:
+        ref: reference features ``(B, C, 1, H, W)``.
+        warped: iterator over the ``V - 1`` warped source volumes ``(B, C, D, H, W)``.
+        num_views: ``V``, reference included.
+        out: optional ``(B, C, D, H, W)`` buffer (may be a view) that receives the result.
+        inplace: consume the warped volumes in place (only when autograd is off).
+
+    Returns:
+        The variance volume ``(B, C, D, H, W)``.
+    """
+    first = next(warped)
+    if inplace:
+        square_sum = torch.mul(first, first, out=out) if out is not None else first * first
+        square_sum += ref * ref
+        total = first.add_(ref)
+        for volume in warped:
+            total += volume
+            square_sum += volume.square_()
+        variance = square_sum.div_(num_views).sub_(total.div_(num_views).square_())
+        return variance.clamp_(min=0.0)
+    total = ref + first
+    square_sum = ref.square() + first.square()
+    for volume in warped:
+        total = total + volume
+        square_sum = square_sum + volume.square()
+    variance = (square_sum / num_views - (total / num_views).square()).clamp(min=0.0)
+    if out is not None:
+        out.copy_(variance)
+        return out
+    return variance
+
+
+def groupwise_correlation(
+    ref: torch.Tensor,
+    warped: Iterator[torch.Tensor],
+    num_views: int,
+    groups: int,
+    out: Optional[torch.Tensor] = None,
+    inplace: bool = False,
+) -> torch.Tensor:
+    """Group-wise correlation (GwcNet), averaged over the source views.
+
+    The ``C`` channels are split into ``G`` groups; each group's cost is the mean over its channels of
+    ``ref * warped``. The result is averaged over the ``V - 1`` source views.
+
+    Args:
+        ref: reference features ``(B, C, 1, H, W)``.
+        warped: iterator over the warped source volumes ``(B, C, D, H, W)``.
+        num_views: ``V``, reference included.
+        groups: ``G``; must divide ``C``.
+        out: optional ``(B, G, D, H, W)`` buffer that receives the result.
+        inplace: consume the warped volumes in place (only when autograd is off).
+
+    Returns:
+        The correlation volume ``(B, G, D, H, W)``.
+    """
+    total: Optional[torch.Tensor] = None
+    for volume in warped:
+        product = volume.mul_(ref) if inplace else volume * ref
+        corr = reduce(product, "b (g c) d h w -> b g d h w", "mean", g=groups)
+        if total is None:
+            total = corr
+        elif inplace:
+            total += corr
+        else:
+            total = total + corr
+    assert total is not None  # num_views >= 2 is validated by the caller
+    result = total.div_(num_views - 1) if inplace else total / (num_views - 1)
+    if out is not None:
+        out.copy_(result)
+        return out
+    return result

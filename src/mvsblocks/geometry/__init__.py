@@ -1,0 +1,40 @@
+"""Cameras, projection matrices, homography warping and depth↔points conversions."""
+
+from mvsblocks.geometry.cameras import (
+    Cameras,
+    cameras_from_casmvsnet,
+    cameras_to_casmvsnet,
+    casmvsnet_projection_matrices,
+    pad_intrinsics,
+    projection_matrices,
+    relative_pose,
+    scale_intrinsics,
+    stage_cameras_from_casmvsnet,
+)
+from mvsblocks.geometry.homography import (
+    DifferentiableHomography,
+    HomographyWarpOutput,
+    homography_grid,
+    homography_warp,
+    relative_projection,
+)
+from mvsblocks.geometry.points import depth_to_points, project_points
+
+__all__ = [
+    "Cameras",
+    "DifferentiableHomography",
+    "HomographyWarpOutput",
+    "cameras_from_casmvsnet",
+    "cameras_to_casmvsnet",
+    "casmvsnet_projection_matrices",
+    "depth_to_points",
+    "homography_grid",
+    "homography_warp",
+    "pad_intrinsics",
+    "project_points",
+    "projection_matrices",
+    "relative_pose",
+    "relative_projection",
+    "scale_intrinsics",
+    "stage_cameras_from_casmvsnet",
+]

@@ -1,0 +1,71 @@
+import pytest
+import torch
+
+from mvsblocks import SoftArgmin, photometric_confidence, soft_argmin
+from mvsblocks.regression import soft_argmin_from_cost
+
+
+def _naive_confidence(p: torch.Tensor) -> torch.Tensor:
+    B, D, H, W = p.shape
+    out = torch.zeros(B, H, W, dtype=p.dtype)
+    for b in range(B):
+        for y in range(H):
+            for x in range(W):
+                j = int(sum(p[b, i, y, x].item() * i for i in range(D)))
+                j = min(max(j, 0), D - 1)
+                out[b, y, x] = sum(p[b, i, y, x] for i in range(j - 1, j + 3) if 0 <= i < D)
+    return out
+
+
+def test_one_hot_gives_its_hypothesis_exactly():
+    hyp = torch.tensor([[425.0, 430.3, 501.7, 777.0]])
+    for j in range(4):
+        p = torch.zeros(1, 4, 3, 2)
+        p[:, j] = 1.0
+        assert torch.equal(soft_argmin(p, hyp), torch.full((1, 3, 2), hyp[0, j].item()))
+
+
+def test_per_pixel_hypotheses_expectation():
+    p = torch.softmax(torch.randn(2, 5, 3, 4, dtype=torch.float64), 1)
+    hyp = torch.rand(2, 5, 3, 4, dtype=torch.float64) * 10
+    expected = torch.einsum("bdhw,bdhw->bhw", p, hyp)
+    assert torch.allclose(soft_argmin(p, hyp), expected)
+
+
+def test_confidence_matches_naive_definition():
+    p = torch.softmax(3 * torch.randn(2, 7, 3, 4, dtype=torch.float64), 1)
+    assert torch.allclose(photometric_confidence(p), _naive_confidence(p))
+
+
+def test_confidence_at_the_borders():
+    p = torch.zeros(1, 6, 1, 2)
+    p[0, 0, 0, 0] = 1.0  # j = 0: mass of P_0 .. P_2 (P_-1 is outside)
+    p[0, 5, 0, 1] = 1.0  # j = 5: mass of P_4, P_5
+    assert torch.equal(photometric_confidence(p), torch.ones(1, 1, 2))
+
+
+def test_from_cost_softmaxes_over_depth():
+    cost = torch.randn(1, 8, 2, 3)
+    hyp = torch.linspace(1, 2, 8).expand(1, 8)
+    out = soft_argmin_from_cost(cost, hyp)
+    assert torch.allclose(out.probability.sum(1), torch.ones(1, 2, 3))
+    assert torch.allclose(soft_argmin_from_cost(-cost, hyp, logits=False).depth, out.depth)
+    module = SoftArgmin()(cost, hyp)
+    assert torch.equal(module.depth, out.depth)
+
+
+def test_gradcheck():
+    p = torch.softmax(torch.randn(1, 4, 2, 3, dtype=torch.float64), 1).requires_grad_()
+    hyp = torch.rand(1, 4, 2, 3, dtype=torch.float64).requires_grad_()
+    assert torch.autograd.gradcheck(soft_argmin, (p, hyp))
+    cost = torch.randn(1, 4, 2, 3, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda c: SoftArgmin()(c, hyp.detach()).depth, (cost,))
+
+
+def test_errors():
+    with pytest.raises(ValueError, match=r"`probability` must have shape \(B, D, H, W\)"):
+        soft_argmin(torch.rand(4, 3, 2), torch.rand(1, 4))
+    with pytest.raises(ValueError, match="`hypotheses` has D=3 at dim 1 but `probability` has D=4"):
+        soft_argmin(torch.rand(1, 4, 3, 2), torch.rand(1, 3))
+    with pytest.raises(ValueError, match="must share"):
+        soft_argmin(torch.rand(1, 4, 3, 2), torch.rand(1, 4, 2, 2))
