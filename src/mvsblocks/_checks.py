@@ -5,8 +5,10 @@ message that names the argument, the expected shape (in the library's shape lett
 and what was received. Shape patterns are matched by :func:`kornia.core.check.KORNIA_CHECK_SHAPE`;
 the helpers add the argument name and raise :class:`ValueError` / :class:`TypeError`.
 
-Value checks (finite, positive, invertible) read tensor values and therefore synchronise with the
-device. Public functions run them; internal hot loops call the private ``_unchecked`` variants.
+Value checks (finite, positive, increasing, invertible) read tensor values and therefore synchronise
+with the device. Public functions run them; internal hot loops call the private ``_unchecked``
+variants. Under ``torch.compile`` the value checks are skipped (they would break the graph); shape and
+dtype checks always run.
 """
 
 from __future__ import annotations
@@ -72,8 +74,14 @@ def check_floating(x: torch.Tensor, name: str) -> None:
         raise TypeError(f"`{name}` must be a floating-point tensor, got dtype {x.dtype}")
 
 
+def _tracing() -> bool:
+    return torch.compiler.is_compiling()
+
+
 def check_finite(x: torch.Tensor, name: str) -> None:
     """Raise ``ValueError`` if ``x`` holds NaN or ±inf."""
+    if _tracing():
+        return
     if not bool(torch.isfinite(x).all()):
         raise ValueError(f"`{name}` must be finite, but it contains NaN or inf")
 
@@ -81,18 +89,24 @@ def check_finite(x: torch.Tensor, name: str) -> None:
 def check_positive(x: torch.Tensor, name: str) -> None:
     """Raise ``ValueError`` unless every entry of ``x`` is finite and > 0."""
     check_finite(x, name)
+    if _tracing():
+        return
     if not bool((x > 0).all()):
         raise ValueError(f"`{name}` must be strictly positive, got min {float(x.min()):.6g}")
 
 
 def check_increasing(x: torch.Tensor, name: str, dim: int = -1) -> None:
     """Raise ``ValueError`` unless ``x`` is strictly increasing along ``dim``."""
+    if _tracing():
+        return
     if x.shape[dim] > 1 and not bool((x.diff(dim=dim) > 0).all()):
         raise ValueError(f"`{name}` must be strictly increasing along dim {dim}")
 
 
 def check_invertible(matrix: torch.Tensor, name: str) -> torch.Tensor:
     """Return the inverse of the square matrices ``matrix (..., N, N)``; raise if any is singular."""
+    if _tracing():
+        return torch.linalg.inv(matrix)
     matrix64 = matrix.double()
     inverse, info = torch.linalg.inv_ex(matrix64)
     eye = torch.eye(matrix.shape[-1], dtype=torch.float64, device=matrix.device)

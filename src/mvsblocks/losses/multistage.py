@@ -1,0 +1,164 @@
+"""The multi-stage depth loss (paper Eq. 9), a drop-in for CasMVSNet's ``cas_mvsnet_loss``.
+
+``Loss = Σ_k α_k L_k + Σ_k β_k L_k^refined`` with smooth-L1 ``L_k`` on each stage's depth and
+``L_k^refined`` on its clamp-refined depth.
+
+Stage outputs are read as mappings (``outputs["stage1"]["depth"]``), so CasMVSNet dicts, DDR-Net dicts
+and :class:`mvsblocks.models.DDRNetOutput` all work. Keys read from each stage:
+
+- ``"depth"`` ``(B, H, W)``: required.
+- ``"refined_depth"`` ``(B, H, W)``: used as is when present; otherwise it is computed with
+  :func:`clamp_refined_depth` from ``"probability"`` (or ``"prob_volume"``), ``"hypotheses"`` (or
+  ``"depth_values"``) and the next range ``"lo"``/``"hi"`` at the stage's resolution. A stage without
+  these contributes no refined term (so plain CasMVSNet outputs give the CasMVSNet loss).
+  :class:`mvsblocks.models.StageOutput` is never recomputed: the model sets ``refined_depth`` exactly
+  for the stages its config gives a refined weight (none for the CasMVSNet configuration).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, Optional
+
+import torch
+from torch import nn
+
+from mvsblocks.losses.clamp_refined import clamp_refined_depth
+from mvsblocks.losses.masked import masked_smooth_l1
+
+__all__ = ["MultiStageDepthLoss", "cas_mvsnet_loss", "ddr_loss", "stage_keys"]
+
+
+def stage_keys(outputs: Mapping[str, Any]) -> list[str]:
+    """The ``"stageN"`` keys of ``outputs``, ordered by ``N``."""
+    keys = [k for k in outputs if k.startswith("stage") and k[5:].isdigit()]
+    if not keys:
+        raise ValueError(f"`outputs` must hold per-stage entries 'stage1', 'stage2', ...; got keys {list(outputs)}")
+    return sorted(keys, key=lambda k: int(k[5:]))
+
+
+def _first(stage: Mapping[str, Any], *names: str) -> Optional[torch.Tensor]:
+    for name in names:
+        value = stage.get(name) if hasattr(stage, "get") else None
+        if value is not None:
+            return value
+    return None
+
+
+def _refined(stage: Mapping[str, Any], eps: float, soft_temperature: Optional[float]) -> Optional[torch.Tensor]:
+    refined = _first(stage, "refined_depth")
+    if refined is not None or getattr(type(stage), "refined_is_explicit", False):
+        return refined
+    probability = _first(stage, "probability", "prob_volume")
+    hypotheses = _first(stage, "hypotheses", "depth_values")
+    lo, hi = _first(stage, "lo"), _first(stage, "hi")
+    if probability is None or hypotheses is None or lo is None or hi is None:
+        return None
+    return clamp_refined_depth(probability, hypotheses, lo, hi, eps, soft_temperature)
+
+
+def _weight(weights: Optional[Sequence[float]], index: int, default: float) -> float:
+    if weights is None:
+        return default
+    return float(weights[index]) if index < len(weights) else 0.0
+
+
+class MultiStageDepthLoss(nn.Module):
+    """``Σ α_k smoothL1(depth_k) + Σ β_k smoothL1(refined_k)`` over the masked pixels of every stage.
+
+    Args:
+        dlossw: ``α`` per stage (default ``(0.5, 1.0, 2.0)``); ``None`` weighs every stage 1.
+        refined_weights: ``β`` per stage (default ``(3.0, 0.0)``; missing entries count as 0). A zero
+            weight still keeps the term in the graph, so DistributedDataParallel sees every parameter.
+        eps: see :func:`clamp_refined_depth`.
+        soft_temperature: soft clamp window for the refined depth (``None``: official hard clamp).
+        beta: smooth-L1 threshold.
+
+    Call forms (both return ``(total, last_stage_loss)``):
+        - ``loss(outputs, depth_gt_ms, mask_ms, dlossw=None)``: CasMVSNet's ``cas_mvsnet_loss``;
+        - ``loss(outputs, refine_depth_map, depth_gt_ms, mask_ms, dlossw=None)``: DDR-Net's ``ddr_loss``,
+          where ``refine_depth_map`` is a list of refined depths for the first stages.
+
+    Example:
+        >>> gt = {f"stage{i}": torch.full((1, 4, 4), 2.0) for i in (1, 2, 3)}
+        >>> mask = {k: torch.ones(1, 4, 4) for k in gt}
+        >>> outputs = {k: {"depth": v + 1.0} for k, v in gt.items()}
+        >>> total, last = MultiStageDepthLoss()(outputs, gt, mask)
+        >>> round(total.item(), 3), round(last.item(), 3)  # (0.5 + 1 + 2) * 0.5
+        (1.75, 0.5)
+    """
+
+    def __init__(
+        self,
+        dlossw: Optional[Sequence[float]] = (0.5, 1.0, 2.0),
+        refined_weights: Sequence[float] = (3.0, 0.0),
+        eps: float = 1e-10,
+        soft_temperature: Optional[float] = None,
+        beta: float = 1.0,
+    ) -> None:
+        super().__init__()
+        self.dlossw = None if dlossw is None else tuple(float(w) for w in dlossw)
+        self.refined_weights = tuple(float(w) for w in refined_weights)
+        self.eps = eps
+        self.soft_temperature = soft_temperature
+        self.beta = beta
+
+    def forward(self, outputs: Mapping[str, Any], *args: Any, **kwargs: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        refine_list, depth_gt_ms, mask_ms = _parse_call(args, kwargs)
+        dlossw = kwargs.get("dlossw", self.dlossw)
+        total: Optional[torch.Tensor] = None
+        depth_loss: Optional[torch.Tensor] = None
+        for index, key in enumerate(stage_keys(outputs)):
+            stage = outputs[key]
+            gt, mask = depth_gt_ms[key], mask_ms[key]
+            depth_loss = masked_smooth_l1(stage["depth"], gt, mask, self.beta)
+            term = _weight(dlossw, index, 1.0) * depth_loss
+            refined = refine_list[index] if refine_list is not None and index < len(refine_list) else None
+            if refine_list is None:
+                refined = _refined(stage, self.eps, self.soft_temperature)
+            if refined is not None:
+                term = term + _weight(self.refined_weights, index, 0.0) * masked_smooth_l1(refined, gt, mask, self.beta)
+            total = term if total is None else total + term
+        assert total is not None and depth_loss is not None
+        return total, depth_loss
+
+    def extra_repr(self) -> str:
+        return f"dlossw={self.dlossw}, refined_weights={self.refined_weights}, soft_temperature={self.soft_temperature}"
+
+
+def _parse_call(args: Sequence[Any], kwargs: dict[str, Any]):
+    """Split ``(depth_gt_ms, mask_ms)`` or ``(refine_depth_map, depth_gt_ms, mask_ms)``."""
+    args = list(args)
+    refine = kwargs.pop("refine_depth_map", None)
+    if args and isinstance(args[0], (list, tuple)):
+        refine = args.pop(0)
+    depth_gt_ms = args.pop(0) if args else kwargs.pop("depth_gt_ms", None)
+    mask_ms = args.pop(0) if args else kwargs.pop("mask_ms", None)
+    if not isinstance(depth_gt_ms, Mapping) or not isinstance(mask_ms, Mapping):
+        raise TypeError(
+            "expected loss(outputs, depth_gt_ms, mask_ms) or loss(outputs, refine_depth_map, depth_gt_ms, "
+            "mask_ms), with per-stage dicts {'stage1': (B, H, W), ...}"
+        )
+    unknown = set(kwargs) - {"dlossw"}
+    if unknown or args:
+        raise TypeError(f"unexpected arguments: {sorted(unknown) or args}")
+    return refine, depth_gt_ms, mask_ms
+
+
+def cas_mvsnet_loss(inputs: Mapping[str, Any], depth_gt_ms, mask_ms, **kwargs) -> tuple[torch.Tensor, torch.Tensor]:
+    """Drop-in for CasMVSNet's ``cas_mvsnet_loss(inputs, depth_gt_ms, mask_ms, dlossw=...)``.
+
+    Plain CasMVSNet outputs give exactly the CasMVSNet loss; DDR-Net outputs that carry the keys listed
+    in this module's docstring also get the refined terms with ``β = refined_weights`` (default (3, 0)).
+    """
+    refined_weights = kwargs.pop("refined_weights", (3.0, 0.0))
+    loss = MultiStageDepthLoss(dlossw=None, refined_weights=refined_weights)
+    return loss(inputs, depth_gt_ms, mask_ms, **kwargs)
+
+
+def ddr_loss(inputs: Mapping[str, Any], *args, **kwargs) -> tuple[torch.Tensor, torch.Tensor]:
+    """DDR-Net's loss; accepts ``(inputs, depth_gt_ms, mask_ms)`` and the official
+    ``(inputs, refine_depth_map, depth_gt_ms, mask_ms)`` forms, with ``dlossw=[...]``."""
+    refined_weights = kwargs.pop("refined_weights", (3.0, 0.0))
+    loss = MultiStageDepthLoss(dlossw=None, refined_weights=refined_weights)
+    return loss(inputs, *args, **kwargs)

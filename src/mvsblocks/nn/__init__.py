@@ -1,0 +1,21 @@
+"""Network blocks: ConvNormAct layers, the FPN feature net and the 3D U-Net regulariser."""
+
+from mvsblocks.nn.fpn import FeaturePyramid
+from mvsblocks.nn.layers import (
+    ConvNormAct2d,
+    ConvNormAct3d,
+    ConvTransposeNormAct2d,
+    ConvTransposeNormAct3d,
+    LayerFactory,
+)
+from mvsblocks.nn.unet3d import CostRegularizer3d
+
+__all__ = [
+    "ConvNormAct2d",
+    "ConvNormAct3d",
+    "ConvTransposeNormAct2d",
+    "ConvTransposeNormAct3d",
+    "CostRegularizer3d",
+    "FeaturePyramid",
+    "LayerFactory",
+]

@@ -1,0 +1,70 @@
+"""The 3D U-Net cost regulariser of MVSNet / CasMVSNet / DDR-Net (paper Sec. 3.2).
+
+Three stride-2 levels (``base → 2·base → 4·base → 8·base``) and three transposed-conv decoder blocks
+with additive skips. Parameter names equal the official checkpoints' (``conv0`` ... ``conv6``,
+``conv7``, ``conv9``, ``conv11``, ``prob``).
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import torch
+from torch import nn
+
+from mvsblocks.nn.layers import ConvNormAct3d, ConvTransposeNormAct3d, LayerFactory
+
+__all__ = ["CostRegularizer3d"]
+
+
+class CostRegularizer3d(nn.Module):
+    """3D U-Net that turns a cost volume into one logit per hypothesis.
+
+    Args:
+        in_channels: cost-volume channels ``C``.
+        base_channels: width of the first level (8 in the paper).
+        norm_layer, act_layer: injectable layers (default BatchNorm3d, ReLU).
+
+    Shape:
+        - input: ``(B, C, D, H, W)`` with ``D``, ``H`` and ``W`` divisible by 8
+        - output: ``(B, 1, D, H, W)`` logits
+
+    Example:
+        >>> CostRegularizer3d(16)(torch.rand(1, 16, 8, 16, 24)).shape
+        torch.Size([1, 1, 8, 16, 24])
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        base_channels: int = 8,
+        norm_layer: Optional[LayerFactory] = nn.BatchNorm3d,
+        act_layer: Optional[LayerFactory] = nn.ReLU,
+    ) -> None:
+        super().__init__()
+        b = base_channels
+        blocks = {"norm_layer": norm_layer, "act_layer": act_layer}
+        up = {"stride": 2, "padding": 1, "output_padding": 1, **blocks}
+        self.in_channels = in_channels
+        self.out_channels = 1
+        self.conv0 = ConvNormAct3d(in_channels, b, **blocks)
+        self.conv1 = ConvNormAct3d(b, 2 * b, stride=2, **blocks)
+        self.conv2 = ConvNormAct3d(2 * b, 2 * b, **blocks)
+        self.conv3 = ConvNormAct3d(2 * b, 4 * b, stride=2, **blocks)
+        self.conv4 = ConvNormAct3d(4 * b, 4 * b, **blocks)
+        self.conv5 = ConvNormAct3d(4 * b, 8 * b, stride=2, **blocks)
+        self.conv6 = ConvNormAct3d(8 * b, 8 * b, **blocks)
+        self.conv7 = ConvTransposeNormAct3d(8 * b, 4 * b, **up)
+        self.conv9 = ConvTransposeNormAct3d(4 * b, 2 * b, **up)
+        self.conv11 = ConvTransposeNormAct3d(2 * b, b, **up)
+        self.prob = nn.Conv3d(b, 1, 3, padding=1, bias=False)
+
+    def forward(self, volume: torch.Tensor) -> torch.Tensor:
+        conv0 = self.conv0(volume)
+        conv2 = self.conv2(self.conv1(conv0))
+        conv4 = self.conv4(self.conv3(conv2))
+        x = self.conv6(self.conv5(conv4))
+        x = conv4 + self.conv7(x)
+        x = conv2 + self.conv9(x)
+        x = conv0 + self.conv11(x)
+        return self.prob(x)

@@ -1,0 +1,104 @@
+from pathlib import Path
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from mvsblocks import MultiStageDepthLoss, cas_mvsnet_loss, ddr_loss
+
+GOLDEN = Path(__file__).resolve().parents[3] / "shared" / "reference" / "golden_official.pt"
+
+
+@pytest.fixture(scope="module")
+def golden():
+    if not GOLDEN.exists():
+        pytest.skip("shared golden vectors not available")
+    return torch.load(GOLDEN, weights_only=False)
+
+
+def _official_stage_dicts(golden, kind):
+    return {k: dict(v) for k, v in golden[kind]["stages"].items()}
+
+
+def test_golden_casmvsnet_loss(golden):
+    loss = golden["casmvsnet"]["loss"]
+    total, last = cas_mvsnet_loss(
+        _official_stage_dicts(golden, "casmvsnet"), loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0]
+    )
+    assert total.item() == pytest.approx(loss["total"].item(), rel=1e-5)
+    assert last.item() == pytest.approx(loss["last_stage"].item(), rel=1e-5)
+
+
+def test_golden_ddrnet_loss_official_call_form(golden):
+    loss = golden["ddrnet"]["loss"]
+    outputs = _official_stage_dicts(golden, "ddrnet")
+    refined = [golden["ddrnet"]["refined_depth_stage1"]]
+    total, last = ddr_loss(outputs, refined, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
+    assert total.item() == pytest.approx(loss["total"].item(), rel=1e-5)
+    assert last.item() == pytest.approx(loss["last_stage"].item(), rel=1e-5)
+
+
+def test_golden_ddrnet_loss_from_refined_key(golden):
+    loss = golden["ddrnet"]["loss"]
+    outputs = _official_stage_dicts(golden, "ddrnet")
+    outputs["stage1"]["refined_depth"] = golden["ddrnet"]["refined_depth_stage1"]
+    total, _ = MultiStageDepthLoss()(outputs, loss["depth_gt_ms"], loss["mask_ms"])
+    assert total.item() == pytest.approx(loss["total"].item(), rel=1e-5)
+
+
+def _toy(seed=0, empty_stage=None):
+    g = torch.Generator().manual_seed(seed)
+    sizes = {"stage1": (4, 5), "stage2": (8, 10), "stage3": (16, 20)}
+    outputs, gt, mask = {}, {}, {}
+    for k, (h, w) in sizes.items():
+        outputs[k] = {"depth": 600 + 5 * torch.randn(2, h, w, generator=g)}
+        gt[k] = 600 + 5 * torch.randn(2, h, w, generator=g)
+        mask[k] = (torch.rand(2, h, w, generator=g) > 0.3).float()
+        if k == empty_stage:
+            mask[k].zero_()
+    return outputs, gt, mask
+
+
+def test_matches_naive_casmvsnet_loss():
+    outputs, gt, mask = _toy()
+    expected = 0.0
+    for w, k in zip([0.5, 1.0, 2.0], ["stage1", "stage2", "stage3"]):
+        m = mask[k] > 0.5
+        last = F.smooth_l1_loss(outputs[k]["depth"][m], gt[k][m])
+        expected = expected + w * last
+    total, last_loss = cas_mvsnet_loss(outputs, gt, mask, dlossw=[0.5, 1.0, 2.0])
+    assert torch.allclose(total, expected) and torch.allclose(last_loss, last)
+
+
+def test_refined_terms_computed_from_stage_keys():
+    outputs, gt, mask = _toy()
+    p = torch.softmax(torch.randn(2, 8, 4, 5), 1)
+    hyp = torch.linspace(560, 640, 8).view(1, 8, 1, 1).expand(2, 8, 4, 5)
+    outputs["stage1"].update(
+        prob_volume=p, depth_values=hyp, lo=torch.full((2, 4, 5), 580.0), hi=torch.full((2, 4, 5), 620.0)
+    )
+    plain, _ = MultiStageDepthLoss(refined_weights=())(outputs, gt, mask)
+    with_refined, _ = MultiStageDepthLoss()(outputs, gt, mask)
+    from mvsblocks import clamp_refined_depth
+
+    refined = clamp_refined_depth(p, hyp, outputs["stage1"]["lo"], outputs["stage1"]["hi"])
+    m = mask["stage1"] > 0.5
+    assert torch.allclose(with_refined - plain, 3.0 * F.smooth_l1_loss(refined[m], gt["stage1"][m]))
+
+
+def test_empty_mask_stage_contributes_zero_not_nan():
+    outputs, gt, mask = _toy(empty_stage="stage2")
+    for v in outputs.values():
+        v["depth"].requires_grad_()
+    total, _ = MultiStageDepthLoss()(outputs, gt, mask)
+    assert torch.isfinite(total)
+    total.backward()
+    assert outputs["stage2"]["depth"].grad.abs().sum() == 0
+
+
+def test_bad_call_form():
+    outputs, gt, mask = _toy()
+    with pytest.raises(TypeError, match="expected loss"):
+        MultiStageDepthLoss()(outputs, gt)
+    with pytest.raises(ValueError, match="per-stage entries"):
+        MultiStageDepthLoss()({"depth": torch.zeros(1)}, gt, mask)

@@ -1,0 +1,67 @@
+import re
+from pathlib import Path
+
+import pytest
+import torch
+from torch import nn
+
+from mvsblocks import REM, RangeEstimationModule
+
+REFERENCE = Path(__file__).resolve().parents[3] / "shared" / "reference" / "official_ddrnet_state_dict.txt"
+
+
+def _official_rem_keys(index: int) -> dict[str, tuple[int, ...]]:
+    keys = {}
+    for line in REFERENCE.read_text().splitlines():
+        match = re.match(rf"REM\.{index}\.(\S+) \(([\d, ]*)\)", line)
+        if match:
+            keys[match.group(1)] = tuple(int(s) for s in match.group(2).replace(" ", "").split(",") if s)
+    return keys
+
+
+def test_alias():
+    assert REM is RangeEstimationModule
+
+
+@pytest.mark.parametrize("train", [True, False])
+def test_shape_and_official_value_range(train):
+    rem = REM(48).train(train)
+    prob = torch.softmax(torch.randn(2, 48, 8, 10), dim=1)
+    c = rem(prob)
+    assert c.shape == (2, 8, 10)
+    assert (c >= 0.5).all() and (c < 1).all()  # BN + ReLU before the sigmoid
+
+
+def test_plain_last_layer_spans_below_one_half():
+    rem = REM(32, plain_last=True)
+    with torch.no_grad():
+        rem.conv4.bias.fill_(-3.0)
+    c = rem(torch.softmax(torch.randn(1, 32, 8, 8), 1))
+    assert (c > 0).all() and (c < 0.5).all()
+
+
+@pytest.mark.skipif(not REFERENCE.exists(), reason="shared reference not available")
+@pytest.mark.parametrize("index, depth", [(0, 48), (1, 32)])
+def test_parameter_names_and_shapes_match_official(index, depth):
+    own = {k: tuple(v.shape) for k, v in REM(depth).state_dict().items()}
+    assert own == _official_rem_keys(index)
+
+
+def test_input_is_detached_by_default():
+    prob = torch.softmax(torch.randn(1, 8, 4, 4), 1).requires_grad_()
+    REM(8)(prob).sum().backward()
+    assert prob.grad is None
+    prob2 = prob.detach().clone().requires_grad_()
+    REM(8, detach=False)(prob2).sum().backward()
+    assert prob2.grad is not None
+
+
+def test_injectable_layers():
+    rem = REM(8, norm_layer=lambda c: nn.GroupNorm(1, c), act_layer=nn.GELU)
+    assert isinstance(rem.conv0.bn, nn.GroupNorm) and isinstance(rem.conv0.act, nn.GELU)
+    assert rem(torch.rand(1, 8, 4, 4)).shape == (1, 4, 4)
+
+
+def test_wrong_depth_channels_named():
+    with pytest.raises(ValueError, match=r"`probability` must have shape \(B, 48, H, W\)"):
+        REM(48)(torch.rand(1, 32, 4, 4))

@@ -1,0 +1,141 @@
+import pytest
+import torch
+import torch.nn.functional as F
+
+from mvsblocks.ranges import (
+    FixedRange,
+    FullRange,
+    LearnedRange,
+    PreviousStage,
+    SceneRange,
+    VarianceRange,
+    uniform_hypotheses,
+)
+
+DTU = torch.tensor([425.0 + 2.65 * i for i in range(192)])
+
+
+def _scene(B=1):
+    values = torch.stack([DTU + 100.0 * b for b in range(B)])
+    return SceneRange.from_depth_values(values)
+
+
+def _prev(B=1, h=4, w=5, depth=600.0, uncertainty=None):
+    d = torch.full((B, h, w), depth) + torch.rand(B, h, w)
+    return PreviousStage(d, None, None, uncertainty)
+
+
+def test_scene_range_per_item_and_official():
+    values = torch.stack([DTU, 2 * DTU])
+    scene = SceneRange.from_depth_values(values)
+    assert torch.allclose(scene.interval, (values[:, -1] - values[:, 0]).double() / 192)
+    official = SceneRange.from_depth_values(values, first_item_only=True)
+    assert torch.equal(official.depth_max, values[:1, -1].expand(2))
+    assert torch.equal(official.sweep_max, values[:, -1])  # the first sweep stays per item
+
+
+@pytest.mark.parametrize("sampler", [FixedRange(), LearnedRange(), VarianceRange()])
+def test_hypotheses_uniform_inside_range_and_counted(sampler):
+    B, h, w = 2, 4, 5
+    prob = torch.softmax(torch.randn(B, 48, h, w), 1)
+    hyp = torch.linspace(425, 935, 48).view(1, 48, 1, 1).expand(B, 48, h, w)
+    prev = PreviousStage((prob * hyp).sum(1), prob, hyp, 0.5 + 0.5 * torch.rand(B, h, w))
+    out = sampler(prev, 32, 2.0, (8, 10), _scene(B), clamp=False)
+    assert out.hypotheses.shape == (B, 32, 8, 10)
+    assert torch.allclose(out.hypotheses[:, 0], out.lo) and torch.allclose(out.hypotheses[:, -1], out.hi, atol=1e-3)
+    steps = out.hypotheses.diff(dim=1)
+    assert torch.allclose(steps, steps[:, :1].expand_as(steps), atol=1e-3)
+    assert (steps > 0).all()
+
+
+def test_fixed_half_width_is_casmvsnet():
+    scene = _scene()
+    prev = _prev()
+    lo, hi = FixedRange().bounds(prev, 32, 2.0, scene, clamp=False)
+    half = 32 / 2 * 2.0 * (DTU[-1] - DTU[0]) / 192
+    assert torch.allclose(prev.depth - lo, half.expand_as(lo), atol=1e-4)
+    assert torch.allclose(hi - prev.depth, half.expand_as(hi), atol=1e-4)
+
+
+def test_learned_with_unit_uncertainty_is_1_5_times_fixed():
+    scene = _scene(2)
+    prev = _prev(2, uncertainty=torch.ones(2, 4, 5))
+    lo_f, hi_f = FixedRange().bounds(prev, 8, 1.0, scene, clamp=False)
+    lo_l, hi_l = LearnedRange().bounds(prev, 8, 1.0, scene, clamp=False)
+    assert torch.allclose(hi_l - lo_l, 1.5 * (hi_f - lo_f), atol=1e-4)
+
+
+def test_learned_absolute_lambda():
+    prev = _prev(uncertainty=torch.full((1, 4, 5), 0.5))
+    _, hi = LearnedRange(lam=10.0).bounds(prev, 8, 1.0, _scene(), clamp=False)
+    assert torch.allclose(hi - prev.depth, torch.full_like(hi, 5.0), atol=1e-4)
+
+
+def test_variance_width_matches_known_gaussian_sigma():
+    sigma, mu = 12.0, 650.0
+    L = torch.linspace(425, 935, 192, dtype=torch.float64).view(1, 192, 1, 1)
+    p = torch.exp(-0.5 * ((L - mu) / sigma) ** 2)
+    p = p / p.sum(1, keepdim=True)
+    prev = PreviousStage((p * L).sum(1), p, L)
+    scene = SceneRange.from_depth_values(DTU.double()[None])
+    lo, hi = VarianceRange(lam=1.5).bounds(prev, 32, 2.0, scene, clamp=False)
+    assert float(hi - prev.depth) == pytest.approx(1.5 * sigma, rel=1e-3)
+    assert float(prev.depth - lo) == pytest.approx(1.5 * sigma, rel=1e-3)
+
+
+def test_variance_never_collapses_and_respects_zero():
+    L = torch.linspace(1.0, 10.0, 8).view(1, 8, 1, 1)
+    one_hot = torch.zeros(1, 8, 1, 1)
+    one_hot[:, 0] = 1.0
+    prev = PreviousStage((one_hot * L).sum(1), one_hot, L)
+    scene = SceneRange.from_depth_values(torch.linspace(1.0, 10.0, 16)[None])
+    lo, hi = VarianceRange(min_half_width=1.0).bounds(prev, 8, 1.0, scene, clamp=False)
+    assert float(hi - lo) > 0
+    assert float(lo) >= 0.0
+
+
+def test_clamp_keeps_ranges_inside_scene_per_item():
+    scene = _scene(2)  # item 1 covers [525, 1032]
+    d = torch.stack([torch.full((4, 5), 430.0), torch.full((4, 5), 1030.0)])
+    prev = PreviousStage(d, None, None, torch.ones(2, 4, 5))
+    out = LearnedRange()(prev, 32, 2.0, (8, 10), scene, clamp=True)
+    assert torch.allclose(out.lo[0], torch.full((8, 10), float(DTU[0])))
+    assert torch.allclose(out.hi[1], torch.full((8, 10), float(DTU[-1] + 100)))
+    unclamped = LearnedRange()(prev, 32, 2.0, (8, 10), scene, clamp=False)
+    assert (unclamped.lo[0] < DTU[0]).all()
+
+
+def test_upsampling_is_bilinear_half_pixel():
+    prev = PreviousStage(600.0 + 10 * torch.rand(1, 4, 5), None, None)
+    out = FixedRange()(prev, 8, 1.0, (8, 10), _scene(), clamp=False)
+    centre = (out.lo + out.hi) / 2
+    expected = F.interpolate(prev.depth[:, None], (8, 10), mode="bilinear", align_corners=False)[:, 0]
+    assert torch.allclose(centre, expected, atol=1e-3)
+
+
+def test_full_range_and_inverse_depth():
+    scene = _scene(2)
+    out = FullRange()(None, 48, 4.0, (3, 4), scene)
+    assert out.hypotheses.shape == (2, 48, 3, 4)
+    assert torch.allclose(out.hypotheses[1, :, 0, 0], torch.linspace(525.0, float(DTU[-1] + 100), 48), atol=1e-3)
+    inv = FullRange(inverse_depth=True)(None, 48, 4.0, (3, 4), scene).hypotheses[0, :, 0, 0]
+    steps = (1.0 / inv).diff()
+    assert torch.allclose(steps, steps[:1].expand_as(steps), rtol=1e-3)
+    assert inv[0] == pytest.approx(float(DTU[0])) and inv[-1] == pytest.approx(float(DTU[-1]), rel=1e-5)
+
+
+def test_uniform_hypotheses_example():
+    assert torch.allclose(
+        uniform_hypotheses(torch.tensor([2.0]), torch.tensor([4.0]), 3), torch.tensor([[2.0, 3.0, 4.0]])
+    )
+
+
+def test_errors():
+    with pytest.raises(ValueError, match="needs the previous stage"):
+        FixedRange()(None, 8, 1.0, (4, 4), _scene())
+    with pytest.raises(ValueError, match="REM uncertainty"):
+        LearnedRange().bounds(_prev(), 8, 1.0, _scene(), clamp=False)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        SceneRange.from_depth_values(torch.tensor([[3.0, 2.0, 1.0]]))
+    with pytest.raises(ValueError, match=r"`depth_values` must have shape \(B, D\)"):
+        SceneRange.from_depth_values(torch.tensor([1.0, 2.0]))
