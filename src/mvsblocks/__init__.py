@@ -9,6 +9,7 @@ from mvsblocks.losses import (
     clamp_refined_depth,
     ddr_loss,
 )
+from mvsblocks.models import DDRNet, DDRNetConfig, load_official_checkpoint
 from mvsblocks.ranges import (
     REM,
     FixedRange,
@@ -27,6 +28,8 @@ __all__ = [
     "Cameras",
     "ClampRefinedDepthLoss",
     "CostVolume",
+    "DDRNet",
+    "DDRNetConfig",
     "DifferentiableHomography",
     "FixedRange",
     "FullRange",
@@ -42,6 +45,7 @@ __all__ = [
     "cost_volume",
     "ddr_loss",
     "homography_warp",
+    "load_official_checkpoint",
     "photometric_confidence",
     "soft_argmin",
 ]

@@ -47,8 +47,9 @@ def variance_aggregation(
         total = first.add_(ref)
         for volume in warped:
             total += volume
-            square_sum += volume.square_()
-        variance = square_sum.div_(num_views).sub_(total.div_(num_views).square_())
+            square_sum.addcmul_(volume, volume)  # one pass: square and accumulate
+        # Σx²/V - (Σx/V)² = (Σx² - (Σx)²/V) / V, in two passes over the volume
+        variance = square_sum.addcmul_(total, total, value=-1.0 / num_views).div_(num_views)
         return variance.clamp_(min=0.0)
     total = ref + first
     square_sum = ref.square() + first.square()

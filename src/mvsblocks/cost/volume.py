@@ -24,7 +24,7 @@ from mvsblocks._checks import (
     check_shape,
 )
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation
-from mvsblocks.geometry.homography import _warp_unchecked, relative_projection
+from mvsblocks.geometry.homography import _warp_unchecked, homogeneous_pixels, relative_projection
 
 __all__ = ["AGGREGATIONS", "CostVolume", "cost_volume"]
 
@@ -75,12 +75,13 @@ def _warped_views(
     src_T_ref: torch.Tensor,
     hypotheses: torch.Tensor,
     align_corners: bool,
+    pixels: torch.Tensor,
 ) -> Iterator[torch.Tensor]:
     """Yield the warped volume of each source view in turn (only one is alive at a time)."""
     ref_size = (features.shape[-2], features.shape[-1])
     for view in range(1, features.shape[1]):
         yield _warp_unchecked(
-            features[:, view], src_T_ref[:, view], hypotheses, ref_size, align_corners=align_corners
+            features[:, view], src_T_ref[:, view], hypotheses, ref_size, align_corners=align_corners, pixels=pixels
         ).warped
 
 
@@ -92,16 +93,18 @@ def _cost_volume_unchecked(
     groups: Optional[int] = None,
     depth_chunk: Optional[int] = None,
     align_corners: bool = True,
+    out: Optional[torch.Tensor] = None,
 ) -> torch.Tensor:
-    """:func:`cost_volume` without input validation."""
+    """:func:`cost_volume` without input validation; without autograd it can write into ``out``."""
     B, V, C, H, W = features.shape
     D = hypotheses.shape[1]
     src_T_ref = relative_projection(proj, proj[:, :1])  # (B, V, 4, 4)
     dtype = torch.promote_types(features.dtype, torch.float32)
     ref = features[:, 0, :, None].to(dtype)  # (B, C, 1, H, W): broadcast over depth, never repeated
+    pixels = homogeneous_pixels((H, W), features.device, src_T_ref.dtype)
 
     def aggregate(hyp: torch.Tensor, out: Optional[torch.Tensor], inplace: bool) -> torch.Tensor:
-        views = _warped_views(features, src_T_ref, hyp, align_corners)
+        views = _warped_views(features, src_T_ref, hyp, align_corners, pixels)
         if aggregation == "variance":
             return variance_aggregation(ref, views, V, out=out, inplace=inplace)
         return groupwise_correlation(ref, views, V, groups, out=out, inplace=inplace)
@@ -109,7 +112,8 @@ def _cost_volume_unchecked(
     if torch.is_grad_enabled():
         return aggregate(hypotheses, None, inplace=False)
     out_channels = C if aggregation == "variance" else groups
-    out = torch.empty(B, out_channels, D, H, W, dtype=dtype, device=features.device)
+    if out is None:
+        out = torch.empty(B, out_channels, D, H, W, dtype=dtype, device=features.device)
     step = _depth_chunk(B, C, D, H, W, depth_chunk)
     for start in range(0, D, step):
         stop = min(start + step, D)

@@ -13,7 +13,7 @@ Convention:
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Optional
 
 import torch
 import torch.nn.functional as F
@@ -31,6 +31,7 @@ from mvsblocks._checks import (
 __all__ = [
     "DifferentiableHomography",
     "HomographyWarpOutput",
+    "homogeneous_pixels",
     "homography_grid",
     "homography_warp",
     "relative_projection",
@@ -66,54 +67,84 @@ def _compact(hypotheses: torch.Tensor) -> torch.Tensor:
     return hypotheses
 
 
+def homogeneous_pixels(ref_size: tuple[int, int], device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    """``[u, v, 1]`` of every pixel of an ``(H, W)`` grid, row-major: ``(1, 3, H*W)``."""
+    pixels = create_meshgrid(ref_size[0], ref_size[1], False, device, dtype).reshape(1, -1, 2)
+    return torch.cat([pixels, torch.ones_like(pixels[..., :1])], dim=-1).transpose(1, 2)
+
+
+def _source_points(
+    src_T_ref: torch.Tensor,
+    depth_hypotheses: torch.Tensor,
+    ref_size: tuple[int, int],
+    pixels: Optional[torch.Tensor] = None,
+) -> torch.Tensor:
+    """``src_T_ref @ [u d, v d, d, 1]`` for every reference pixel and hypothesis: ``(B, 3, D, H*W)``."""
+    B, D = src_T_ref.shape[0], depth_hypotheses.shape[1]
+    if pixels is None:
+        pixels = homogeneous_pixels(ref_size, src_T_ref.device, src_T_ref.dtype)
+    rays = torch.matmul(src_T_ref[:, :3, :3], pixels.to(src_T_ref.dtype))  # (B, 3, HW)
+    depth = _compact(depth_hypotheses).to(src_T_ref.dtype).reshape(B, 1, D, -1)  # (B, 1, D, HW or 1)
+    # the official order of operations (rotate, scale by depth, then translate) and its rounding:
+    # a fused multiply-add would be faster but moves the grid by an ulp, which random features amplify
+    points = rays.unsqueeze(2) * depth
+    translation = src_T_ref[:, :3, 3].view(B, 3, 1, 1)
+    return points + translation if points.requires_grad else points.add_(translation)
+
+
 def homography_grid(
     src_T_ref: torch.Tensor,
     depth_hypotheses: torch.Tensor,
     ref_size: tuple[int, int],
+    src_size: tuple[int, int],
     eps: float = 1e-6,
+    pixels: Optional[torch.Tensor] = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Source pixel coordinates of every reference pixel and hypothesis (no input checks).
+    """The ``grid_sample`` grid of every reference pixel and hypothesis (no input checks).
 
     Args:
         src_T_ref: ``src_P @ inv(ref_P)``, ``(B, 4, 4)``.
         depth_hypotheses: ``(B, D)`` or ``(B, D, H, W)``.
         ref_size: reference grid ``(H, W)``.
+        src_size: source image ``(H_src, W_src)``.
         eps: minimal depth in front of the source camera.
+        pixels: the reference pixels from :func:`homogeneous_pixels`, to reuse across calls.
 
     Returns:
-        ``(uv, in_front)``: source pixel coordinates ``(B, D, H, W, 2)`` (x first; ``_OUTSIDE`` is not
-        applied yet, points behind the camera hold 0) and the bool ``(B, D, H, W)`` in-front mask.
+        ``(grid, in_front)``: align-corners-normalised source coordinates ``(B, D, H, W, 2)`` (x first;
+        points at or behind the camera are moved outside the image) and the bool in-front mask
+        ``(B, D, H, W)``.
+
+    Convention:
+        ``grid = (u / ((W_src - 1) / 2) - 1, v / ((H_src - 1) / 2) - 1)`` with ``(u, v)`` the source pixel.
     """
     height, width = ref_size
-    B = src_T_ref.shape[0]
-    D = depth_hypotheses.shape[1]
-    pixels = create_meshgrid(height, width, False, src_T_ref.device, src_T_ref.dtype).reshape(1, -1, 2)
-    xyz = torch.cat([pixels, torch.ones_like(pixels[..., :1])], dim=-1).transpose(1, 2)  # (1, 3, HW)
-    rays = torch.matmul(src_T_ref[:, :3, :3], xyz)  # (B, 3, HW)
-    depth = _compact(depth_hypotheses).to(src_T_ref.dtype).reshape(B, 1, D, -1)  # (B, 1, D, HW or 1)
-    points = rays.unsqueeze(2) * depth + src_T_ref[:, :3, 3].view(B, 3, 1, 1)  # (B, 3, D, HW)
-    points = points.view(B, 3, D, height, width)
+    B, D = src_T_ref.shape[0], depth_hypotheses.shape[1]
+    points = _source_points(src_T_ref, depth_hypotheses, ref_size, pixels)
     z = points[:, 2]
     in_front = z > eps
-    z = torch.where(in_front, z, torch.ones_like(z))
-    uv = torch.stack([points[:, 0] / z, points[:, 1] / z], dim=-1)
-    uv = torch.where(in_front[..., None], uv, torch.zeros_like(uv))
-    return uv, in_front
+    half_w, half_h = (src_size[1] - 1) / 2, (src_size[0] - 1) / 2
+    if points.requires_grad:
+        z = torch.where(in_front, z, torch.ones_like(z))
+        grid = torch.stack([points[:, 0] / z / half_w - 1.0, points[:, 1] / z / half_h - 1.0], dim=-1)
+        grid = torch.where(in_front[..., None], grid, torch.full_like(grid, _OUTSIDE)).clamp(-_OUTSIDE, _OUTSIDE)
+    else:  # the same arithmetic, written in place into one interleaved buffer
+        grid = points.new_empty(B, D, height * width, 2)
+        gx, gy = grid[..., 0], grid[..., 1]
+        torch.div(points[:, 0], z, out=gx)
+        torch.div(points[:, 1], z, out=gy)
+        del points
+        gx.div_(half_w).sub_(1.0)
+        gy.div_(half_h).sub_(1.0)
+        # z > eps bounds |u| and |v|, so only points behind the camera need moving out
+        if torch.compiler.is_compiling() or not bool(in_front.all()):
+            grid.masked_fill_(~in_front.unsqueeze(-1), _OUTSIDE)
+    return grid.view(B, D, height, width, 2), in_front.view(B, D, height, width)
 
 
-def _normalise(uv: torch.Tensor, in_front: torch.Tensor, src_size: tuple[int, int]) -> torch.Tensor:
-    """Pixel coordinates → ``grid_sample`` coordinates (align-corners normalisation), invalid → outside."""
-    height, width = src_size
-    half_extent = uv.new_tensor([(width - 1) / 2, (height - 1) / 2])
-    grid = uv / half_extent - 1.0
-    grid = torch.where(in_front[..., None], grid, torch.full_like(grid, _OUTSIDE))
-    return grid.clamp(-_OUTSIDE, _OUTSIDE)
-
-
-def _inside_mask(uv: torch.Tensor, in_front: torch.Tensor, src_size: tuple[int, int]) -> torch.Tensor:
-    height, width = src_size
-    u, v = uv[..., 0], uv[..., 1]
-    return in_front & (u >= 0) & (u <= width - 1) & (v >= 0) & (v <= height - 1)
+def _inside_mask(grid: torch.Tensor, in_front: torch.Tensor) -> torch.Tensor:
+    """In front of the camera and inside the source image (``-1 <= g <= 1`` on both axes)."""
+    return in_front & (grid.abs() <= 1.0 + 1e-6).all(dim=-1)
 
 
 def _warp_unchecked(
@@ -125,6 +156,7 @@ def _warp_unchecked(
     hypotheses_grad: bool = False,
     align_corners: bool = True,
     eps: float = 1e-6,
+    pixels: Optional[torch.Tensor] = None,
 ) -> HomographyWarpOutput:
     """:func:`homography_warp` without input validation; ``src_T_ref = src_P @ inv(ref_P)``."""
     B, C = src_features.shape[:2]
@@ -137,10 +169,10 @@ def _warp_unchecked(
         torch.set_grad_enabled(hypotheses_grad and torch.is_grad_enabled()),
         torch.autocast(device_type, enabled=False),
     ):
-        uv, in_front = homography_grid(src_T_ref.to(grid_dtype), depth_hypotheses.to(grid_dtype), ref_size, eps)
-        grid = _normalise(uv, in_front, src_size)
-        mask = _inside_mask(uv, in_front, src_size) if return_mask else None
-    del uv
+        grid, in_front = homography_grid(
+            src_T_ref.to(grid_dtype), depth_hypotheses.to(grid_dtype), ref_size, src_size, eps, pixels
+        )
+        mask = _inside_mask(grid, in_front) if return_mask else None
     # Half-precision features are sampled (and returned) in float32: a half-precision grid is pixels
     # off at 1600 px, and the variance of half-precision features cancels catastrophically.
     with torch.autocast(device_type, enabled=False):
@@ -211,6 +243,7 @@ def homography_warp(
         sampling grid is computed in float32 (float64 for float64 features), also under autocast.
 
     Example:
+        >>> from mvsblocks.geometry import projection_matrices
         >>> K = torch.tensor([[50.0, 0, 15.5], [0, 50, 11.5], [0, 0, 1]])
         >>> E_src = torch.eye(4); E_src[0, 3] = -0.1  # the source sits 0.1 to the right
         >>> ref_proj = projection_matrices(K, torch.eye(4))[None]

@@ -93,6 +93,9 @@ class FeaturePyramid(nn.Module):
         outputs = [self.out1(intra)]
         for i in range(1, self.num_stages):
             lateral = getattr(self, f"inner{i}")(encoded[self.num_stages - 1 - i])
-            intra = F.interpolate(intra, scale_factor=2.0, mode="nearest") + lateral
+            upsampled = F.interpolate(intra, scale_factor=2.0, mode="nearest")
+            # without autograd, add in place: the finest level's 4·base channels are the FPN's largest tensors
+            intra = upsampled.add_(lateral) if not torch.is_grad_enabled() else upsampled + lateral
+            del lateral, upsampled
             outputs.append(getattr(self, f"out{i + 1}")(intra))
         return tuple(outputs)

@@ -11,6 +11,9 @@ from typing import Any, Callable, Optional, Union
 
 import torch
 from torch import nn
+from torch.nn.modules.batchnorm import _BatchNorm
+
+from mvsblocks.nn.onednn import conv_forward, use_onednn
 
 __all__ = [
     "ConvNormAct2d",
@@ -37,6 +40,8 @@ def _act(act_layer: Optional[LayerFactory]) -> nn.Module:
 class _ConvNormAct(nn.Module):
     conv_type: type[nn.Module] = nn.Conv2d
     default_norm: type[nn.Module] = nn.BatchNorm2d
+    #: fold an eval-mode BatchNorm into the convolution when autograd is off (see :meth:`can_fold`)
+    fold_norm: Optional[bool] = None
 
     def __init__(
         self,
@@ -68,8 +73,48 @@ class _ConvNormAct(nn.Module):
         self.bn = norm_layer(out_channels) if norm_layer is not None else nn.Identity()
         self.act = _act(act_layer)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.act(self.bn(self.conv(x)))
+    def forward(self, x: torch.Tensor, padding: Optional[tuple[int, ...]] = None) -> torch.Tensor:
+        """Apply the block; ``padding`` overrides the convolution's (used to stream depth chunks)."""
+        if self.can_fold(x):
+            weight, bias = self.folded_parameters()
+            relu = isinstance(self.act, nn.ReLU)
+            y = conv_forward(self.conv, x, weight, bias, relu=relu, padding=padding)
+            return y if relu else self.act(y)
+        if padding is None and not use_onednn(x, self.conv.weight):
+            return self.act(self.bn(self.conv(x)))
+        return self.act(self.bn(conv_forward(self.conv, x, self.conv.weight, self.conv.bias, padding=padding)))
+
+    def can_fold(self, x: Optional[torch.Tensor] = None) -> bool:
+        """Whether this call may fold the norm into the convolution.
+
+        Folding needs autograd off and an eval-mode BatchNorm with running statistics: ``bn(conv(x))``
+        is then the convolution with rescaled weights and a bias, which saves passes over the (often
+        large) output. :attr:`fold_norm` decides: ``True`` always, ``False`` never, ``None`` (default)
+        only on the large inputs that go to oneDNN anyway (see :mod:`mvsblocks.nn.onednn`), so small
+        problems keep the official numbers exactly.
+        """
+        bn = self.bn
+        if self.fold_norm is False or torch.is_grad_enabled() or torch.compiler.is_compiling():
+            return False
+        if not isinstance(bn, _BatchNorm) or bn.training or bn.running_mean is None:
+            return False
+        return bool(self.fold_norm) or (x is not None and use_onednn(x, self.conv.weight))
+
+    def folded_parameters(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(weight, bias)`` of the convolution with the eval-mode BatchNorm folded in."""
+        bn, conv = self.bn, self.conv
+        scale = torch.rsqrt(bn.running_var + bn.eps)
+        if bn.weight is not None:
+            scale = scale * bn.weight
+        shift = -bn.running_mean * scale
+        if bn.bias is not None:
+            shift = shift + bn.bias
+        if conv.bias is not None:
+            shift = shift + conv.bias * scale
+        axis = 1 if isinstance(conv, nn.modules.conv._ConvTransposeNd) else 0
+        shape = [1] * conv.weight.dim()
+        shape[axis] = -1
+        return conv.weight * scale.view(shape), shift
 
 
 class ConvNormAct2d(_ConvNormAct):

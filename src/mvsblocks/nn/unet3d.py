@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from mvsblocks.nn.layers import ConvNormAct3d, ConvTransposeNormAct3d, LayerFactory
+from mvsblocks.nn.onednn import conv_forward
 
 __all__ = ["CostRegularizer3d"]
 
@@ -60,11 +61,26 @@ class CostRegularizer3d(nn.Module):
         self.prob = nn.Conv3d(b, 1, 3, padding=1, bias=False)
 
     def forward(self, volume: torch.Tensor) -> torch.Tensor:
-        conv0 = self.conv0(volume)
+        return self.decode(self.conv0(volume))
+
+    def decode(self, conv0: torch.Tensor) -> torch.Tensor:
+        """Everything after ``conv0``: ``(B, base, D, H, W) → (B, 1, D, H, W)``.
+
+        Without autograd the skip additions run in place and each skip is released as soon as it is
+        used, so at most two full-resolution activations are alive at once.
+        """
         conv2 = self.conv2(self.conv1(conv0))
         conv4 = self.conv4(self.conv3(conv2))
         x = self.conv6(self.conv5(conv4))
-        x = conv4 + self.conv7(x)
-        x = conv2 + self.conv9(x)
-        x = conv0 + self.conv11(x)
-        return self.prob(x)
+        if torch.is_grad_enabled():
+            x = conv4 + self.conv7(x)
+            x = conv2 + self.conv9(x)
+            x = conv0 + self.conv11(x)
+            return self.prob(x)
+        x = self.conv7(x).add_(conv4)
+        del conv4
+        x = self.conv9(x).add_(conv2)
+        del conv2
+        x = self.conv11(x).add_(conv0)
+        del conv0
+        return conv_forward(self.prob, x, self.prob.weight, None)

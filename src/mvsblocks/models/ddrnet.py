@@ -1,0 +1,230 @@
+"""The reference DDR-Net: FPN features, one :class:`DepthStage` per stage, REM-driven ranges.
+
+Convention:
+    ``imgs (B, V, 3, H, W)`` with view 0 the reference and ``H``, ``W`` multiples of 32 (three stages).
+    Cameras come either as :class:`mvsblocks.geometry.Cameras` at the image resolution or as the
+    CasMVSNet ``proj_matrices`` dict ``{"stage1": (B, V, 2, 4, 4), ...}``; ``depth_values (B, D0)``
+    is the initial sweep (DTU: 192 planes from 425 mm).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Optional, Union
+
+import torch
+from torch import nn
+
+from mvsblocks._checks import check_dim_size, check_floating, check_shape
+from mvsblocks.cost.volume import CostVolume
+from mvsblocks.geometry.cameras import Cameras, casmvsnet_projection_matrices
+from mvsblocks.losses.clamp_refined import clamp_refined_depth
+from mvsblocks.losses.multistage import MultiStageDepthLoss
+from mvsblocks.models.config import DDRNetConfig
+from mvsblocks.models.outputs import DDRNetOutput, StageOutput
+from mvsblocks.models.stage import DepthStage
+from mvsblocks.nn.fpn import FeaturePyramid
+from mvsblocks.nn.onednn import MIN_ELEMENTS
+from mvsblocks.nn.unet3d import CostRegularizer3d
+from mvsblocks.ranges.rem import RangeEstimationModule
+from mvsblocks.ranges.samplers import (
+    DepthRangeSampler,
+    FixedRange,
+    FullRange,
+    LearnedRange,
+    PreviousStage,
+    VarianceRange,
+)
+from mvsblocks.ranges.scene import SceneRange
+
+__all__ = ["DDRNet"]
+
+CameraInput = Union[Cameras, Mapping[str, torch.Tensor]]
+
+
+def _make_sampler(config: DDRNetConfig, stage: int) -> DepthRangeSampler:
+    if stage == 0:
+        return FullRange(inverse_depth=config.inverse_depth)
+    if config.sampler == "learned":
+        return LearnedRange(lam=config.range_lambda, scale=config.range_scale)
+    if config.sampler == "fixed":
+        return FixedRange(scale=config.fixed_scale)
+    return VarianceRange(lam=config.variance_lambda)
+
+
+def _make_stage(config: DDRNetConfig, stage: int, in_channels: int) -> DepthStage:
+    aggregation = config.aggregation
+    groups = config.groups[stage] if aggregation == "groupwise_correlation" else None
+    cost = CostVolume(aggregation, groups, align_corners=config.align_corners)
+    has_rem = config.uses_rem and stage < config.num_stages - 1
+    rem = (
+        RangeEstimationModule(config.num_hypotheses[stage], config.rem_channels, config.rem_plain_last)
+        if has_rem
+        else None
+    )
+    return DepthStage(
+        num_hypotheses=config.num_hypotheses[stage],
+        interval_ratio=config.interval_ratios[stage],
+        sampler=_make_sampler(config, stage),
+        regularizer=CostRegularizer3d(cost.out_channels(in_channels), config.regularizer_channels[stage]),
+        cost_volume=cost,
+        rem=rem,
+        clamp=config.clamp_stage(stage),
+    )
+
+
+class DDRNet(nn.Module):
+    """DDR-Net (ICCV 2021), a coarse-to-fine MVS network with a learned dynamic depth range.
+
+    Args:
+        config: a :class:`DDRNetConfig` (default: the paper's settings with the library's fixes).
+
+    Forward:
+        ``model(imgs, cameras_or_proj_matrices, depth_values)`` →
+        :class:`mvsblocks.models.DDRNetOutput`, which reads like CasMVSNet's output dict.
+
+    Example:
+        >>> model = DDRNet().eval()
+        >>> imgs = torch.rand(1, 3, 3, 64, 64)
+        >>> K = torch.tensor([[80.0, 0, 32], [0, 80, 32], [0, 0, 1]]).expand(1, 3, 3, 3)
+        >>> E = torch.eye(4).repeat(1, 3, 1, 1); E[0, 1, 0, 3] = -20.0; E[0, 2, 0, 3] = 20.0
+        >>> E[..., 2, 3] = 0.0
+        >>> out = model(imgs, Cameras(K, E), torch.linspace(425.0, 935.0, 192)[None])
+        >>> out["depth"].shape, out["stage1"]["depth"].shape
+        (torch.Size([1, 64, 64]), torch.Size([1, 16, 16]))
+    """
+
+    def __init__(self, config: Optional[DDRNetConfig] = None) -> None:
+        super().__init__()
+        self.config = config or DDRNetConfig()
+        n = self.config.num_stages
+        self.feature = FeaturePyramid(self.config.feature_channels, num_stages=n)
+        self.stages = nn.ModuleList(_make_stage(self.config, k, self.feature.out_channels[k]) for k in range(n))
+        self._register_load_state_dict_pre_hook(_accept_official_keys, with_module=True)
+
+    # ------------------------------------------------------------------ inputs
+    def _validate(self, imgs: torch.Tensor, depth_values: torch.Tensor) -> None:
+        check_shape(imgs, "imgs", ["B", "V", "3", "H", "W"])
+        check_floating(imgs, "imgs")
+        if imgs.shape[1] < 2:
+            raise ValueError(f"`imgs` must hold V >= 2 views, got V={imgs.shape[1]}")
+        multiple = self.config.size_multiple
+        H, W = imgs.shape[-2:]
+        if H % multiple or W % multiple:
+            raise ValueError(
+                f"`imgs` height and width must be multiples of {multiple} for {self.config.num_stages} "
+                f"stages, got (H, W)=({H}, {W}); crop or pad the images (and shift the intrinsics) first"
+            )
+        check_shape(depth_values, "depth_values", ["B", "D"])
+        check_dim_size(depth_values, "depth_values", 0, imgs.shape[0], "B", "imgs")
+
+    def _stage_projections(self, cameras: CameraInput, imgs: torch.Tensor) -> list[torch.Tensor]:
+        B, V = imgs.shape[:2]
+        if isinstance(cameras, Cameras):
+            stage_proj = [cameras.scaled(s).projection_matrices() for s in self.config.stage_scales]
+            source = "cameras"
+        elif isinstance(cameras, Mapping):
+            missing = [f"stage{k + 1}" for k in range(self.config.num_stages) if f"stage{k + 1}" not in cameras]
+            if missing:
+                raise ValueError(
+                    f"`proj_matrices` lacks {missing}; expected keys 'stage1'..'stage{self.config.num_stages}'"
+                )
+            stage_proj = [
+                casmvsnet_projection_matrices(cameras[f"stage{k + 1}"]) for k in range(self.config.num_stages)
+            ]
+            source = "proj_matrices"
+        else:
+            raise TypeError(f"cameras must be Cameras or a CasMVSNet proj_matrices dict, got {type(cameras).__name__}")
+        for proj in stage_proj:
+            if tuple(proj.shape[:2]) != (B, V):
+                raise ValueError(
+                    f"`{source}` has (B, V)={tuple(proj.shape[:2])} but `imgs` has (B, V)=({B}, {V}); "
+                    "every image needs one camera"
+                )
+        return [p.to(imgs.dtype) for p in stage_proj]
+
+    def _features(self, imgs: torch.Tensor) -> list[torch.Tensor]:
+        """Per-stage features ``(B, V, C_k, H_k, W_k)``, one FPN pass per view (BN statistics per view)."""
+        stacked: list[Optional[torch.Tensor]] = [None] * self.config.num_stages
+        # large inference inputs run channels-last (oneDNN's layout); small ones keep the official kernels
+        large = not torch.is_grad_enabled() and imgs[:, 0].numel() * self.feature.conv0[0].out_channels >= MIN_ELEMENTS
+        layout = torch.channels_last if large else torch.contiguous_format
+        for view in range(imgs.shape[1]):
+            for k, feat in enumerate(self.feature(imgs[:, view].contiguous(memory_format=layout))):
+                if stacked[k] is None:
+                    stacked[k] = feat.new_empty(feat.shape[0], imgs.shape[1], *feat.shape[1:])
+                stacked[k][:, view] = feat
+        return stacked  # type: ignore[return-value]
+
+    # ------------------------------------------------------------------ forward
+    def forward(self, imgs: torch.Tensor, cameras: CameraInput, depth_values: torch.Tensor) -> DDRNetOutput:
+        """Estimate the reference view's depth.
+
+        Args:
+            imgs: ``(B, V, 3, H, W)``, view 0 the reference.
+            cameras: :class:`Cameras` at the image resolution, or the CasMVSNet ``proj_matrices`` dict.
+            depth_values: ``(B, D0)`` increasing depths of the initial sweep (only the first and last
+                entries and ``D0`` are used).
+
+        Returns:
+            :class:`DDRNetOutput` with one :class:`StageOutput` per stage.
+        """
+        self._validate(imgs, depth_values)
+        stage_proj = self._stage_projections(cameras, imgs)
+        scene = SceneRange.from_depth_values(depth_values.to(imgs.dtype), self.config.first_item_only)
+        features = self._features(imgs)
+        outputs: list[StageOutput] = []
+        prev: Optional[PreviousStage] = None
+        for k, stage in enumerate(self.stages):
+            result = stage(features[k], stage_proj[k], scene, prev)
+            features[k] = None  # type: ignore[call-overload]  # free this level as soon as it is used
+            if result.prev_bounds is not None:
+                outputs[-1] = self._with_next_range(outputs[-1], k - 1, *result.prev_bounds)
+            out = result.output
+            outputs.append(out)
+            prev = PreviousStage(out.depth.detach(), out.probability.detach(), out.hypotheses, out.uncertainty)
+        return DDRNetOutput(tuple(outputs))
+
+    def _with_next_range(self, out: StageOutput, index: int, lo: torch.Tensor, hi: torch.Tensor) -> StageOutput:
+        """Attach the next range and, for stages that have a refined-loss weight, the refined depth."""
+        if index >= len(self.config.refined_loss_weights):
+            return out.replace(lo=lo, hi=hi)
+        refined = clamp_refined_depth(
+            out.probability, out.hypotheses, lo, hi, self.config.clamp_eps, self.config.soft_temperature
+        )
+        return out.replace(lo=lo, hi=hi, refined_depth=refined)
+
+    # ------------------------------------------------------------------ helpers
+    def loss(self) -> MultiStageDepthLoss:
+        """The paper's loss (Eq. 9) with this config's weights: ``loss(out, depth_gt_ms, mask_ms)``."""
+        return MultiStageDepthLoss(
+            self.config.depth_loss_weights,
+            self.config.refined_loss_weights,
+            eps=self.config.clamp_eps,
+            soft_temperature=self.config.soft_temperature,
+        )
+
+    def official_state_dict(self) -> dict[str, torch.Tensor]:
+        """The state dict under the official key names (``cost_regularization.k.*``, ``REM.k.*``)."""
+        from mvsblocks.models.checkpoint import library_to_official_keys
+
+        return library_to_official_keys(self.state_dict())
+
+    @classmethod
+    def pretrained(cls, name: str = "synthetic", map_location: Any = "cpu") -> DDRNet:
+        """Load weights shipped with the package (see ``docs/weights.md``)."""
+        from mvsblocks.models.checkpoint import load_shipped_weights
+
+        return load_shipped_weights(name, map_location)
+
+
+def _accept_official_keys(module, state_dict, prefix, local_metadata, strict, missing, unexpected, errors):
+    """Rename official checkpoint keys in place so ``load_state_dict(official)`` just works."""
+    from mvsblocks.models.checkpoint import official_to_library_keys
+
+    own = [k for k in state_dict if k.startswith(prefix)]
+    renamed = official_to_library_keys({k[len(prefix) :]: state_dict[k] for k in own})
+    if set(renamed) != {k[len(prefix) :] for k in own}:
+        for k in own:
+            del state_dict[k]
+        state_dict.update({prefix + k: v for k, v in renamed.items()})
