@@ -1,0 +1,7 @@
+"""``python -m mvsblocks``: the same as the ``mvsblocks`` console script."""
+
+import sys
+
+from mvsblocks.cli import main
+
+sys.exit(main())

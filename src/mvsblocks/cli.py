@@ -1,0 +1,180 @@
+"""The ``mvsblocks`` command: ``demo``, ``generate``, ``train``.
+
+Run ``mvsblocks --help`` or ``python -m mvsblocks --help``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from typing import Optional
+
+__all__ = ["main"]
+
+
+def _progress(iterable, **kwargs):
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:  # tqdm is an optional extra: degrade to a plain iterator
+        return iterable
+    return tqdm(iterable, **kwargs)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    import torch
+
+    from mvsblocks.data.synthetic import Difficulty, make_sample
+    from mvsblocks.geometry import projection_matrices
+    from mvsblocks.metrics import depth_errors
+    from mvsblocks.models.plane_sweep import plane_sweep
+
+    torch.manual_seed(args.seed)
+    steps = _progress(range(3), desc="demo", unit="step")
+    report = []
+    sample = None
+    for step in steps:
+        if step == 0:
+            sample = make_sample(
+                args.seed,
+                num_views=args.views,
+                height=args.height,
+                width=args.width,
+                num_depth=args.planes,
+                difficulty=Difficulty(num_objects=4),
+                with_points=False,
+            )
+        elif step == 1:
+            proj = projection_matrices(sample.intrinsics, sample.extrinsics)[None].float()
+            depth = plane_sweep(sample.images[None].float(), proj, sample.depth_values[None].float(), window=5)[0]
+            interval = float(sample.depth_values[1] - sample.depth_values[0])
+            errors = depth_errors(
+                depth,
+                sample.depth_ms["stage3"],
+                sample.mask_ms["stage3"],
+                thresholds=(interval, 2 * interval, 4 * interval),
+            )
+            report.append(("plane sweep (no learning)", errors))
+        else:
+            report.extend(_pretrained_report(sample))
+    interval = float(sample.depth_values[1] - sample.depth_values[0])
+    print(
+        f"analytic scene: seed {args.seed}, {args.views} views of {args.height}x{args.width}, "
+        f"{args.planes} planes from {float(sample.depth_values[0]):.1f} mm, interval {interval:.2f} mm"
+    )
+    for name, e in report:
+        within = ", ".join(f"{100 * w:5.1f}% <= {t:.1f} mm" for w, t in zip(e.within, e.thresholds))
+        print(
+            f"{name:28s} MAE {e.mae:7.2f} mm  median {e.median:6.2f} mm  RMSE {e.rmse:7.2f} mm  [{within}]"
+            f"  over {e.count} px"
+        )
+    return 0
+
+
+def _pretrained_report(sample):
+    """The shipped DDRNet's errors on the same scene, when weights ship with the package."""
+    import torch
+
+    from mvsblocks.geometry import Cameras
+    from mvsblocks.metrics import depth_errors
+    from mvsblocks.models import DDRNet
+
+    try:
+        model = DDRNet.pretrained("synthetic")
+    except ValueError as error:
+        logging.getLogger(__name__).info("no shipped weights: %s", error)
+        return []
+    cams = Cameras(sample.intrinsics[None].float(), sample.extrinsics[None].float())
+    with torch.inference_mode():
+        out = model(sample.images[None].float(), cams, sample.depth_values[None].float())
+    interval = float(sample.depth_values[1] - sample.depth_values[0])
+    errors = depth_errors(
+        out.depth[0],
+        sample.depth_ms["stage3"],
+        sample.mask_ms["stage3"],
+        thresholds=(interval, 2 * interval, 4 * interval),
+    )
+    return [("DDRNet (shipped weights)", errors)]
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from mvsblocks.data.synthetic_layout import write_synthetic_scenes
+
+    paths = write_synthetic_scenes(
+        args.out,
+        args.scenes,
+        seed=args.seed,
+        num_views=args.views,
+        height=args.height,
+        width=args.width,
+        num_depth=args.planes,
+        overwrite=args.force,
+        progress=_progress,
+    )
+    print(f"wrote {len(paths)} scene(s) in the evaluation layout under {args.out}")
+    return 0
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mvsblocks", description="Multi-view stereo building blocks (DDR-Net).")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    demo = sub.add_parser("demo", help="plane sweep (and the shipped DDRNet) on an analytic scene; prints errors")
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--views", type=int, default=5)
+    demo.add_argument("--height", type=int, default=256)
+    demo.add_argument("--width", type=int, default=320)
+    demo.add_argument("--planes", type=int, default=96)
+    demo.set_defaults(func=_demo)
+
+    gen = sub.add_parser("generate", help="write synthetic scenes in the evaluation layout (images, cams, pair.txt)")
+    gen.add_argument("out", help="output folder")
+    gen.add_argument("--scenes", type=int, default=1)
+    gen.add_argument("--seed", type=int, default=0)
+    gen.add_argument("--views", type=int, default=5)
+    gen.add_argument("--height", type=int, default=256)
+    gen.add_argument("--width", type=int, default=320)
+    gen.add_argument("--planes", type=int, default=192)
+    gen.add_argument("--force", action="store_true", help="overwrite existing scene folders")
+    gen.set_defaults(func=_generate)
+
+    from mvsblocks.train import add_train_arguments
+
+    train = sub.add_parser("train", help="train DDRNet (or the fixed/variance baselines)")
+    add_train_arguments(train)
+    train.set_defaults(func=_train)
+    return parser
+
+
+def _train(args: argparse.Namespace) -> int:
+    from mvsblocks.train import config_from_args, train
+
+    config = config_from_args(args)
+    if config.out is None and config.resume is None:
+        raise ValueError("pass --out DIR (the run folder), or --resume a checkpoint to continue its run")
+    result = train(config, progress=_progress)
+    if result.checkpoint is not None:  # rank 0 writes, and reports
+        print(f"trained to epoch {result.epoch + 1}, step {result.step}; checkpoint {result.checkpoint}")
+        if result.metrics:
+            last = result.metrics[-1]
+            shown = {k: v for k, v in last.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+            print("last validation: " + ", ".join(f"{k} {v:.4g}" for k, v in shown.items()))
+    return 0
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of the ``mvsblocks`` console script."""
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
+    try:
+        return int(args.func(args) or 0)
+    except (FileExistsError, FileNotFoundError, ValueError) as error:
+        print(f"mvsblocks {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

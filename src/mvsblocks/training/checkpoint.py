@@ -1,0 +1,231 @@
+"""Training checkpoints: names, atomic writes, RNG state, and reading them back safely.
+
+A checkpoint is a dict of plain Python types and tensors only, so ``torch.load(weights_only=True)``
+(and :func:`mvsblocks.models.load_checkpoint_file`) reads it::
+
+    {"epoch": int,            # 0-based index of the last epoch trained in
+     "epoch_complete": bool,  # False when --max-steps stopped the run inside that epoch
+     "batch_in_epoch": int,   # steps done in that epoch
+     "step": int,             # optimiser steps in total
+     "model": state_dict,     # DDRNet's keys (no "module." prefix)
+     "optimizer": ..., "scheduler": ...,
+     "config": dict,          # DDRNetConfig fields (tuples as lists)
+     "train_config": dict,    # TrainConfig fields (tuples as lists)
+     "rng": {"torch": ByteTensor, "cuda": [ByteTensor], "numpy": {...}, "python": [...]},
+     "format": "mvsblocks.train/1"}
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import random
+import re
+import secrets
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import IO, Any, Optional, Union
+
+import numpy as np
+import torch
+
+from mvsblocks.models.config import DDRNetConfig
+
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "atomic_save",
+    "atomic_write_text",
+    "checkpoint_files",
+    "checkpoint_name",
+    "config_to_dict",
+    "get_rng_state",
+    "latest_checkpoint",
+    "model_config_from_dict",
+    "pending_checkpoints",
+    "position_key",
+    "read_training_checkpoint",
+    "set_rng_state",
+]
+
+CHECKPOINT_FORMAT = "mvsblocks.train/1"
+_NAME = re.compile(r"^model_(\d{6})(?:_step(\d{8}))?\.ckpt$")
+
+
+def checkpoint_name(epoch: int, complete: bool, step: int) -> str:
+    """``model_{epoch:06d}.ckpt`` after a whole epoch (the official naming), else ``..._step{step:08d}.ckpt``."""
+    return f"model_{epoch:06d}.ckpt" if complete else f"model_{epoch:06d}_step{step:08d}.ckpt"
+
+
+def _sort_key(path: Path) -> tuple[int, int]:
+    match = _NAME.match(path.name)
+    assert match is not None
+    epoch = int(match.group(1))
+    # an epoch's final checkpoint comes after that epoch's mid-epoch ones
+    return epoch, int(match.group(2)) if match.group(2) else 1 << 62
+
+
+def checkpoint_files(folder: Union[str, os.PathLike]) -> list[Path]:
+    """The trainer's checkpoint files in ``folder``, oldest first."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted((p for p in folder.iterdir() if _NAME.match(p.name) and p.is_file()), key=_sort_key)
+
+
+def latest_checkpoint(folder: Union[str, os.PathLike]) -> Path:
+    """The newest trainer checkpoint in a run folder.
+
+    Raises:
+        FileNotFoundError: none there.
+    """
+    files = checkpoint_files(folder)
+    if not files:
+        raise FileNotFoundError(f"no checkpoint (model_*.ckpt) in run folder {folder}")
+    return files[-1]
+
+
+def config_to_dict(config: Any) -> dict[str, Any]:
+    """A dataclass config as a plain dict, tuples as lists."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
+
+
+def model_config_from_dict(values: Mapping[str, Any]) -> DDRNetConfig:
+    """The :class:`DDRNetConfig` stored in a checkpoint's ``"config"`` entry."""
+    return DDRNetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
+
+@contextlib.contextmanager
+def _temporary_beside(path: Path, mode: str) -> Iterator[IO[Any]]:
+    """A new temporary file in ``path``'s folder that replaces ``path`` (flushed, fsynced) on success.
+
+    The file is created with mode ``0o666`` minus the umask, like a plain ``open``.
+    """
+    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with open(fd, mode, **({"encoding": "utf-8"} if "b" not in mode else {})) as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_save(payload: Mapping[str, Any], path: Union[str, os.PathLike], force: bool = False) -> Path:
+    """``torch.save`` into a temporary file of the same folder, flush, fsync, then ``os.replace``.
+
+    Raises:
+        FileExistsError: ``path`` exists and ``force`` is False.
+    """
+    path = Path(path)
+    if path.exists() and not force:
+        raise FileExistsError(f"checkpoint {path} already exists; pass --force (force=True) to overwrite it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with _temporary_beside(path, "wb") as handle:
+        torch.save(dict(payload), handle)
+    _fsync_dir(path.parent)
+    return path
+
+
+def atomic_write_text(text: str, path: Union[str, os.PathLike]) -> Path:
+    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
+    path = Path(path)
+    with _temporary_beside(path, "w") as handle:
+        handle.write(text)
+    return path
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - e.g. platforms without directory file descriptors
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def get_rng_state() -> dict[str, Any]:
+    """Python, NumPy, torch (and CUDA) RNG states as plain types and tensors."""
+    _, keys, pos, has_gauss, cached = np.random.get_state()
+    version, internal, gauss_next = random.getstate()
+    return {
+        "torch": torch.get_rng_state(),
+        "cuda": list(torch.cuda.get_rng_state_all()) if torch.cuda.is_available() else [],
+        "numpy": {
+            "keys": torch.from_numpy(np.asarray(keys, dtype=np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached_gaussian": float(cached),
+        },
+        "python": [int(version), [int(v) for v in internal], gauss_next],
+    }
+
+
+def set_rng_state(state: Mapping[str, Any]) -> None:
+    """Restore what :func:`get_rng_state` returned."""
+    torch.set_rng_state(state["torch"].cpu())
+    cuda = state.get("cuda") or []
+    if cuda and torch.cuda.is_available() and len(cuda) == torch.cuda.device_count():
+        torch.cuda.set_rng_state_all([s.cpu() for s in cuda])
+    np_state = state["numpy"]
+    np.random.set_state(
+        (
+            "MT19937",
+            np_state["keys"].numpy().astype(np.uint32),
+            int(np_state["pos"]),
+            int(np_state["has_gauss"]),
+            float(np_state["cached_gaussian"]),
+        )
+    )
+    version, internal, gauss_next = state["python"]
+    random.setstate((int(version), tuple(int(v) for v in internal), gauss_next))
+
+
+def read_training_checkpoint(path: Union[str, os.PathLike], map_location: Any = "cpu") -> dict[str, Any]:
+    """Read a checkpoint written by the trainer (``weights_only=True``) and check it can be resumed.
+
+    ``path`` may be a run folder: its latest checkpoint is read.
+
+    Raises:
+        FileNotFoundError: no such file (or no checkpoint in the folder).
+        ValueError: not a resumable trainer checkpoint (missing entries are named).
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = latest_checkpoint(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint to resume from not found: {path}")
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as error:
+        raise ValueError(f"{path} is not a loadable torch checkpoint (weights_only=True): {error}") from error
+    required = ("epoch", "step", "model", "optimizer", "scheduler", "config", "train_config")
+    missing = [k for k in required if not isinstance(payload, Mapping) or k not in payload]
+    if missing:
+        raise ValueError(
+            f"{path} cannot be resumed: it lacks {missing} (an official or weights-only checkpoint? "
+            "load it with mvsblocks.models.load_official_checkpoint instead)"
+        )
+    payload = dict(payload)
+    payload["path"] = str(path)
+    return payload
+
+
+def pending_checkpoints(folder: Path, after: Optional[tuple[int, int]]) -> list[Path]:
+    """Checkpoint files in ``folder`` newer than ``(epoch, step-key)`` (all of them when ``after`` is None)."""
+    files = checkpoint_files(folder)
+    if after is None:
+        return files
+    return [p for p in files if _sort_key(p) > after]
+
+
+def position_key(epoch: int, complete: bool, step: int) -> tuple[int, int]:
+    """The sort key of the checkpoint :func:`checkpoint_name` gives for this position."""
+    return epoch, 1 << 62 if complete else step

@@ -1,0 +1,116 @@
+"""Validation metrics of the trainer.
+
+Over the ground-truth mask of every validation item:
+
+- the final stage's depth MAE (scene units) and the share of pixels within 1, 2 and 4 depth intervals,
+  the interval being the item's ``depth_values[1] - depth_values[0]``;
+- for stages 1 and 2 (every stage that passes a range on), the coverage of the next range
+  (``lo <= gt <= hi``, with the stage's own ``lo``/``hi`` against that stage's GT) and its mean length;
+- the mean loss.
+
+Statistics are pooled over pixels (not averaged per item). In a distributed run each rank evaluates its
+shard and the sums are all-reduced, so every rank gets the numbers of the whole validation set.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import torch
+
+from mvsblocks.metrics import depth_errors, range_stats
+from mvsblocks.training.distributed import DistContext, all_reduce_sum
+
+__all__ = ["THRESHOLDS", "move_batch", "validate"]
+
+#: thresholds, in depth intervals, of the "within" metrics
+THRESHOLDS = (1, 2, 4)
+
+
+def move_batch(batch: Mapping[str, Any], device: torch.device) -> dict[str, Any]:
+    """Tensors (and dicts of tensors) of a collated batch moved to ``device``; other entries as they are."""
+    out: dict[str, Any] = {}
+    for key, value in batch.items():
+        if isinstance(value, torch.Tensor):
+            out[key] = value.to(device, non_blocking=True)
+        elif isinstance(value, Mapping):
+            out[key] = {k: v.to(device, non_blocking=True) for k, v in value.items()}
+        else:
+            out[key] = value
+    return out
+
+
+def check_ground_truth(batch: Mapping[str, Any]) -> None:
+    """Raise ``ValueError`` when a batch carries no ground-truth depth (training and validation need it)."""
+    if "depth" not in batch or "mask" not in batch:
+        where = ""
+        if "scan" in batch:
+            where = f" (scans {list(batch['scan'])}, reference views {batch.get('ref_view')})"
+        raise ValueError(f"a batch has no ground-truth `depth`/`mask`{where}; training needs depth maps")
+
+
+@torch.no_grad()
+def validate(
+    model: torch.nn.Module, loss_fn: torch.nn.Module, batches: Iterable[Mapping[str, Any]], ctx: DistContext
+) -> dict[str, Any]:
+    """Evaluate ``model`` (the unwrapped module, put in eval mode here and back after) over ``batches``.
+
+    Returns:
+        ``{"val_loss", "mae", "within_1", "within_2", "within_4", "count", "stage1_coverage",
+        "stage1_range_length", "stage2_coverage", "stage2_range_length", ...}`` (the range entries for every
+        stage that has a next range).
+    """
+    was_training = model.training
+    model.eval()
+    num_stages = len(model.config.num_hypotheses)
+    # sums: loss, items, |err|, count, within x3, then per range stage: covered, length, count
+    n_range = num_stages - 1
+    sums = torch.zeros(4 + len(THRESHOLDS) + 3 * n_range, dtype=torch.float64)
+    try:
+        for batch in batches:
+            check_ground_truth(batch)
+            batch = move_batch(batch, ctx.device)
+            out = model(batch["imgs"], batch["proj_matrices"], batch["depth_values"])
+            loss, _ = loss_fn(out, batch["depth"], batch["mask"])
+            B = batch["imgs"].shape[0]
+            sums[0] += float(loss) * B
+            sums[1] += B
+            last = f"stage{num_stages}"
+            for b in range(B):
+                dv = batch["depth_values"][b]
+                interval = float(dv[1] - dv[0])
+                errors = depth_errors(
+                    out.depth[b], batch["depth"][last][b], batch["mask"][last][b], [t * interval for t in THRESHOLDS]
+                )
+                sums[2] += errors.mae * errors.count
+                sums[3] += errors.count
+                for i, within in enumerate(errors.within):
+                    sums[4 + i] += round(within * errors.count)
+            for k in range(n_range):
+                stage = out.stages[k]
+                if stage.lo is None or stage.hi is None:
+                    continue
+                key = f"stage{k + 1}"
+                stats = range_stats(stage.lo, stage.hi, batch["depth"][key], batch["mask"][key])
+                base = 4 + len(THRESHOLDS) + 3 * k
+                sums[base] += round(stats.coverage * stats.count)
+                sums[base + 1] += stats.mean_length * stats.count
+                sums[base + 2] += stats.count
+    finally:
+        model.train(was_training)
+    sums = all_reduce_sum(sums, ctx)
+    count = float(sums[3])
+    metrics: dict[str, Any] = {
+        "val_loss": float(sums[0] / sums[1]) if sums[1] > 0 else None,
+        "mae": float(sums[2]) / count if count else None,
+    }
+    for i, t in enumerate(THRESHOLDS):
+        metrics[f"within_{t}"] = float(sums[4 + i]) / count if count else None
+    metrics["count"] = int(count)
+    for k in range(n_range):
+        base = 4 + len(THRESHOLDS) + 3 * k
+        range_count = float(sums[base + 2])
+        metrics[f"stage{k + 1}_coverage"] = float(sums[base]) / range_count if range_count else None
+        metrics[f"stage{k + 1}_range_length"] = float(sums[base + 1]) / range_count if range_count else None
+    return metrics
