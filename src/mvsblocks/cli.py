@@ -26,15 +26,11 @@ def _demo(args: argparse.Namespace) -> int:
     import torch
 
     from mvsblocks.data.synthetic import Difficulty, make_sample
-    from mvsblocks.geometry import projection_matrices
-    from mvsblocks.metrics import depth_errors
-    from mvsblocks.models.plane_sweep import plane_sweep
 
     torch.manual_seed(args.seed)
-    steps = _progress(range(3), desc="demo", unit="step")
-    report = []
+    results: list = []
     sample = None
-    for step in steps:
+    for step in _progress(range(3), desc="demo", unit="step"):
         if step == 0:
             sample = make_sample(
                 args.seed,
@@ -46,38 +42,86 @@ def _demo(args: argparse.Namespace) -> int:
                 with_points=False,
             )
         elif step == 1:
-            proj = projection_matrices(sample.intrinsics, sample.extrinsics)[None].float()
-            depth = plane_sweep(sample.images[None].float(), proj, sample.depth_values[None].float(), window=5)[0]
-            interval = float(sample.depth_values[1] - sample.depth_values[0])
-            errors = depth_errors(
-                depth,
-                sample.depth_ms["stage3"],
-                sample.mask_ms["stage3"],
-                thresholds=(interval, 2 * interval, 4 * interval),
-            )
-            report.append(("plane sweep (no learning)", errors))
+            results.append(_plane_sweep_report(sample))
         else:
-            report.extend(_pretrained_report(sample))
+            results.extend(_pretrained_report(sample))
     interval = float(sample.depth_values[1] - sample.depth_values[0])
     print(
         f"analytic scene: seed {args.seed}, {args.views} views of {args.height}x{args.width}, "
         f"{args.planes} planes from {float(sample.depth_values[0]):.1f} mm, interval {interval:.2f} mm"
     )
-    for name, e in report:
+    for name, e, _ in results:
         within = ", ".join(f"{100 * w:5.1f}% <= {t:.1f} mm" for w, t in zip(e.within, e.thresholds))
         print(
             f"{name:28s} MAE {e.mae:7.2f} mm  median {e.median:6.2f} mm  RMSE {e.rmse:7.2f} mm  [{within}]"
             f"  over {e.count} px"
         )
+    if args.save:
+        _save_figure(args.save, sample, {name: depth for name, _, depth in results}, force=args.force)
+        print(f"figure written to {args.save}")
     return 0
 
 
+def _errors(depth, sample):
+    from mvsblocks.metrics import depth_errors
+
+    interval = float(sample.depth_values[1] - sample.depth_values[0])
+    thresholds = (interval, 2 * interval, 4 * interval)
+    return depth_errors(depth, sample.depth_ms["stage3"], sample.mask_ms["stage3"], thresholds=thresholds)
+
+
+def _plane_sweep_report(sample):
+    """The no-learning baseline: variance of raw intensities, 5x5 box filter, winner-take-all."""
+    from mvsblocks.geometry import projection_matrices
+    from mvsblocks.models.plane_sweep import plane_sweep
+
+    proj = projection_matrices(sample.intrinsics, sample.extrinsics)[None].float()
+    depth = plane_sweep(sample.images[None].float(), proj, sample.depth_values[None].float(), window=5)[0]
+    return ("plane sweep (no learning)", _errors(depth, sample), depth)
+
+
+def _save_figure(path: str, sample, depths: dict, force: bool) -> None:
+    """Reference image, ground truth, each estimate and its error map, in one PNG."""
+    import os
+
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as error:
+        raise ImportError("--save needs matplotlib: pip install 'mvsblocks[cli]'") from error
+    if os.path.exists(path) and not force:
+        raise FileExistsError(f"{path} exists; pass --force to overwrite it")
+    gt, mask = sample.depth_ms["stage3"], sample.mask_ms["stage3"]
+    lo, hi = float(gt[mask].min()), float(gt[mask].max())
+    interval = float(sample.depth_values[1] - sample.depth_values[0])
+    columns = 2 + len(depths)
+    fig, axes = plt.subplots(2, columns, figsize=(3.2 * columns, 5.6), squeeze=False)
+    axes[0, 0].imshow(sample.images[0].permute(1, 2, 0).clamp(0, 1).numpy())
+    axes[0, 0].set_title("reference view")
+    shown = axes[0, 1].imshow(gt.masked_fill(~mask, float("nan")).numpy(), vmin=lo, vmax=hi, cmap="viridis")
+    axes[0, 1].set_title("ground truth depth (mm)")
+    fig.colorbar(shown, ax=axes[0, 1], fraction=0.046)
+    for i, (name, depth) in enumerate(depths.items()):
+        axes[0, 2 + i].imshow(depth.masked_fill(~mask, float("nan")).numpy(), vmin=lo, vmax=hi, cmap="viridis")
+        axes[0, 2 + i].set_title(name)
+        error = (depth - gt).abs().masked_fill(~mask, float("nan")) / interval
+        image = axes[1, 2 + i].imshow(error.numpy(), vmin=0, vmax=4, cmap="magma")
+        axes[1, 2 + i].set_title(f"|error| / {interval:.1f} mm interval")
+        fig.colorbar(image, ax=axes[1, 2 + i], fraction=0.046)
+    for ax in axes.flat:
+        ax.set_axis_off()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def _pretrained_report(sample):
-    """The shipped DDRNet's errors on the same scene, when weights ship with the package."""
+    """The shipped DDRNet on the same scene, when weights ship with the package."""
     import torch
 
     from mvsblocks.geometry import Cameras
-    from mvsblocks.metrics import depth_errors
     from mvsblocks.models import DDRNet
 
     try:
@@ -87,15 +131,8 @@ def _pretrained_report(sample):
         return []
     cams = Cameras(sample.intrinsics[None].float(), sample.extrinsics[None].float())
     with torch.inference_mode():
-        out = model(sample.images[None].float(), cams, sample.depth_values[None].float())
-    interval = float(sample.depth_values[1] - sample.depth_values[0])
-    errors = depth_errors(
-        out.depth[0],
-        sample.depth_ms["stage3"],
-        sample.mask_ms["stage3"],
-        thresholds=(interval, 2 * interval, 4 * interval),
-    )
-    return [("DDRNet (shipped weights)", errors)]
+        depth = model(sample.images[None].float(), cams, sample.depth_values[None].float()).depth[0]
+    return [("DDRNet (shipped weights)", _errors(depth, sample), depth)]
 
 
 def _generate(args: argparse.Namespace) -> int:
@@ -127,6 +164,8 @@ def _build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--height", type=int, default=256)
     demo.add_argument("--width", type=int, default=320)
     demo.add_argument("--planes", type=int, default=96)
+    demo.add_argument("--save", metavar="PNG", help="also write a figure of the depth maps and their errors")
+    demo.add_argument("--force", action="store_true", help="overwrite an existing figure")
     demo.set_defaults(func=_demo)
 
     gen = sub.add_parser("generate", help="write synthetic scenes in the evaluation layout (images, cams, pair.txt)")
@@ -171,7 +210,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     try:
         return int(args.func(args) or 0)
-    except (FileExistsError, FileNotFoundError, ValueError) as error:
+    except (FileExistsError, FileNotFoundError, ValueError, ImportError) as error:
         print(f"mvsblocks {args.command}: error: {error}", file=sys.stderr)
         return 2
 

@@ -65,3 +65,9 @@ def test_injectable_layers():
 def test_wrong_depth_channels_named():
     with pytest.raises(ValueError, match=r"`probability` must have shape \(B, 48, H, W\)"):
         REM(48)(torch.rand(1, 32, 4, 4))
+
+
+def test_gradcheck_rem_parameters_and_input():
+    rem = REM(4, base_channels=2, detach=False).double().eval()
+    prob = torch.softmax(torch.randn(1, 4, 5, 6, dtype=torch.float64), 1).requires_grad_()
+    assert torch.autograd.gradcheck(lambda p: rem(p), (prob,), atol=1e-6)

@@ -139,3 +139,14 @@ def test_errors():
         SceneRange.from_depth_values(torch.tensor([[3.0, 2.0, 1.0]]))
     with pytest.raises(ValueError, match=r"`depth_values` must have shape \(B, D\)"):
         SceneRange.from_depth_values(torch.tensor([1.0, 2.0]))
+
+
+def test_gradcheck_learned_hypotheses_wrt_uncertainty():
+    scene = SceneRange.from_depth_values(DTU.double()[None])
+    depth = torch.full((1, 3, 4), 650.0, dtype=torch.float64)
+    c = (0.5 + 0.4 * torch.rand(1, 3, 4, dtype=torch.float64)).requires_grad_()
+
+    def hypotheses(u):
+        return LearnedRange()(PreviousStage(depth, None, None, u), 8, 1.0, (6, 8), scene, clamp=True).hypotheses
+
+    assert torch.autograd.gradcheck(hypotheses, (c,))

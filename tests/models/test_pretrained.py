@@ -1,0 +1,41 @@
+"""The weights shipped in the package load in one line and beat the untrained net and a plane sweep."""
+
+import torch
+
+from mvsblocks.data.synthetic import SyntheticMVSDataset
+from mvsblocks.geometry import casmvsnet_projection_matrices
+from mvsblocks.metrics import depth_errors
+from mvsblocks.models import DDRNet
+from mvsblocks.models.plane_sweep import plane_sweep
+
+
+def test_shipped_weights_load_and_beat_the_baselines():
+    model = DDRNet.pretrained("synthetic")
+    assert not model.training
+    torch.manual_seed(0)
+    untrained = DDRNet(model.config).eval()
+    # held-out scenes: training used data seeds 0 (train) and 1 (validation)
+    data = SyntheticMVSDataset(2, seed=11, num_views=3, height=128, width=160)
+    totals = {"trained": 0.0, "untrained": 0.0, "sweep": 0.0}
+    with torch.inference_mode():
+        for i in range(len(data)):
+            item = data[i]
+            layout = {k: v[None] for k, v in item["proj_matrices"].items()}
+            imgs, dv = item["imgs"][None], item["depth_values"][None]
+            gt, mask = item["depth"]["stage3"][None], item["mask"]["stage3"][None]
+            estimates = {
+                "trained": model(imgs, layout, dv).depth,
+                "untrained": untrained(imgs, layout, dv).depth,
+                "sweep": plane_sweep(imgs, casmvsnet_projection_matrices(layout["stage3"]), dv, window=5),
+            }
+            for name, depth in estimates.items():
+                totals[name] += depth_errors(depth, gt, mask).mae
+    assert totals["trained"] < 0.5 * totals["untrained"]
+    assert totals["trained"] < totals["sweep"]
+
+
+def test_unknown_weights_name_lists_the_available_ones():
+    import pytest
+
+    with pytest.raises(ValueError, match="available: .*synthetic"):
+        DDRNet.pretrained("imagenet")
