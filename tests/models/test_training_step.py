@@ -11,13 +11,7 @@ from torch.utils.data import default_collate
 from mvsblocks.data.synthetic import SyntheticMVSDataset
 from mvsblocks.models import DDRNet, DDRNetConfig
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")

@@ -23,8 +23,33 @@ _ALIASES = {
 }
 
 
+class _ReadsLikeADict:
+    """``get``, ``in``, ``items`` and iteration on top of ``__getitem__`` and ``keys``."""
+
+    def __getitem__(self, key: str) -> Any:  # pragma: no cover - defined by the subclasses
+        raise NotImplementedError
+
+    def keys(self) -> list[str]:  # pragma: no cover - defined by the subclasses
+        raise NotImplementedError
+
+    def get(self, key: str, default: Any = None) -> Any:
+        try:
+            return self[key]
+        except KeyError:
+            return default
+
+    def __contains__(self, key: object) -> bool:
+        return isinstance(key, str) and self.get(key) is not None
+
+    def items(self) -> list[tuple[str, Any]]:
+        return [(k, self[k]) for k in self.keys()]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.keys())
+
+
 @dataclass(frozen=True)
-class StageOutput:
+class StageOutput(_ReadsLikeADict):
     """One stage's outputs, all at the stage's resolution.
 
     Attributes:
@@ -59,23 +84,8 @@ class StageOutput:
             raise KeyError(f"{key!r} is not available for this stage")
         return value
 
-    def get(self, key: str, default: Any = None) -> Any:
-        try:
-            return self[key]
-        except KeyError:
-            return default
-
-    def __contains__(self, key: object) -> bool:
-        return isinstance(key, str) and self.get(key) is not None
-
     def keys(self) -> list[str]:
         return [name for name in self._field_names() if getattr(self, name) is not None]
-
-    def items(self) -> list[tuple[str, torch.Tensor]]:
-        return [(k, getattr(self, k)) for k in self.keys()]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self.keys())
 
     def replace(self, **changes: Any) -> StageOutput:
         return dataclasses.replace(self, **changes)
@@ -86,7 +96,7 @@ class StageOutput:
 
 
 @dataclass(frozen=True)
-class DDRNetOutput:
+class DDRNetOutput(_ReadsLikeADict):
     """All stages' outputs, coarse to fine.
 
     Reads as the CasMVSNet dict: keys ``"stage1"`` ... ``"stageN"`` give :class:`StageOutput`, and the
@@ -121,23 +131,8 @@ class DDRNetOutput:
             return self.stages[index]
         return self.stages[-1][key]
 
-    def get(self, key: str, default: Any = None) -> Any:
-        try:
-            return self[key]
-        except KeyError:
-            return default
-
-    def __contains__(self, key: object) -> bool:
-        return isinstance(key, str) and self.get(key) is not None
-
     def keys(self) -> list[str]:
         return [f"stage{i + 1}" for i in range(len(self.stages))] + self.stages[-1].keys()
-
-    def items(self) -> list[tuple[str, Any]]:
-        return [(k, self[k]) for k in self.keys()]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self.keys())
 
     def __len__(self) -> int:
         return len(self.keys())
