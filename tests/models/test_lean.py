@@ -49,3 +49,18 @@ def test_training_mode_never_takes_the_lean_path(monkeypatch):
     out = model(imgs, cams, dv)
     sum(s.depth.mean() for s in out.stages).backward()
     assert all(p.grad is not None for p in model.feature.parameters())
+
+
+def test_set_lean_inference_off_keeps_the_plain_path(monkeypatch):
+    model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).eval().set_lean_inference(False)
+    assert not model.lean_inference
+    _set_threshold(monkeypatch, 0)
+    monkeypatch.setattr(stage_module, "fused_cost_volume_block", lambda *a, **k: pytest.fail("lean path when off"))
+    used = []
+    original = onednn.use_onednn
+    monkeypatch.setattr(onednn, "use_onednn", lambda *a: used.append(1) or original(*a))
+    imgs, cams, dv = toy_inputs(V=2, H=32, W=32)
+    with torch.inference_mode():
+        out = model(imgs, cams, dv)
+    assert torch.isfinite(out.depth).all()
+    assert model.set_lean_inference(True).lean_inference

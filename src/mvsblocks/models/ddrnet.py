@@ -147,7 +147,8 @@ class DDRNet(nn.Module):
         """Per-stage features ``(B, V, C_k, H_k, W_k)``, one FPN pass per view (BN statistics per view)."""
         stacked: list[Optional[torch.Tensor]] = [None] * self.config.num_stages
         # large inference inputs run channels-last (oneDNN's layout); small ones keep the official kernels
-        large = not torch.is_grad_enabled() and imgs[:, 0].numel() * self.feature.conv0[0].out_channels >= MIN_ELEMENTS
+        elements = imgs[:, 0].numel() * self.feature.conv0[0].out_channels
+        large = self.lean_inference and not torch.is_grad_enabled() and elements >= MIN_ELEMENTS
         layout = torch.channels_last if large else torch.contiguous_format
         for view in range(imgs.shape[1]):
             for k, feat in enumerate(self.feature(imgs[:, view].contiguous(memory_format=layout))):
@@ -195,6 +196,27 @@ class DDRNet(nn.Module):
         return out.replace(lo=lo, hi=hi, refined_depth=refined)
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def lean_inference(self) -> bool:
+        """Whether inference takes the lean path (see :meth:`set_lean_inference`)."""
+        return all(stage.lean_inference for stage in self.stages)
+
+    def set_lean_inference(self, enabled: bool = True) -> DDRNet:
+        """Turn the lean inference path on (default) or off.
+
+        On: without autograd, large cost volumes are streamed through the first 3D block, large
+        convolutions go to oneDNN in channels-last with folded BatchNorm, and the FPN runs
+        channels-last. Off: every convolution keeps PyTorch's default kernels and the volumes are built
+        whole, the closest arithmetic to the official code at any input size (slower, 2.6× the memory at
+        the DTU test size). Small problems take the plain path either way.
+        """
+        for stage in self.stages:
+            stage.lean_inference = bool(enabled)
+        for module in self.modules():
+            if hasattr(module, "fast_inference"):
+                module.fast_inference = bool(enabled)
+        return self
+
     def loss(self) -> MultiStageDepthLoss:
         """The paper's loss (Eq. 9) with this config's weights: ``loss(out, depth_gt_ms, mask_ms)``."""
         return MultiStageDepthLoss(

@@ -42,6 +42,8 @@ class _ConvNormAct(nn.Module):
     default_norm: type[nn.Module] = nn.BatchNorm2d
     #: fold an eval-mode BatchNorm into the convolution when autograd is off (see :meth:`can_fold`)
     fold_norm: Optional[bool] = None
+    #: let large inference inputs go to oneDNN (:mod:`mvsblocks.nn.onednn`); ``False`` keeps PyTorch's kernels
+    fast_inference: bool = True
 
     def __init__(
         self,
@@ -75,14 +77,16 @@ class _ConvNormAct(nn.Module):
 
     def forward(self, x: torch.Tensor, padding: Optional[tuple[int, ...]] = None) -> torch.Tensor:
         """Apply the block; ``padding`` overrides the convolution's (used to stream depth chunks)."""
+        fast = self.fast_inference
         if self.can_fold(x):
             weight, bias = self.folded_parameters()
             relu = isinstance(self.act, nn.ReLU)
-            y = conv_forward(self.conv, x, weight, bias, relu=relu, padding=padding)
+            y = conv_forward(self.conv, x, weight, bias, relu=relu, padding=padding, allow_onednn=fast)
             return y if relu else self.act(y)
-        if padding is None and not use_onednn(x, self.conv.weight):
+        if padding is None and not (fast and use_onednn(x, self.conv.weight)):
             return self.act(self.bn(self.conv(x)))
-        return self.act(self.bn(conv_forward(self.conv, x, self.conv.weight, self.conv.bias, padding=padding)))
+        y = conv_forward(self.conv, x, self.conv.weight, self.conv.bias, padding=padding, allow_onednn=fast)
+        return self.act(self.bn(y))
 
     def can_fold(self, x: Optional[torch.Tensor] = None) -> bool:
         """Whether this call may fold the norm into the convolution.
@@ -98,7 +102,7 @@ class _ConvNormAct(nn.Module):
             return False
         if not isinstance(bn, _BatchNorm) or bn.training or bn.running_mean is None:
             return False
-        return bool(self.fold_norm) or (x is not None and use_onednn(x, self.conv.weight))
+        return bool(self.fold_norm) or (x is not None and self.fast_inference and use_onednn(x, self.conv.weight))
 
     def folded_parameters(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(weight, bias)`` of the convolution with the eval-mode BatchNorm folded in."""

@@ -44,6 +44,7 @@ def conv_forward(
     bias: Optional[torch.Tensor],
     relu: bool = False,
     padding: Optional[tuple[int, ...]] = None,
+    allow_onednn: bool = True,
 ) -> torch.Tensor:
     """``conv``'s operation (regular or transposed, 2D or 3D) with the given weight and bias.
 
@@ -53,11 +54,12 @@ def conv_forward(
         weight, bias: the parameters to use (e.g. with a folded norm).
         relu: apply ReLU (fused into the oneDNN call when it is used).
         padding: override the padding (used to stream depth chunks).
+        allow_onednn: ``False`` always keeps PyTorch's own backend choice.
     """
     padding = tuple(conv.padding) if padding is None else tuple(padding)
     transposed = isinstance(conv, nn.modules.conv._ConvTransposeNd)
     layout = _channels_last(x)
-    if use_onednn(x, weight):
+    if allow_onednn and use_onednn(x, weight):
         # oneDNN convolves channels-last tensors in place of layout; any other input costs it two
         # full-size reorder copies, more than converting once here
         x = x.contiguous(memory_format=layout)

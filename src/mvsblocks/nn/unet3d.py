@@ -48,6 +48,7 @@ class CostRegularizer3d(nn.Module):
         up = {"stride": 2, "padding": 1, "output_padding": 1, **blocks}
         self.in_channels = in_channels
         self.out_channels = 1
+        self.fast_inference = True  # see ConvNormAct3d.fast_inference
         self.conv0 = ConvNormAct3d(in_channels, b, **blocks)
         self.conv1 = ConvNormAct3d(b, 2 * b, stride=2, **blocks)
         self.conv2 = ConvNormAct3d(2 * b, 2 * b, **blocks)
@@ -83,4 +84,4 @@ class CostRegularizer3d(nn.Module):
         del conv2
         x = self.conv11(x).add_(conv0)
         del conv0
-        return conv_forward(self.prob, x, self.prob.weight, None)
+        return conv_forward(self.prob, x, self.prob.weight, None, allow_onednn=self.fast_inference)
