@@ -25,6 +25,7 @@ def variance_aggregation(
     num_views: int,
     out: Optional[torch.Tensor] = None,
     inplace: bool = False,
+    ref_square: Optional[torch.Tensor] = None,
 ) -> torch.Tensor:
     """Per-channel variance over the reference and the warped source views (MVSNet's cost metric).
 
@@ -36,6 +37,7 @@ def variance_aggregation(
         num_views: ``V``, reference included.
         out: optional ``(B, C, D, H, W)`` buffer (may be a view) that receives the result.
         inplace: consume the warped volumes in place (only when autograd is off).
+        ref_square: ``ref * ref``, when the caller reuses it across depth chunks.
 
     Returns:
         The variance volume ``(B, C, D, H, W)``.
@@ -43,7 +45,7 @@ def variance_aggregation(
     first = next(warped)
     if inplace:
         square_sum = torch.mul(first, first, out=out) if out is not None else first * first
-        square_sum += ref * ref
+        square_sum += ref * ref if ref_square is None else ref_square
         total = first.add_(ref)
         for volume in warped:
             total += volume

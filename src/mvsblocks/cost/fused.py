@@ -15,7 +15,7 @@ import torch
 from torch import nn
 from torch.nn.modules.batchnorm import _BatchNorm
 
-from mvsblocks.cost.volume import _cost_volume_unchecked
+from mvsblocks.cost.volume import _fill, _prepare
 
 __all__ = ["can_fuse_first_block", "fused_cost_volume_block"]
 
@@ -89,20 +89,12 @@ def fused_cost_volume_block(
         memory_format=torch.channels_last_3d,
     ).zero_()
     padding = (0, *block.conv.padding[1:])  # depth padding is in the window
+    prep = _prepare(features, proj, aggregation, groups, align_corners)  # shared by every window
     written, first = 0, 1  # the first window starts with a single zero plane
     for start in range(0, D, planes_per_chunk):
         stop = min(start + planes_per_chunk, D)
         n = stop - start
-        _cost_volume_unchecked(
-            features,
-            proj,
-            hypotheses[:, start:stop],
-            aggregation,
-            groups,
-            None,
-            align_corners,
-            out=window[:, :, 2 : 2 + n],
-        )
+        _fill(prep, hypotheses[:, start:stop], window[:, :, 2 : 2 + n], None)
         end = 2 + n
         if stop == D:
             window[:, :, end].zero_()  # the zero plane after the last hypothesis

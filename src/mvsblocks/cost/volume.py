@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from typing import Optional
+from typing import NamedTuple, Optional
 
 import torch
 from torch import nn
@@ -85,6 +85,48 @@ def _warped_views(
         ).warped
 
 
+class _Prepared(NamedTuple):
+    """What every depth chunk of one cost volume shares, computed once per call."""
+
+    features: torch.Tensor
+    src_T_ref: torch.Tensor  # noqa: N815 (B, V, 4, 4), the frame-naming convention
+    ref: torch.Tensor  # (B, C, 1, H, W): broadcast over depth, never repeated
+    ref_square: Optional[torch.Tensor]  # ref * ref for the in-place variance, else None
+    pixels: torch.Tensor  # (1, 3, H*W)
+    aggregation: str
+    groups: Optional[int]
+    align_corners: bool
+
+
+def _prepare(
+    features: torch.Tensor, proj: torch.Tensor, aggregation: str, groups: Optional[int], align_corners: bool
+) -> _Prepared:
+    src_T_ref = relative_projection(proj, proj[:, :1])
+    ref = features[:, 0, :, None].to(torch.promote_types(features.dtype, torch.float32))
+    ref_square = ref * ref if aggregation == "variance" and not torch.is_grad_enabled() else None
+    pixels = homogeneous_pixels(tuple(features.shape[-2:]), features.device, src_T_ref.dtype)
+    return _Prepared(features, src_T_ref, ref, ref_square, pixels, aggregation, groups, align_corners)
+
+
+def _aggregate(prep: _Prepared, hypotheses: torch.Tensor, out: Optional[torch.Tensor], inplace: bool) -> torch.Tensor:
+    views = _warped_views(prep.features, prep.src_T_ref, hypotheses, prep.align_corners, prep.pixels)
+    V = prep.features.shape[1]
+    if prep.aggregation == "variance":
+        return variance_aggregation(prep.ref, views, V, out=out, inplace=inplace, ref_square=prep.ref_square)
+    return groupwise_correlation(prep.ref, views, V, prep.groups, out=out, inplace=inplace)
+
+
+def _fill(prep: _Prepared, hypotheses: torch.Tensor, out: torch.Tensor, depth_chunk: Optional[int]) -> torch.Tensor:
+    """Write the volume of ``hypotheses`` into ``out`` chunk by chunk, in place (autograd off)."""
+    B, _, C, H, W = prep.features.shape
+    D = hypotheses.shape[1]
+    step = _depth_chunk(B, C, D, H, W, depth_chunk)
+    for start in range(0, D, step):
+        stop = min(start + step, D)
+        _aggregate(prep, hypotheses[:, start:stop], out[:, :, start:stop], inplace=True)
+    return out
+
+
 def _cost_volume_unchecked(
     features: torch.Tensor,
     proj: torch.Tensor,
@@ -93,32 +135,15 @@ def _cost_volume_unchecked(
     groups: Optional[int] = None,
     depth_chunk: Optional[int] = None,
     align_corners: bool = True,
-    out: Optional[torch.Tensor] = None,
 ) -> torch.Tensor:
-    """:func:`cost_volume` without input validation; without autograd it can write into ``out``."""
-    B, V, C, H, W = features.shape
-    D = hypotheses.shape[1]
-    src_T_ref = relative_projection(proj, proj[:, :1])  # (B, V, 4, 4)
-    dtype = torch.promote_types(features.dtype, torch.float32)
-    ref = features[:, 0, :, None].to(dtype)  # (B, C, 1, H, W): broadcast over depth, never repeated
-    pixels = homogeneous_pixels((H, W), features.device, src_T_ref.dtype)
-
-    def aggregate(hyp: torch.Tensor, out: Optional[torch.Tensor], inplace: bool) -> torch.Tensor:
-        views = _warped_views(features, src_T_ref, hyp, align_corners, pixels)
-        if aggregation == "variance":
-            return variance_aggregation(ref, views, V, out=out, inplace=inplace)
-        return groupwise_correlation(ref, views, V, groups, out=out, inplace=inplace)
-
+    """:func:`cost_volume` without input validation."""
+    prep = _prepare(features, proj, aggregation, groups, align_corners)
     if torch.is_grad_enabled():
-        return aggregate(hypotheses, None, inplace=False)
+        return _aggregate(prep, hypotheses, None, inplace=False)
+    B, _, C, H, W = features.shape
     out_channels = C if aggregation == "variance" else groups
-    if out is None:
-        out = torch.empty(B, out_channels, D, H, W, dtype=dtype, device=features.device)
-    step = _depth_chunk(B, C, D, H, W, depth_chunk)
-    for start in range(0, D, step):
-        stop = min(start + step, D)
-        aggregate(hypotheses[:, start:stop], out[:, :, start:stop], inplace=True)
-    return out
+    out = torch.empty(B, out_channels, hypotheses.shape[1], H, W, dtype=prep.ref.dtype, device=features.device)
+    return _fill(prep, hypotheses, out, depth_chunk)
 
 
 def cost_volume(

@@ -199,16 +199,11 @@ def load_shipped_weights(name: str, map_location: Any = "cpu"):
     """Load a checkpoint that ships inside the package (``mvsblocks/weights/{name}.pt``)."""
     from mvsblocks.models.ddrnet import DDRNet
 
-    available = (
-        sorted(
-            p.name[:-3] for p in resources.files("mvsblocks").joinpath("weights").iterdir() if p.name.endswith(".pt")
-        )
-        if resources.files("mvsblocks").joinpath("weights").is_dir()
-        else []
-    )
+    folder = resources.files("mvsblocks").joinpath("weights")
+    available = sorted(p.name[:-3] for p in folder.iterdir() if p.name.endswith(".pt")) if folder.is_dir() else []
     if name not in available:
         raise ValueError(f"no shipped weights named {name!r}; available: {available}")
-    with resources.as_file(resources.files("mvsblocks").joinpath("weights", f"{name}.pt")) as path:
+    with resources.as_file(folder.joinpath(f"{name}.pt")) as path:
         payload = torch.load(path, map_location=map_location, weights_only=True)
     config = DDRNetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in payload["config"].items()})
     model = DDRNet(config)
