@@ -128,7 +128,7 @@ def test_dtu_lights_multiply_samples_and_missing_image_names_the_path(tmp_path):
     _dtu_scene(tmp_path)
     ds = MVSDataset(tmp_path, "dtu_train", ["scan1"], num_views=2, lights=(3, 0))
     assert len(ds) == 6 and MVSDataset(tmp_path, "dtu_train", num_views=2).scans == ["scan1"]
-    index = next(i for i in range(len(ds)) if ds._samples[i].light == 0)
+    index = next(i for i in range(len(ds)) if ds.samples[i].light == 0)
     with pytest.raises(FileNotFoundError, match=r"rect_\d{3}_0_r5000\.png"):
         ds[index]
     with pytest.raises(ValueError, match=r"light index 7 is out of range \[0, 7\)"):

@@ -10,7 +10,7 @@ from mvsblocks.data.synthetic import (
     STAGE_SCALES,
     Difficulty,
     SyntheticMVSDataset,
-    make_depth_values,
+    covering_depth_values,
     make_sample,
     render_depth,
 )
@@ -54,9 +54,11 @@ def test_depth_values_cover_the_reference_depth(sample):
     assert float(values[0]) < float(depth.min()) and float(values[-1]) > float(depth.max())
     steps = values.diff()
     torch.testing.assert_close(steps, steps[:1].expand_as(steps), rtol=1e-4, atol=1e-4)
-    fixed = make_depth_values(torch.tensor([[600.0, 700.0]]), torch.ones(1, 2, dtype=torch.bool), 192, 2.65, 0.0)
+    fixed = covering_depth_values(torch.tensor([[600.0, 700.0]]), torch.ones(1, 2, dtype=torch.bool), 192, 2.65, 0.0)
     torch.testing.assert_close(fixed, 600.0 + torch.arange(192) * 2.65)
-    dtu = make_depth_values(torch.tensor([[600.0, 700.0]]), torch.ones(1, 2, dtype=torch.bool), 192, 2.65, 0.0, 425.0)
+    dtu = covering_depth_values(
+        torch.tensor([[600.0, 700.0]]), torch.ones(1, 2, dtype=torch.bool), 192, 2.65, 0.0, 425.0
+    )
     torch.testing.assert_close(dtu, 425.0 + torch.arange(192) * 2.5 * 1.06)
 
 

@@ -1,5 +1,8 @@
 """A ``torch.utils.data.Dataset`` over the CasMVSNet folder layouts, returning the CasMVSNet batch dict.
 
+Which scans and samples a folder offers is :mod:`mvsblocks.data.mvs_samples`; how each view is resized
+and cropped to the network input is :mod:`mvsblocks.data.image_fit`.
+
 Layouts (see :mod:`mvsblocks.data.io.layout` for the file names):
 
 - ``"dtu_train"``: the MVSNet/CasMVSNet DTU training set. Its cams describe the 1/4-resolution
@@ -25,39 +28,30 @@ Convention:
 
 from __future__ import annotations
 
-import logging
-import math
 from pathlib import Path
-from typing import Any, Dict, List, NamedTuple, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch.utils.data import Dataset
 
 from mvsblocks._checks import check_choice, check_positive_int
-from mvsblocks.data.io import (
-    CamFile,
-    ViewFiles,
-    dtu_pair_file,
-    dtu_view_files,
-    eval_pair_file,
-    eval_view_files,
-    read_cam,
-    read_image,
-    read_mask,
-    read_pair,
-    read_pfm,
+from mvsblocks.data.image_fit import ImageFit, fit_image, fit_map, plan_image_fit, stride_sample
+from mvsblocks.data.io import CamFile, ViewFiles, read_cam, read_image, read_mask, read_pfm
+from mvsblocks.data.mvs_samples import (
+    DTU_NUM_LIGHTS,
+    LAYOUTS,
+    SampleSpec,
+    ScanSpec,
+    check_lights,
+    list_samples,
+    resolve_scans,
+    sample_view_files,
 )
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet, scale_intrinsics
 
+# ``stride_sample`` is defined in mvsblocks.data.image_fit and re-exported here, where it used to live.
 __all__ = ["MVSDataset", "make_depth_values", "stride_sample"]
-
-logger = logging.getLogger(__name__)
-
-_LAYOUTS = ("dtu_train", "eval")
-_DTU_LIGHTS = 7
-ScanSpec = Union[str, Path, Sequence[str], None]
 
 
 def make_depth_values(
@@ -72,52 +66,6 @@ def make_depth_values(
     check_positive_int(num_depth, "num_depth")
     steps = np.arange(num_depth, dtype=np.float64)
     return torch.from_numpy((depth_min + depth_interval * interval_scale * steps).astype(np.float32))
-
-
-def stride_sample(array: np.ndarray, out_hw: Tuple[int, int]) -> np.ndarray:
-    """Nearest sampling in the stride convention: output pixel ``i`` reads input ``round(i * in / out)``.
-
-    For an integer downsampling factor ``r`` this is ``array[::r, ::r]``; for upsampling it repeats
-    the nearest input pixel.
-
-    Args:
-        array: ``(H, W, ...)``.
-        out_hw: the output ``(h, w)``.
-
-    Returns:
-        ``(h, w, ...)``.
-
-    Example:
-        >>> stride_sample(np.arange(16).reshape(4, 4), (2, 2)).tolist()
-        [[0, 2], [8, 10]]
-    """
-    rows = _nearest_index(array.shape[0], out_hw[0], half_pixel=False)
-    cols = _nearest_index(array.shape[1], out_hw[1], half_pixel=False)
-    return array[rows][:, cols]
-
-
-def _nearest_index(size_in: int, size_out: int, half_pixel: bool) -> np.ndarray:
-    """Nearest input indices for stride (``i * r``) or half-pixel (``(i + 0.5) * r - 0.5``) centres."""
-    ratio = size_in / size_out
-    position = np.arange(size_out) * ratio if not half_pixel else (np.arange(size_out) + 0.5) * ratio - 0.5
-    return np.clip(np.floor(position + 0.5).astype(np.int64), 0, size_in - 1)
-
-
-class _Sample(NamedTuple):
-    scan: str
-    ref_view: int
-    src_views: Tuple[int, ...]
-    light: int
-
-
-class _Fit(NamedTuple):
-    """How an image of ``in_hw`` becomes the network input: resize to ``resized_hw``, then crop."""
-
-    in_hw: Tuple[int, int]
-    resized_hw: Tuple[int, int]
-    top: int
-    left: int
-    out_hw: Tuple[int, int]
 
 
 class MVSDataset(Dataset):
@@ -183,7 +131,7 @@ class MVSDataset(Dataset):
         num_views: int = 5,
         num_depth: Optional[int] = 192,
         interval_scale: float = 1.06,
-        lights: Sequence[int] = tuple(range(_DTU_LIGHTS)),
+        lights: Sequence[int] = tuple(range(DTU_NUM_LIGHTS)),
         intrinsics_scale: Optional[float] = None,
         stage_scales: Sequence[float] = (0.25, 0.5, 1.0),
         max_hw: Optional[Tuple[int, int]] = None,
@@ -192,7 +140,7 @@ class MVSDataset(Dataset):
         size_multiple: int = 32,
         mask_threshold: float = 10.0 / 255.0,
     ) -> None:
-        check_choice(layout, "layout", _LAYOUTS)
+        check_choice(layout, "layout", LAYOUTS)
         check_positive_int(num_views, "num_views")
         check_positive_int(size_multiple, "size_multiple")
         if num_depth is not None:
@@ -222,68 +170,17 @@ class MVSDataset(Dataset):
         self.crop_to_multiple = bool(crop_to_multiple)
         self.size_multiple = size_multiple
         self.mask_threshold = float(mask_threshold)
-        self.lights = self._check_lights(lights) if layout == "dtu_train" else (0,)
-        self.scans = self._resolve_scans(scans)
-        self._samples = self._build_samples()
+        self.lights = check_lights(lights) if layout == "dtu_train" else (0,)
+        self.scans = resolve_scans(self.root, layout, scans)
+        self._samples = tuple(list_samples(self.root, layout, self.scans, num_views, self.lights))
 
-    # ----------------------------------------------------------------- construction
-    @staticmethod
-    def _check_lights(lights: Sequence[int]) -> Tuple[int, ...]:
-        lights = tuple(lights)
-        if not lights:
-            raise ValueError("`lights` must name at least one DTU light index in [0, 7)")
-        for light in lights:
-            if isinstance(light, bool) or not isinstance(light, (int, np.integer)) or not 0 <= light < _DTU_LIGHTS:
-                raise ValueError(f"`lights`: light index {light!r} is out of range [0, {_DTU_LIGHTS})")
-        return tuple(int(light) for light in lights)
+    @property
+    def samples(self) -> Tuple[SampleSpec, ...]:
+        """Every sample, in item order: ``(scan, ref_view, src_views, light)``."""
+        return self._samples
 
-    def _resolve_scans(self, scans: ScanSpec) -> List[str]:
-        if scans is None:
-            if self.layout == "dtu_train":
-                found = [p.name[: -len("_train")] for p in (self.root / "Rectified").glob("*_train") if p.is_dir()]
-            else:
-                found = [p.name for p in self.root.iterdir() if (p / "pair.txt").is_file()]
-            if not found:
-                raise ValueError(f"no scans found under {self.root} for layout {self.layout!r}; pass `scans`")
-            return sorted(found)
-        if isinstance(scans, (str, Path)):
-            path = Path(scans)
-            if not path.is_file():
-                raise FileNotFoundError(f"scan list file {path} does not exist (pass a list of names for scans)")
-            with open(path, encoding="utf-8") as handle:
-                names = [line.split("#", 1)[0].strip() for line in handle]
-            names = [name for name in names if name]
-            if not names:
-                raise ValueError(f"scan list file {path} names no scans")
-            return names
-        names = [str(name) for name in scans]
-        if not names:
-            raise ValueError("`scans` is empty")
-        return names
-
-    def _build_samples(self) -> List[_Sample]:
-        samples = []
-        for scan in self.scans:
-            pair_file = dtu_pair_file(self.root) if self.layout == "dtu_train" else eval_pair_file(self.root, scan)
-            for entry in read_pair(pair_file):
-                if len(entry.sources) < self.num_views - 1:
-                    raise ValueError(
-                        f"{pair_file}: reference view {entry.ref_view} of scan {scan!r} has "
-                        f"{len(entry.sources)} source views but num_views={self.num_views} needs "
-                        f"{self.num_views - 1}; lower `num_views`"
-                    )
-                src_views = tuple(entry.src_views[: self.num_views - 1])
-                samples.extend(_Sample(scan, entry.ref_view, src_views, light) for light in self.lights)
-        return samples
-
-    # ----------------------------------------------------------------- access
     def __len__(self) -> int:
         return len(self._samples)
-
-    def _view_files(self, sample: _Sample, view: int) -> ViewFiles:
-        if self.layout == "dtu_train":
-            return dtu_view_files(self.root, sample.scan, view, sample.light)
-        return eval_view_files(self.root, sample.scan, view)
 
     def __getitem__(self, index: int) -> Dict[str, Any]:
         if not -len(self) <= index < len(self):
@@ -292,9 +189,9 @@ class MVSDataset(Dataset):
         view_ids = (sample.ref_view, *sample.src_views)
         images, intrinsics, extrinsics = [], [], []
         ref_cam: Optional[CamFile] = None
-        ref_fit: Optional[_Fit] = None
+        ref_fit: Optional[ImageFit] = None
         for position, view in enumerate(view_ids):
-            files = self._view_files(sample, view)
+            files = sample_view_files(self.root, self.layout, sample, view)
             image, cam, fit, K = self._load_view(files, sample.scan, view)
             if position == 0:
                 ref_cam, ref_fit, ref_files = cam, fit, files
@@ -320,49 +217,23 @@ class MVSDataset(Dataset):
             item["depth"], item["mask"] = self._ground_truth(ref_files, ref_fit)
         return item
 
-    # ----------------------------------------------------------------- per view
-    def _load_view(self, files: ViewFiles, scan: str, view: int) -> Tuple[torch.Tensor, CamFile, _Fit, torch.Tensor]:
+    def _load_view(
+        self, files: ViewFiles, scan: str, view: int
+    ) -> Tuple[torch.Tensor, CamFile, ImageFit, torch.Tensor]:
         image = read_image(files.image)
         cam = read_cam(files.cam)
-        fit = self._plan(image.shape[:2], f"{files.image} (scan {scan!r}, view {view})")
+        fit = plan_image_fit(
+            image.shape[:2],
+            f"{files.image} (scan {scan!r}, view {view})",
+            stage_scales=self.stage_scales,
+            size_multiple=self.size_multiple,
+            max_hw=self.max_hw,
+            resize_hw=self.resize_hw,
+            crop_to_multiple=self.crop_to_multiple,
+        )
         K = scale_intrinsics(torch.from_numpy(cam.intrinsic), self.intrinsics_scale, mode="stride")
-        tensor = torch.from_numpy(image).permute(2, 0, 1)
-        if fit.resized_hw != fit.in_hw:
-            tensor = F.interpolate(
-                tensor[None], size=fit.resized_hw, mode="bilinear", align_corners=False, antialias=True
-            )[0]
-            tensor = tensor.clamp_(0.0, 1.0)
-            scale = (fit.resized_hw[1] / fit.in_hw[1], fit.resized_hw[0] / fit.in_hw[0])
-            K = scale_intrinsics(K, scale, mode="resize")
-        tensor = tensor[:, fit.top : fit.top + fit.out_hw[0], fit.left : fit.left + fit.out_hw[1]]
-        K = K.clone()
-        K[0, 2] -= fit.left
-        K[1, 2] -= fit.top
-        return tensor.contiguous(), cam, fit, K.float()
-
-    def _plan(self, in_hw: Tuple[int, int], what: str) -> _Fit:
-        height, width = in_hw
-        resized = (height, width) if self.resize_hw is None else self.resize_hw
-        if self.max_hw is not None and (height > self.max_hw[0] or width > self.max_hw[1]):
-            factor = min(self.max_hw[0] / height, self.max_hw[1] / width)
-            resized = (max(1, math.floor(height * factor + 0.5)), max(1, math.floor(width * factor + 0.5)))
-        out = resized
-        m = self.size_multiple
-        if self.crop_to_multiple:
-            out = (resized[0] // m * m, resized[1] // m * m)
-            if min(out) == 0:
-                raise ValueError(f"{what}: image {resized[0]}x{resized[1]} is smaller than size_multiple={m}")
-        if out[0] % m or out[1] % m:
-            raise ValueError(
-                f"{what}: image size {out[0]}x{out[1]} (H x W) is not a multiple of {m}; pass "
-                f"crop_to_multiple=True, resize_hw, a max_hw whose result is a multiple of {m}, "
-                "or another size_multiple"
-            )
-        for scale in self.stage_scales:
-            if not (float(out[0] * scale).is_integer() and float(out[1] * scale).is_integer()):
-                raise ValueError(f"{what}: image size {out[0]}x{out[1]} does not divide into stage scale {scale}")
-        top, left = (resized[0] - out[0]) // 2, (resized[1] - out[1]) // 2
-        return _Fit((height, width), resized, top, left, out)
+        tensor, K = fit_image(torch.from_numpy(image).permute(2, 0, 1), K, fit)
+        return tensor, cam, fit, K
 
     def _depth_values(self, cam: CamFile, files: ViewFiles) -> torch.Tensor:
         num_depth = self.num_depth if self.num_depth is not None else cam.depth_num
@@ -370,7 +241,7 @@ class MVSDataset(Dataset):
             raise ValueError(f"{files.cam}: no depth_num on the depth line and num_depth=None; pass num_depth")
         return make_depth_values(cam.depth_min, cam.depth_interval, num_depth, self.interval_scale)
 
-    def _ground_truth(self, files: ViewFiles, fit: _Fit) -> Tuple[Dict[str, torch.Tensor], Dict[str, torch.Tensor]]:
+    def _ground_truth(self, files: ViewFiles, fit: ImageFit) -> Tuple[Dict[str, torch.Tensor], Dict[str, torch.Tensor]]:
         depth = read_pfm(files.depth)
         if depth.ndim != 2:
             raise ValueError(f"{files.depth}: expected a grey (Pf) depth map, got shape {depth.shape}")
@@ -380,8 +251,8 @@ class MVSDataset(Dataset):
                 raise ValueError(f"{files.mask}: mask is {mask.shape} but depth {files.depth} is {depth.shape}")
         else:
             mask = depth > 0
-        depth = self._fit_map(depth, fit, files.depth)
-        mask = self._fit_map(mask, fit, files.depth)
+        depth = fit_map(depth, fit, files.depth)
+        mask = fit_map(mask, fit, files.depth)
         depths, masks = {}, {}
         for index, scale in enumerate(self.stage_scales):
             key = f"stage{index + 1}"
@@ -389,20 +260,3 @@ class MVSDataset(Dataset):
             depths[key] = torch.from_numpy(np.ascontiguousarray(stride_sample(depth, hw), dtype=np.float32))
             masks[key] = torch.from_numpy(np.ascontiguousarray(stride_sample(mask, hw), dtype=np.float32))
         return depths, masks
-
-    @staticmethod
-    def _fit_map(array: np.ndarray, fit: _Fit, path: Path) -> np.ndarray:
-        """Bring a ground-truth map to the image grid, then apply the image's resize and crop."""
-        if array.shape != fit.in_hw:
-            ratio_h, ratio_w = fit.in_hw[0] / array.shape[0], fit.in_hw[1] / array.shape[1]
-            if abs(ratio_h - ratio_w) > 1e-9:
-                raise ValueError(
-                    f"{path}: ground truth {array.shape} and image {fit.in_hw} differ by unequal factors "
-                    f"({ratio_h:g} vs {ratio_w:g})"
-                )
-            array = stride_sample(array, fit.in_hw)
-        if fit.resized_hw != fit.in_hw:
-            rows = _nearest_index(fit.in_hw[0], fit.resized_hw[0], half_pixel=True)
-            cols = _nearest_index(fit.in_hw[1], fit.resized_hw[1], half_pixel=True)
-            array = array[rows][:, cols]
-        return array[fit.top : fit.top + fit.out_hw[0], fit.left : fit.left + fit.out_hw[1]]

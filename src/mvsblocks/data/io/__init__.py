@@ -5,25 +5,23 @@
 - :mod:`~mvsblocks.data.io.pair`: ``pair.txt`` view selection.
 - :mod:`~mvsblocks.data.io.images`: PNG/JPEG images and masks (Pillow).
 - :mod:`~mvsblocks.data.io.layout`: the DTU-training and evaluation folder layouts, and a writer.
-- :mod:`~mvsblocks.data.io.colmap`: COLMAP TEXT model reader and importer.
+- :mod:`~mvsblocks.data.io.colmap_model`: COLMAP sparse-model types, quaternions and intrinsics.
+- :mod:`~mvsblocks.data.io.colmap_text`: readers for the COLMAP TEXT model files.
+- :mod:`~mvsblocks.data.io.colmap`: the COLMAP importer into the evaluation layout.
 """
 
 from mvsblocks.data.io.cams import CamFile, read_cam, write_cam
-from mvsblocks.data.io.colmap import (
+from mvsblocks.data.io.colmap import import_colmap, view_selection_scores
+from mvsblocks.data.io.colmap_model import (
     ColmapCamera,
     ColmapImage,
     ColmapModel,
     ColmapPoint3D,
     colmap_intrinsics,
-    import_colmap,
     qvec_to_rotmat,
-    read_cameras_text,
-    read_colmap_model,
-    read_images_text,
-    read_points3d_text,
-    view_selection_scores,
 )
-from mvsblocks.data.io.images import read_image, read_mask, write_image, write_mask
+from mvsblocks.data.io.colmap_text import read_cameras_text, read_colmap_model, read_images_text, read_points3d_text
+from mvsblocks.data.io.images import read_image, read_image_size, read_mask, write_image, write_mask
 from mvsblocks.data.io.layout import (
     ViewFiles,
     camera_angle_pairs,
@@ -56,6 +54,7 @@ __all__ = [
     "read_cameras_text",
     "read_colmap_model",
     "read_image",
+    "read_image_size",
     "read_images_text",
     "read_mask",
     "read_pair",

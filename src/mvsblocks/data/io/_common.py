@@ -8,6 +8,8 @@ from typing import Any, List, Tuple, Union
 
 import numpy as np
 
+__all__ = ["PathLike", "existing_file", "format_float", "output_file", "text_lines", "to_numpy"]
+
 PathLike = Union[str, "os.PathLike[str]"]
 
 

@@ -5,12 +5,10 @@ COLMAP writes binary models by default; convert with
 Distorted camera models must be undistorted first with ``colmap image_undistorter`` (it writes
 PINHOLE cameras and the matching undistorted images).
 
-Convention:
-    COLMAP puts the centre of the top-left pixel at ``(0.5, 0.5)``; this library puts it at
-    ``(0, 0)``. :func:`colmap_intrinsics` therefore subtracts 0.5 from the principal point (turn
-    this off with ``pixel_offset=0.0`` to copy COLMAP's numbers unchanged). ``images.txt`` stores the
-    world→camera rotation as a unit quaternion ``qw qx qy qz`` (Hamilton convention) and the
-    translation ``t``, which is exactly the library's extrinsic ``[R | t]`` with OpenCV axes.
+The importer (:func:`import_colmap`) sets each view's depth range from the sparse points it observes,
+selects source views with MVSNet's score (:func:`view_selection_scores`) and writes the scene. The
+model types live in :mod:`~mvsblocks.data.io.colmap_model` (which also states the pixel and pose
+conventions) and the readers in :mod:`~mvsblocks.data.io.colmap_text`; both are re-exported here.
 """
 
 from __future__ import annotations
@@ -18,13 +16,22 @@ from __future__ import annotations
 import logging
 import shutil
 from pathlib import Path
-from typing import Dict, List, NamedTuple, Sequence, Tuple
+from typing import Tuple
 
 import numpy as np
 
-from mvsblocks.data.io._common import PathLike, existing_file, text_lines
+from mvsblocks.data.io._common import PathLike
 from mvsblocks.data.io.cams import CamFile, write_cam
-from mvsblocks.data.io.images import _pillow, read_image, write_image
+from mvsblocks.data.io.colmap_model import (
+    ColmapCamera,
+    ColmapImage,
+    ColmapModel,
+    ColmapPoint3D,
+    colmap_intrinsics,
+    qvec_to_rotmat,
+)
+from mvsblocks.data.io.colmap_text import read_cameras_text, read_colmap_model, read_images_text, read_points3d_text
+from mvsblocks.data.io.images import read_image, read_image_size, write_image
 from mvsblocks.data.io.layout import prepare_scan_dir
 from mvsblocks.data.io.pair import ViewPair, write_pair
 
@@ -44,282 +51,6 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
-
-# Number of parameters of each supported model, and the indices of its distortion coefficients.
-_MODELS: Dict[str, Tuple[int, Tuple[int, ...]]] = {
-    "SIMPLE_PINHOLE": (3, ()),  # f cx cy
-    "PINHOLE": (4, ()),  # fx fy cx cy
-    "SIMPLE_RADIAL": (4, (3,)),  # f cx cy k
-    "RADIAL": (5, (3, 4)),  # f cx cy k1 k2
-    "OPENCV": (8, (4, 5, 6, 7)),  # fx fy cx cy k1 k2 p1 p2
-}
-_UNDISTORT_HINT = "undistort the images with `colmap image_undistorter`, which writes PINHOLE cameras"
-
-
-class ColmapCamera(NamedTuple):
-    """One line of ``cameras.txt``: ``CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]``."""
-
-    camera_id: int
-    model: str
-    width: int
-    height: int
-    params: np.ndarray
-
-
-class ColmapImage(NamedTuple):
-    """One entry of ``images.txt``.
-
-    Attributes:
-        image_id, camera_id, name: as in the file.
-        qvec: ``(4,)`` unit quaternion ``qw qx qy qz`` of the world→camera rotation.
-        tvec: ``(3,)`` world→camera translation.
-        xys: ``(N, 2)`` keypoints (COLMAP pixel convention).
-        point3d_ids: ``(N,)`` int64, ``-1`` where the keypoint has no 3D point.
-    """
-
-    image_id: int
-    qvec: np.ndarray
-    tvec: np.ndarray
-    camera_id: int
-    name: str
-    xys: np.ndarray
-    point3d_ids: np.ndarray
-
-    def extrinsic(self) -> np.ndarray:
-        """World→camera ``(4, 4)`` float64."""
-        extrinsic = np.eye(4)
-        extrinsic[:3, :3] = qvec_to_rotmat(self.qvec)
-        extrinsic[:3, 3] = self.tvec
-        return extrinsic
-
-
-class ColmapPoint3D(NamedTuple):
-    """One line of ``points3D.txt``: ``POINT3D_ID X Y Z R G B ERROR TRACK[] as (IMAGE_ID, POINT2D_IDX)``."""
-
-    point3d_id: int
-    xyz: np.ndarray
-    rgb: np.ndarray
-    error: float
-    image_ids: np.ndarray
-    point2d_idxs: np.ndarray
-
-
-class ColmapModel(NamedTuple):
-    """A sparse model: dicts keyed by the COLMAP ids."""
-
-    cameras: Dict[int, ColmapCamera]
-    images: Dict[int, ColmapImage]
-    points3d: Dict[int, ColmapPoint3D]
-
-
-def qvec_to_rotmat(qvec: Sequence[float]) -> np.ndarray:
-    """The rotation matrix ``(3, 3)`` of a quaternion ``(qw, qx, qy, qz)`` (normalised first).
-
-    Example:
-        >>> s = np.sqrt(0.5)  # 90 degrees about z
-        >>> (np.round(qvec_to_rotmat([s, 0, 0, s]), 6) + 0.0).tolist()
-        [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
-    """
-    q = np.asarray(qvec, dtype=np.float64)
-    norm = np.linalg.norm(q)
-    if q.shape != (4,) or not np.isfinite(norm) or norm < 1e-12:
-        raise ValueError(f"`qvec` must be a non-zero quaternion (qw, qx, qy, qz), got {qvec!r}")
-    w, x, y, z = q / norm
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _floats(tokens: Sequence[str], number: int, what: str, path: Path) -> np.ndarray:
-    try:
-        return np.array([float(t) for t in tokens], dtype=np.float64)
-    except ValueError:
-        raise ValueError(f"{path}: line {number}: expected numbers for {what}, got {' '.join(tokens)!r}") from None
-
-
-def _integer(token: str, number: int, what: str, path: Path) -> int:
-    try:
-        return int(token)
-    except ValueError:
-        raise ValueError(f"{path}: line {number}: expected an integer {what}, got {token!r}") from None
-
-
-def _data_lines(path: PathLike) -> List[Tuple[int, str]]:
-    return [(n, text) for n, text in text_lines(path) if not text.startswith("#")]
-
-
-def read_cameras_text(path: PathLike) -> Dict[int, ColmapCamera]:
-    """Read COLMAP ``cameras.txt`` (models SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV).
-
-    Raises:
-        FileNotFoundError: ``path`` does not exist.
-        ValueError: an unsupported model or a malformed line, with the path and line number.
-    """
-    path = existing_file(path)
-    cameras = {}
-    for number, text in _data_lines(path):
-        tokens = text.split()
-        if len(tokens) < 4:
-            raise ValueError(f"{path}: line {number}: expected 'CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]', got {text!r}")
-        model = tokens[1].upper()
-        if model not in _MODELS:
-            raise ValueError(
-                f"{path}: line {number}: unsupported camera model {tokens[1]!r} "
-                f"(supported: {', '.join(_MODELS)}); {_UNDISTORT_HINT}"
-            )
-        count = _MODELS[model][0]
-        if len(tokens) != 4 + count:
-            raise ValueError(f"{path}: line {number}: model {model} takes {count} parameters, got {len(tokens) - 4}")
-        camera = ColmapCamera(
-            camera_id=_integer(tokens[0], number, "CAMERA_ID", path),
-            model=model,
-            width=_integer(tokens[2], number, "WIDTH", path),
-            height=_integer(tokens[3], number, "HEIGHT", path),
-            params=_floats(tokens[4:], number, f"the {model} parameters", path),
-        )
-        cameras[camera.camera_id] = camera
-    return cameras
-
-
-def read_images_text(path: PathLike) -> Dict[int, ColmapImage]:
-    """Read COLMAP ``images.txt``: per image a pose line and a (possibly empty) 2D-points line.
-
-    Raises:
-        FileNotFoundError: ``path`` does not exist.
-        ValueError: a malformed line, with the path and line number.
-    """
-    path = existing_file(path)
-    with open(path, encoding="utf-8") as handle:
-        raw = [(i + 1, line.strip()) for i, line in enumerate(handle) if not line.lstrip().startswith("#")]
-    images = {}
-    index = 0
-    while index < len(raw):
-        number, text = raw[index]
-        index += 1
-        if not text:
-            continue
-        tokens = text.split()
-        if len(tokens) < 10:
-            raise ValueError(
-                f"{path}: line {number}: expected 'IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME', got {text!r}"
-            )
-        points_number, points_text = raw[index] if index < len(raw) else (number + 1, "")
-        index += 1
-        point_tokens = points_text.split()
-        if len(point_tokens) % 3:
-            raise ValueError(
-                f"{path}: line {points_number}: expected 'X Y POINT3D_ID' triples, got {len(point_tokens)} values"
-            )
-        points = _floats(point_tokens, points_number, "the 2D points", path).reshape(-1, 3)
-        image = ColmapImage(
-            image_id=_integer(tokens[0], number, "IMAGE_ID", path),
-            qvec=_floats(tokens[1:5], number, "the quaternion", path),
-            tvec=_floats(tokens[5:8], number, "the translation", path),
-            camera_id=_integer(tokens[8], number, "CAMERA_ID", path),
-            name=" ".join(tokens[9:]),
-            xys=points[:, :2],
-            point3d_ids=points[:, 2].astype(np.int64),
-        )
-        qvec_to_rotmat(image.qvec)  # validates the quaternion
-        images[image.image_id] = image
-    return images
-
-
-def read_points3d_text(path: PathLike) -> Dict[int, ColmapPoint3D]:
-    """Read COLMAP ``points3D.txt``.
-
-    Raises:
-        FileNotFoundError: ``path`` does not exist.
-        ValueError: a malformed line, with the path and line number.
-    """
-    path = existing_file(path)
-    points = {}
-    for number, text in _data_lines(path):
-        tokens = text.split()
-        if len(tokens) < 8 or (len(tokens) - 8) % 2:
-            raise ValueError(
-                f"{path}: line {number}: expected 'POINT3D_ID X Y Z R G B ERROR (IMAGE_ID POINT2D_IDX)*', got {text!r}"
-            )
-        track = np.array([_integer(t, number, "track entry", path) for t in tokens[8:]], dtype=np.int64)
-        point = ColmapPoint3D(
-            point3d_id=_integer(tokens[0], number, "POINT3D_ID", path),
-            xyz=_floats(tokens[1:4], number, "XYZ", path),
-            rgb=_floats(tokens[4:7], number, "RGB", path).astype(np.uint8),
-            error=float(_floats(tokens[7:8], number, "ERROR", path)[0]),
-            image_ids=track[0::2],
-            point2d_idxs=track[1::2],
-        )
-        points[point.point3d_id] = point
-    return points
-
-
-def read_colmap_model(sparse_dir: PathLike) -> ColmapModel:
-    """Read ``cameras.txt``, ``images.txt`` and ``points3D.txt`` from ``sparse_dir``.
-
-    Raises:
-        FileNotFoundError: a missing file (with a hint when only the binary ``.bin`` model exists).
-
-    Example:
-        >>> model = read_colmap_model("dense/sparse_txt")  # doctest: +SKIP
-    """
-    sparse_dir = Path(sparse_dir)
-    files = {}
-    for name in ("cameras", "images", "points3D"):
-        path = sparse_dir / f"{name}.txt"
-        if not path.is_file():
-            hint = ""
-            if (sparse_dir / f"{name}.bin").is_file():
-                hint = " (only the binary model exists: run `colmap model_converter --output_type TXT`)"
-            raise FileNotFoundError(f"{path} does not exist{hint}")
-        files[name] = path
-    return ColmapModel(
-        read_cameras_text(files["cameras"]),
-        read_images_text(files["images"]),
-        read_points3d_text(files["points3D"]),
-    )
-
-
-def colmap_intrinsics(
-    camera: ColmapCamera, *, ignore_distortion: bool = False, pixel_offset: float = 0.5
-) -> np.ndarray:
-    """``K (3, 3)`` of a COLMAP camera in the library's pixel convention.
-
-    Args:
-        camera: a pinhole or radial camera.
-        ignore_distortion: accept non-zero distortion coefficients (with a warning) and drop them.
-            Otherwise they raise, since depth maps of distorted images do not fit a pinhole model.
-        pixel_offset: subtracted from the principal point (COLMAP pixel centres are at +0.5).
-
-    Raises:
-        ValueError: non-zero distortion without ``ignore_distortion``.
-
-    Example:
-        >>> cam = ColmapCamera(1, "SIMPLE_RADIAL", 64, 48, np.array([50.0, 32.0, 24.0, 0.0]))
-        >>> colmap_intrinsics(cam)[:2, 2].tolist()
-        [31.5, 23.5]
-    """
-    params = np.asarray(camera.params, dtype=np.float64)
-    if camera.model not in _MODELS:
-        raise ValueError(f"camera {camera.camera_id}: unsupported model {camera.model!r}; {_UNDISTORT_HINT}")
-    distortion = params[list(_MODELS[camera.model][1])]
-    if np.any(distortion != 0):
-        message = (
-            f"camera {camera.camera_id} ({camera.model}) has non-zero distortion {distortion.tolist()}; "
-            f"{_UNDISTORT_HINT}"
-        )
-        if not ignore_distortion:
-            raise ValueError(message + ", or pass ignore_distortion=True to drop it")
-        logger.warning("%s; ignoring it because ignore_distortion=True", message)
-    if camera.model in ("PINHOLE", "OPENCV"):
-        fx, fy, cx, cy = params[:4]
-    else:
-        fx, cx, cy = params[:3]
-        fy = fx
-    return np.array([[fx, 0.0, cx - pixel_offset], [0.0, fy, cy - pixel_offset], [0.0, 0.0, 1.0]])
 
 
 def _gaussian_weight(theta: np.ndarray, theta0: float, sigma_low: float, sigma_high: float) -> np.ndarray:
@@ -389,16 +120,10 @@ def _depth_range(depths: np.ndarray, percentiles: Tuple[float, float], margin: f
 
 
 def _check_image_size(source: Path, camera: ColmapCamera) -> None:
-    image_module = _pillow()
-    source = existing_file(source)
-    try:
-        with image_module.open(source) as image:
-            size = image.size
-    except (OSError, SyntaxError) as error:
-        raise ValueError(f"{source}: not a readable image ({error})") from error
-    if size != (camera.width, camera.height):
+    height, width = read_image_size(source)
+    if (width, height) != (camera.width, camera.height):
         raise ValueError(
-            f"{source} is {size[0]}x{size[1]} but camera {camera.camera_id} is "
+            f"{source} is {width}x{height} but camera {camera.camera_id} is "
             f"{camera.width}x{camera.height}; use the images that belong to this model "
             "(e.g. the undistorted images written by `colmap image_undistorter`)"
         )

@@ -6,13 +6,13 @@ Convention:
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Tuple
 
 import numpy as np
 
 from mvsblocks.data.io._common import PathLike, existing_file, output_file, to_numpy
 
-__all__ = ["read_image", "read_mask", "write_image", "write_mask"]
+__all__ = ["read_image", "read_image_size", "read_mask", "write_image", "write_mask"]
 
 _HIGH_BIT_MODES = ("I;16", "I;16L", "I;16B", "I;16N", "I")
 
@@ -93,6 +93,31 @@ def read_mask(path: PathLike, threshold: float = 10.0 / 255.0) -> np.ndarray:
         3
     """
     return _grey01(_open(path)) > threshold
+
+
+def read_image_size(path: PathLike) -> Tuple[int, int]:
+    """The ``(H, W)`` of an image file, read from its header (the pixels are not decoded).
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        ValueError: the file is not an image Pillow can read.
+        ImportError: Pillow is not installed (the message gives the pip command).
+
+    Example:
+        >>> import tempfile, os
+        >>> f = os.path.join(tempfile.mkdtemp(), "a.png")
+        >>> write_image(f, np.zeros((2, 3, 3)))
+        >>> read_image_size(f)
+        (2, 3)
+    """
+    image_module = _pillow()
+    path = existing_file(path)
+    try:
+        with image_module.open(path) as image:
+            width, height = image.size
+    except (OSError, SyntaxError) as error:
+        raise ValueError(f"{path}: not a readable image ({error})") from error
+    return height, width
 
 
 def _as_uint8(array: Any, name: str) -> np.ndarray:

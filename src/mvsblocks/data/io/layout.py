@@ -39,6 +39,7 @@ __all__ = [
     "dtu_view_files",
     "eval_pair_file",
     "eval_view_files",
+    "prepare_scan_dir",
     "write_eval_layout",
 ]
 

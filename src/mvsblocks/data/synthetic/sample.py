@@ -13,6 +13,7 @@ Convention:
 from __future__ import annotations
 
 import logging
+import warnings
 from typing import NamedTuple, Optional
 
 import torch
@@ -23,7 +24,14 @@ from mvsblocks.data.synthetic.rigs import DTU_FOCAL_PER_WIDTH, dtu_like_rig
 from mvsblocks.data.synthetic.scene import Difficulty, Scene, random_scene
 from mvsblocks.geometry import depth_to_points, scale_intrinsics
 
-__all__ = ["STAGE_SCALES", "SyntheticSample", "check_image_size", "make_depth_values", "make_sample"]
+__all__ = [
+    "STAGE_SCALES",
+    "SyntheticSample",
+    "check_image_size",
+    "covering_depth_values",
+    "make_depth_values",  # deprecated alias of covering_depth_values
+    "make_sample",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -65,7 +73,7 @@ def check_image_size(height: int, width: int, multiple: int = 32) -> None:
             raise ValueError(f"`{name}` must be a multiple of {multiple} (3 stages of a /32 U-Net), got {value}")
 
 
-def make_depth_values(
+def covering_depth_values(
     depth: torch.Tensor,
     mask: torch.Tensor,
     num_depth: int,
@@ -91,7 +99,7 @@ def make_depth_values(
 
     Example:
         >>> depth = torch.tensor([[500.0, 700.0]])
-        >>> make_depth_values(depth, depth > 0, 5, margin=0.0)
+        >>> covering_depth_values(depth, depth > 0, 5, margin=0.0)
         tensor([500., 550., 600., 650., 700.])
     """
     check_positive_int(num_depth, "num_depth", minimum=2)
@@ -121,6 +129,28 @@ def make_depth_values(
                 high,
             )
     return (start + torch.arange(num_depth, dtype=torch.float64) * interval).to(torch.float32)
+
+
+def make_depth_values(
+    depth: torch.Tensor,
+    mask: torch.Tensor,
+    num_depth: int,
+    depth_interval: Optional[float] = None,
+    margin: float = 0.05,
+    depth_min: Optional[float] = None,
+) -> torch.Tensor:
+    """Deprecated alias of :func:`covering_depth_values` (same arguments and result).
+
+    It was renamed because :func:`mvsblocks.data.make_depth_values` is a different function (the
+    CasMVSNet sweep of a cam file).
+    """
+    warnings.warn(
+        "mvsblocks.data.synthetic.make_depth_values is deprecated; use covering_depth_values "
+        "(mvsblocks.data.make_depth_values is the CasMVSNet cam-file sweep, a different function)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return covering_depth_values(depth, mask, num_depth, depth_interval, margin, depth_min)
 
 
 def _surface_points(
@@ -166,7 +196,7 @@ def make_sample(
         num_depth: ``D`` (192 on DTU).
         difficulty: :class:`Difficulty` knobs of :func:`random_scene`.
         depth_interval: hypothesis spacing; chosen to cover the reference depth if ``None``
-            (DTU uses 2.5 × 1.06 mm from 425 mm), see :func:`make_depth_values`.
+            (DTU uses 2.5 × 1.06 mm from 425 mm), see :func:`covering_depth_values`.
         depth_margin: relative margin of ``depth_values`` around the reference depth range.
         depth_min: fixed first hypothesis, e.g. 425 mm (with ``depth_interval=2.65``: DTU's planes).
         distance: camera-to-target distance (mm).
@@ -209,13 +239,13 @@ def make_sample(
         depth, mask = render_depth(scene, K_stage, E[:1], int(height * scale), int(width * scale))
         depth_ms[stage], mask_ms[stage] = depth[0], mask[0]
     if bool(mask_ms["stage3"].any()):
-        depth_values = make_depth_values(
+        depth_values = covering_depth_values(
             depth_ms["stage3"], mask_ms["stage3"], num_depth, depth_interval, depth_margin, depth_min
         )
     else:
         logger.warning("the reference view sees nothing; depth_values span distance ± 200 mm")
         fallback = torch.tensor([[distance - 200.0, distance + 200.0]])
-        depth_values = make_depth_values(fallback, torch.ones_like(fallback, dtype=torch.bool), num_depth)
+        depth_values = covering_depth_values(fallback, torch.ones_like(fallback, dtype=torch.bool), num_depth)
     K32, E32 = K.to(torch.float32), E.to(torch.float32)
     if with_points:
         points = _surface_points(rendered.depth, rendered.mask, K32, E32, max_points, gen)
