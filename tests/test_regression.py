@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from mvsblocks import SoftArgmin, photometric_confidence, soft_argmin
-from mvsblocks.regression import soft_argmin_from_cost
+from mvsblocks.regression import depth_regression, soft_argmin_from_cost
 
 
 def _naive_confidence(p: torch.Tensor) -> torch.Tensor:
@@ -47,11 +47,42 @@ def test_confidence_at_the_borders():
 def test_from_cost_softmaxes_over_depth():
     cost = torch.randn(1, 8, 2, 3)
     hyp = torch.linspace(1, 2, 8).expand(1, 8)
-    out = soft_argmin_from_cost(cost, hyp)
+    out = depth_regression(cost, hyp)
     assert torch.allclose(out.probability.sum(1), torch.ones(1, 2, 3))
-    assert torch.allclose(soft_argmin_from_cost(-cost, hyp, logits=False).depth, out.depth)
+    assert torch.allclose(depth_regression(-cost, hyp, "cost").depth, out.depth)
     module = SoftArgmin()(cost, hyp)
     assert torch.equal(module.depth, out.depth)
+
+
+def test_the_three_inputs_agree_with_a_naive_softmax_and_expectation():
+    logits = torch.randn(2, 6, 3, 4, dtype=torch.float64)
+    hyp = torch.rand(2, 6, 3, 4, dtype=torch.float64) + 1.0
+    p = torch.exp(logits) / torch.exp(logits).sum(1, keepdim=True)
+    expected = (p * hyp).sum(1)
+    for name, volume in (("logits", logits), ("cost", -logits), ("probability", p)):
+        out = SoftArgmin(input=name)(volume, hyp)
+        assert torch.allclose(out.depth, expected), name
+        assert torch.allclose(out.confidence, _naive_confidence(p)), name
+    with pytest.raises(ValueError, match="`input` must be one of"):
+        SoftArgmin(input="energy")
+
+
+def test_half_precision_logits_give_a_float32_probability():
+    logits = torch.randn(1, 8, 2, 3).half()
+    out = depth_regression(logits, torch.linspace(1, 2, 8).expand(1, 8))
+    assert out.probability.dtype == torch.float32 and out.depth.dtype == torch.float32
+
+
+def test_the_boolean_flags_are_deprecated_and_mean_what_they_meant():
+    cost = torch.randn(1, 8, 2, 3)
+    hyp = torch.linspace(1, 2, 8).expand(1, 8)
+    cases = [({"from_logits": True}, "logits"), ({"logits": False}, "cost"), ({"from_logits": False}, "probability")]
+    for kwargs, name in cases:
+        with pytest.warns(DeprecationWarning, match="input="):
+            assert SoftArgmin(**kwargs).input == name
+    with pytest.warns(DeprecationWarning, match="depth_regression"):
+        old = soft_argmin_from_cost(-cost, hyp, logits=False)
+    assert torch.equal(old.depth, depth_regression(cost, hyp).depth)
 
 
 def test_gradcheck():

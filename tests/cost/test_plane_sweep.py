@@ -5,7 +5,7 @@ import torch
 
 from mvsblocks import CostVolume, soft_argmin
 from mvsblocks.data.synthetic import dtu_like_rig, make_texture, render_plane_views
-from mvsblocks.geometry import homography_warp, projection_matrices
+from mvsblocks.geometry import homography_warp, homography_warp_with_mask, projection_matrices
 
 H, W = 96, 128
 
@@ -26,7 +26,7 @@ def test_plane_sweep_recovers_the_plane_depth(normal):
     # interior pixels: the true point projects inside every source image with a 2-pixel margin
     interior = torch.ones(H, W, dtype=torch.bool)
     for v in range(1, 5):
-        out = homography_warp(torch.zeros(1, 1, H, W), proj[:, v], proj[:, 0], gt[None, None], return_mask=True)
+        out = homography_warp_with_mask(torch.zeros(1, 1, H, W), proj[:, v], proj[:, 0], gt[None, None])
         margin = (
             homography_warp(torch.ones(1, 1, H, W), proj[:, v], proj[:, 0], gt[None, None])[0, 0, 0] > 0.999
         )  # full bilinear support inside the image

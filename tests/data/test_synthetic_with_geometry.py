@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from mvsblocks.data.synthetic import SyntheticMVSDataset, dtu_like_rig, make_texture, render_plane_views
-from mvsblocks.geometry import homography_warp, projection_matrices
+from mvsblocks.geometry import homography_warp, homography_warp_with_mask, projection_matrices
 
 H, W = 64, 80
 
@@ -18,8 +18,8 @@ def test_homography_warp_at_the_true_depth_reproduces_the_reference():
     )
     proj = projection_matrices(K.float(), E.float())
     for src in (1, 2):
-        warped = homography_warp(
-            out.images[src][None], proj[src][None], proj[0][None], out.depth[0][None, None], return_mask=True
+        warped = homography_warp_with_mask(
+            out.images[src][None], proj[src][None], proj[0][None], out.depth[0][None, None]
         )
         valid = warped.mask[0, 0]
         assert float(valid.float().mean()) > 0.5
@@ -38,7 +38,7 @@ def test_plane_sweep_on_a_dataset_item_finds_the_reference_depth():
     hypotheses, imgs = item["depth_values"][None], item["imgs"]
     volumes, masks = [imgs[0][:, None].expand(-1, hypotheses.shape[1], -1, -1)], []
     for v in (1, 2):
-        out = homography_warp(imgs[v][None], combined[v][None], combined[0][None], hypotheses, return_mask=True)
+        out = homography_warp_with_mask(imgs[v][None], combined[v][None], combined[0][None], hypotheses)
         volumes.append(out.warped[0])
         masks.append(out.mask[0])
     cost = torch.stack(volumes).var(dim=0).sum(dim=0)  # (D, H, W)

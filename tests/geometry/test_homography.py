@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from mvsblocks.geometry import DifferentiableHomography, homography_warp
+from mvsblocks.geometry import DifferentiableHomography, homography_warp, homography_warp_with_mask
 from tests._helpers import intrinsics, proj, rotation_y, translation
 
 
@@ -61,7 +61,7 @@ def test_fronto_parallel_plane_shifts_by_f_b_over_z():
     K, E_ref, E_src = _pair(b, f=f, H=H, W=W)
     x_coord = torch.arange(W, dtype=torch.float64).expand(1, 1, H, W)  # a feature equal to the column index
     depths = torch.tensor([[2.0, 3.0, 6.0]], dtype=torch.float64)
-    out = homography_warp(x_coord, proj(K, E_src)[None], proj(K, E_ref)[None], depths, return_mask=True)
+    out = homography_warp_with_mask(x_coord, proj(K, E_src)[None], proj(K, E_ref)[None], depths)
     for d, z in enumerate(depths[0].tolist()):
         shift = f * b / z
         expected = torch.arange(W, dtype=torch.float64) - shift
@@ -97,8 +97,8 @@ def test_points_behind_camera_are_masked_and_finite():
     E_ref = translation()
     E_src = rotation_y(math.pi) @ translation(0.0, 0.0, -1.0)  # source looks back at the reference
     src = torch.rand(1, 2, 12, 16)
-    out = homography_warp(
-        src, proj(K, E_src)[None].float(), proj(K, E_ref)[None].float(), torch.tensor([[0.5, 2.0]]), return_mask=True
+    out = homography_warp_with_mask(
+        src, proj(K, E_src)[None].float(), proj(K, E_ref)[None].float(), torch.tensor([[0.5, 2.0]])
     )
     assert torch.isfinite(out.warped).all()
     # depth 2 lies behind the source camera (at z = -1 in its frame): nothing valid, all zeros
@@ -107,12 +107,8 @@ def test_points_behind_camera_are_masked_and_finite():
 
 def test_mask_flags_points_outside_the_source_image():
     K, E_ref, E_src = _pair(baseline=1.0, f=30.0)
-    out = homography_warp(
-        torch.ones(1, 1, 12, 16),
-        proj(K, E_src)[None].float(),
-        proj(K, E_ref)[None].float(),
-        torch.tensor([[5.0]]),
-        return_mask=True,
+    out = homography_warp_with_mask(
+        torch.ones(1, 1, 12, 16), proj(K, E_src)[None].float(), proj(K, E_ref)[None].float(), torch.tensor([[5.0]])
     )
     shift = 30.0 * 1.0 / 5.0
     columns = torch.arange(16) - shift
@@ -155,9 +151,27 @@ def test_module_matches_function():
     K, E_ref, E_src = _pair()
     P_src, P_ref = proj(K, E_src)[None].float(), proj(K, E_ref)[None].float()
     x, hyp = torch.rand(1, 3, 12, 16), torch.tensor([[2.0, 4.0]])
-    module = DifferentiableHomography(return_mask=True)
-    out = module(x, P_src, P_ref, hyp)
-    assert torch.equal(out.warped, homography_warp(x, P_src, P_ref, hyp))
+    module = DifferentiableHomography()
+    assert torch.equal(module(x, P_src, P_ref, hyp), homography_warp(x, P_src, P_ref, hyp))
+    out = module.with_mask(x, P_src, P_ref, hyp)
+    reference = homography_warp_with_mask(x, P_src, P_ref, hyp)
+    assert torch.equal(out.warped, reference.warped) and torch.equal(out.mask, reference.mask)
+
+
+def test_each_warp_function_returns_one_type_and_return_mask_is_deprecated():
+    K, E_ref, E_src = _pair()
+    P_src, P_ref = proj(K, E_src)[None].float(), proj(K, E_ref)[None].float()
+    x, hyp = torch.rand(1, 3, 12, 16), torch.tensor([[2.0, 4.0]])
+    assert isinstance(homography_warp(x, P_src, P_ref, hyp), torch.Tensor)
+    new = homography_warp_with_mask(x, P_src, P_ref, hyp)
+    with pytest.warns(DeprecationWarning, match="homography_warp_with_mask"):
+        old = homography_warp(x, P_src, P_ref, hyp, return_mask=True)
+    assert torch.equal(old.warped, new.warped) and torch.equal(old.mask, new.mask)
+    with pytest.warns(DeprecationWarning, match="with_mask"):
+        module = DifferentiableHomography(return_mask=True)
+    assert torch.equal(module(x, P_src, P_ref, hyp).mask, new.mask)
+    with pytest.raises(TypeError):
+        DifferentiableHomography(True)  # keyword-only: the 0.1 positional `return_mask` cannot be misread
 
 
 def test_half_pixel_compatibility_mode_differs_by_half_a_pixel():

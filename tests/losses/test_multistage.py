@@ -102,3 +102,15 @@ def test_bad_call_form():
         MultiStageDepthLoss()(outputs, gt)
     with pytest.raises(ValueError, match="per-stage entries"):
         MultiStageDepthLoss()({"depth": torch.zeros(1)}, gt, mask)
+
+
+def test_cas_mvsnet_loss_takes_the_ddrnet_call_form_and_ddr_loss_is_its_deprecated_alias(golden):
+    loss = golden["ddrnet"]["loss"]
+    outputs = _official_stage_dicts(golden, "ddrnet")
+    refined = [golden["ddrnet"]["refined_depth_stage1"]]
+    total, last = cas_mvsnet_loss(outputs, refined, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
+    assert total.item() == pytest.approx(loss["total"].item(), rel=1e-5)
+    assert last.item() == pytest.approx(loss["last_stage"].item(), rel=1e-5)
+    with pytest.warns(DeprecationWarning, match="cas_mvsnet_loss"):
+        alias = ddr_loss(outputs, refined, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
+    assert torch.equal(alias[0], total) and torch.equal(alias[1], last)

@@ -156,3 +156,51 @@ def test_injectable_layers_reach_the_blocks():
     fpn = FeaturePyramid(norm_layer=lambda c: nn.GroupNorm(2, c), act_layer=nn.SiLU)
     assert isinstance(fpn.conv0[0].bn, nn.GroupNorm) and isinstance(fpn.conv1[0].act, nn.SiLU)
     assert fpn.out_channels == [32, 16, 8] and fpn.strides == [4, 2, 1]
+
+
+def test_blocks_are_injected_without_subclassing():
+    from mvsblocks.nn import CostRegularizer3d, FeaturePyramid
+    from mvsblocks.ranges import REM
+
+    config = DDRNetConfig(num_hypotheses=(16, 8, 8))
+    made = []
+
+    def group_norm(channels):
+        return nn.GroupNorm(2, channels)
+
+    def regularizer(in_channels, stage):
+        made.append(("regularizer", in_channels, stage))
+        return CostRegularizer3d(in_channels, 8, norm_layer=group_norm, act_layer=nn.SiLU)
+
+    def rem(num_hypotheses, stage):
+        made.append(("rem", num_hypotheses, stage))
+        return REM(num_hypotheses, plain_last=True)
+
+    feature = FeaturePyramid(8, norm_layer=group_norm)
+    model = DDRNet(config, feature_net=feature, regularizer_factory=regularizer, rem_factory=rem).eval()
+    assert model.feature is feature
+    # REM k is built before regulariser k (the order of the 0.1 model, so seeded initialisations are unchanged)
+    assert made == [
+        ("rem", 16, 0),
+        ("regularizer", 32, 0),
+        ("rem", 8, 1),
+        ("regularizer", 16, 1),
+        ("regularizer", 8, 2),
+    ]
+    assert isinstance(model.stages[0].regularizer.conv0.bn, nn.GroupNorm)
+    assert model.stages[2].rem is None
+    # the parameter names stay those of the default model, so checkpoints of the same architecture load
+    assert {k.split(".")[0] for k in model.state_dict()} == {"feature", "stages"}
+    imgs, cams, dv = toy_inputs(V=2, H=32, W=32)
+    with torch.no_grad():
+        out = model(imgs, cams, dv)
+    assert torch.isfinite(out.depth).all()  # group norm is not depth-local: the plain path ran
+
+
+def test_bad_feature_nets_are_refused_clearly():
+    from mvsblocks.nn import FeaturePyramid
+
+    with pytest.raises(TypeError, match="out_channels"):
+        DDRNet(feature_net=nn.Conv2d(3, 8, 3))
+    with pytest.raises(ValueError, match="2 levels .* 3 stages"):
+        DDRNet(feature_net=FeaturePyramid(8, num_stages=2))

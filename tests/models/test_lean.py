@@ -6,6 +6,7 @@ import torch
 import mvsblocks.models.ddrnet as ddrnet_module
 import mvsblocks.models.stage as stage_module
 import mvsblocks.nn.onednn as onednn
+from mvsblocks.cost import CostVolume
 from mvsblocks.models import DDRNet, DDRNetConfig
 from tests.models._toy import toy_inputs
 
@@ -30,8 +31,8 @@ def test_lean_equals_plain(monkeypatch, sampler):
         plain = model(imgs, cams, dv)
     _set_threshold(monkeypatch, 0)  # everything takes the lean path
     calls = []
-    original = stage_module.fused_cost_volume_block
-    monkeypatch.setattr(stage_module, "fused_cost_volume_block", lambda *a, **k: calls.append(1) or original(*a, **k))
+    original = CostVolume.stream_first_block
+    monkeypatch.setattr(CostVolume, "stream_first_block", lambda *a, **k: calls.append(1) or original(*a, **k))
     with torch.inference_mode():
         lean = model(imgs, cams, dv)
     assert len(calls) == 3
@@ -44,7 +45,7 @@ def test_lean_equals_plain(monkeypatch, sampler):
 def test_training_mode_never_takes_the_lean_path(monkeypatch):
     model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).train()
     _set_threshold(monkeypatch, 0)
-    monkeypatch.setattr(stage_module, "fused_cost_volume_block", lambda *a, **k: pytest.fail("lean path under grad"))
+    monkeypatch.setattr(CostVolume, "stream_first_block", lambda *a, **k: pytest.fail("lean path under grad"))
     imgs, cams, dv = toy_inputs(V=2, H=32, W=32)
     out = model(imgs, cams, dv)
     sum(s.depth.mean() for s in out.stages).backward()
@@ -55,7 +56,7 @@ def test_set_lean_inference_off_keeps_the_plain_path(monkeypatch):
     model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).eval().set_lean_inference(False)
     assert not model.lean_inference
     _set_threshold(monkeypatch, 0)
-    monkeypatch.setattr(stage_module, "fused_cost_volume_block", lambda *a, **k: pytest.fail("lean path when off"))
+    monkeypatch.setattr(CostVolume, "stream_first_block", lambda *a, **k: pytest.fail("lean path when off"))
     used = []
     original = onednn.use_onednn
     monkeypatch.setattr(onednn, "use_onednn", lambda *a: used.append(1) or original(*a))

@@ -2,11 +2,11 @@
 
 import torch
 
+from mvsblocks.baselines import plane_sweep
 from mvsblocks.data.synthetic import SyntheticMVSDataset
 from mvsblocks.geometry import casmvsnet_projection_matrices
 from mvsblocks.metrics import depth_errors
 from mvsblocks.models import DDRNet
-from mvsblocks.models.plane_sweep import plane_sweep
 
 
 def test_shipped_weights_load_and_beat_the_baselines():

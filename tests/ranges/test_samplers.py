@@ -34,13 +34,16 @@ def test_scene_range_per_item_and_official():
     assert torch.equal(official.sweep_max, values[:, -1])  # the first sweep stays per item
 
 
-@pytest.mark.parametrize("sampler", [FixedRange(), LearnedRange(), VarianceRange()])
+@pytest.mark.parametrize(
+    "sampler",
+    [FixedRange(32, 2.0, clamp=False), LearnedRange(32, 2.0, clamp=False), VarianceRange(32, 2.0, clamp=False)],
+)
 def test_hypotheses_uniform_inside_range_and_counted(sampler):
     B, h, w = 2, 4, 5
     prob = torch.softmax(torch.randn(B, 48, h, w), 1)
     hyp = torch.linspace(425, 935, 48).view(1, 48, 1, 1).expand(B, 48, h, w)
     prev = PreviousStage((prob * hyp).sum(1), prob, hyp, 0.5 + 0.5 * torch.rand(B, h, w))
-    out = sampler(prev, 32, 2.0, (8, 10), _scene(B), clamp=False)
+    out = sampler(prev, _scene(B), (8, 10))
     assert out.hypotheses.shape == (B, 32, 8, 10)
     assert torch.allclose(out.hypotheses[:, 0], out.lo) and torch.allclose(out.hypotheses[:, -1], out.hi, atol=1e-3)
     steps = out.hypotheses.diff(dim=1)
@@ -51,7 +54,7 @@ def test_hypotheses_uniform_inside_range_and_counted(sampler):
 def test_fixed_half_width_is_casmvsnet():
     scene = _scene()
     prev = _prev()
-    lo, hi = FixedRange().bounds(prev, 32, 2.0, scene, clamp=False)
+    lo, hi = FixedRange(32, 2.0, clamp=False).bounds(prev, scene)
     half = 32 / 2 * 2.0 * (DTU[-1] - DTU[0]) / 192
     assert torch.allclose(prev.depth - lo, half.expand_as(lo), atol=1e-4)
     assert torch.allclose(hi - prev.depth, half.expand_as(hi), atol=1e-4)
@@ -60,14 +63,14 @@ def test_fixed_half_width_is_casmvsnet():
 def test_learned_with_unit_uncertainty_is_1_5_times_fixed():
     scene = _scene(2)
     prev = _prev(2, uncertainty=torch.ones(2, 4, 5))
-    lo_f, hi_f = FixedRange().bounds(prev, 8, 1.0, scene, clamp=False)
-    lo_l, hi_l = LearnedRange().bounds(prev, 8, 1.0, scene, clamp=False)
+    lo_f, hi_f = FixedRange(8, 1.0, clamp=False).bounds(prev, scene)
+    lo_l, hi_l = LearnedRange(8, 1.0, clamp=False).bounds(prev, scene)
     assert torch.allclose(hi_l - lo_l, 1.5 * (hi_f - lo_f), atol=1e-4)
 
 
 def test_learned_absolute_lambda():
     prev = _prev(uncertainty=torch.full((1, 4, 5), 0.5))
-    _, hi = LearnedRange(lam=10.0).bounds(prev, 8, 1.0, _scene(), clamp=False)
+    _, hi = LearnedRange(8, 1.0, clamp=False, lam=10.0).bounds(prev, _scene())
     assert torch.allclose(hi - prev.depth, torch.full_like(hi, 5.0), atol=1e-4)
 
 
@@ -78,7 +81,7 @@ def test_variance_width_matches_known_gaussian_sigma():
     p = p / p.sum(1, keepdim=True)
     prev = PreviousStage((p * L).sum(1), p, L)
     scene = SceneRange.from_depth_values(DTU.double()[None])
-    lo, hi = VarianceRange(lam=1.5).bounds(prev, 32, 2.0, scene, clamp=False)
+    lo, hi = VarianceRange(32, 2.0, clamp=False, lam=1.5).bounds(prev, scene)
     assert float(hi - prev.depth) == pytest.approx(1.5 * sigma, rel=1e-3)
     assert float(prev.depth - lo) == pytest.approx(1.5 * sigma, rel=1e-3)
 
@@ -89,7 +92,7 @@ def test_variance_never_collapses_and_respects_zero():
     one_hot[:, 0] = 1.0
     prev = PreviousStage((one_hot * L).sum(1), one_hot, L)
     scene = SceneRange.from_depth_values(torch.linspace(1.0, 10.0, 16)[None])
-    lo, hi = VarianceRange(min_half_width=1.0).bounds(prev, 8, 1.0, scene, clamp=False)
+    lo, hi = VarianceRange(8, 1.0, clamp=False, min_half_width=1.0).bounds(prev, scene)
     assert float(hi - lo) > 0
     assert float(lo) >= 0.0
 
@@ -98,16 +101,16 @@ def test_clamp_keeps_ranges_inside_scene_per_item():
     scene = _scene(2)  # item 1 covers [525, 1032]
     d = torch.stack([torch.full((4, 5), 430.0), torch.full((4, 5), 1030.0)])
     prev = PreviousStage(d, None, None, torch.ones(2, 4, 5))
-    out = LearnedRange()(prev, 32, 2.0, (8, 10), scene, clamp=True)
+    out = LearnedRange(32, 2.0, clamp=True)(prev, scene, (8, 10))
     assert torch.allclose(out.lo[0], torch.full((8, 10), float(DTU[0])))
     assert torch.allclose(out.hi[1], torch.full((8, 10), float(DTU[-1] + 100)))
-    unclamped = LearnedRange()(prev, 32, 2.0, (8, 10), scene, clamp=False)
+    unclamped = LearnedRange(32, 2.0, clamp=False)(prev, scene, (8, 10))
     assert (unclamped.lo[0] < DTU[0]).all()
 
 
 def test_upsampling_is_bilinear_half_pixel():
     prev = PreviousStage(600.0 + 10 * torch.rand(1, 4, 5), None, None)
-    out = FixedRange()(prev, 8, 1.0, (8, 10), _scene(), clamp=False)
+    out = FixedRange(8, 1.0, clamp=False)(prev, _scene(), (8, 10))
     centre = (out.lo + out.hi) / 2
     expected = F.interpolate(prev.depth[:, None], (8, 10), mode="bilinear", align_corners=False)[:, 0]
     assert torch.allclose(centre, expected, atol=1e-3)
@@ -115,10 +118,10 @@ def test_upsampling_is_bilinear_half_pixel():
 
 def test_full_range_and_inverse_depth():
     scene = _scene(2)
-    out = FullRange()(None, 48, 4.0, (3, 4), scene)
+    out = FullRange(48)(None, scene, (3, 4))
     assert out.hypotheses.shape == (2, 48, 3, 4)
     assert torch.allclose(out.hypotheses[1, :, 0, 0], torch.linspace(525.0, float(DTU[-1] + 100), 48), atol=1e-3)
-    inv = FullRange(inverse_depth=True)(None, 48, 4.0, (3, 4), scene).hypotheses[0, :, 0, 0]
+    inv = FullRange(48, inverse_depth=True)(None, scene, (3, 4)).hypotheses[0, :, 0, 0]
     steps = (1.0 / inv).diff()
     assert torch.allclose(steps, steps[:1].expand_as(steps), rtol=1e-3)
     assert inv[0] == pytest.approx(float(DTU[0])) and inv[-1] == pytest.approx(float(DTU[-1]), rel=1e-5)
@@ -132,9 +135,9 @@ def test_uniform_hypotheses_example():
 
 def test_errors():
     with pytest.raises(ValueError, match="needs the previous stage"):
-        FixedRange()(None, 8, 1.0, (4, 4), _scene())
+        FixedRange(8, 1.0)(None, _scene(), (4, 4))
     with pytest.raises(ValueError, match="REM uncertainty"):
-        LearnedRange().bounds(_prev(), 8, 1.0, _scene(), clamp=False)
+        LearnedRange(8, 1.0, clamp=False).bounds(_prev(), _scene())
     with pytest.raises(ValueError, match="strictly increasing"):
         SceneRange.from_depth_values(torch.tensor([[3.0, 2.0, 1.0]]))
     with pytest.raises(ValueError, match=r"`depth_values` must have shape \(B, D\)"):
@@ -147,6 +150,51 @@ def test_gradcheck_learned_hypotheses_wrt_uncertainty():
     c = (0.5 + 0.4 * torch.rand(1, 3, 4, dtype=torch.float64)).requires_grad_()
 
     def hypotheses(u):
-        return LearnedRange()(PreviousStage(depth, None, None, u), 8, 1.0, (6, 8), scene, clamp=True).hypotheses
+        return LearnedRange(8, 1.0, clamp=True)(PreviousStage(depth, None, None, u), scene, (6, 8)).hypotheses
 
     assert torch.autograd.gradcheck(hypotheses, (c,))
+
+
+def test_full_range_bounds_are_the_scene_sweep_at_the_previous_size():
+    scene = _scene(2)
+    lo, hi = FullRange(8).bounds(_prev(2, h=3, w=4), scene)
+    assert lo.shape == hi.shape == (2, 3, 4)
+    assert torch.equal(lo[1], torch.full((3, 4), float(scene.sweep_min[1])))
+    assert torch.equal(hi[0], torch.full((3, 4), float(scene.sweep_max[0])))
+
+
+def test_registry_builds_every_sampler_by_name_and_names_the_choices():
+    from mvsblocks.ranges import SAMPLERS, make_sampler, register_sampler, sampler_names
+
+    assert sampler_names() == tuple(SAMPLERS) == ("learned", "fixed", "variance")
+    for name, cls in SAMPLERS.items():
+        sampler = make_sampler(name, 16, 2.0, clamp=False)
+        assert type(sampler) is cls
+        assert (sampler.num_hypotheses, sampler.interval_ratio, sampler.clamp) == (16, 2.0, False)
+    assert make_sampler("fixed", 8, 1.0, scale=2.0).scale == 2.0
+    with pytest.raises(ValueError, match=r"`sampler` must be one of \('learned', 'fixed', 'variance'\)"):
+        make_sampler("magic", 8, 1.0)
+    with pytest.raises(TypeError, match="RelativeRange subclass"):
+        register_sampler("full", FullRange)
+    with pytest.raises(ValueError, match="already registered"):
+        register_sampler("fixed", LearnedRange)
+
+
+def test_a_registered_sampler_is_usable_by_the_config_and_the_model():
+    from mvsblocks.models import DDRNet, DDRNetConfig
+    from mvsblocks.ranges import register_sampler
+    from mvsblocks.ranges.registry import _REGISTRY
+
+    class HalfFixed(FixedRange):
+        def half_widths(self, prev, scene, size):
+            below, above = super().half_widths(prev, scene, size)
+            return below / 2, above / 2
+
+    register_sampler("half_fixed", HalfFixed)
+    try:
+        model = DDRNet(DDRNetConfig(sampler="half_fixed", num_hypotheses=(16, 8, 8), refined_loss_weights=()))
+        assert isinstance(model.stages[1].sampler, HalfFixed) and model.stages[0].rem is None
+    finally:
+        del _REGISTRY["half_fixed"]
+    with pytest.raises(ValueError, match="sampler"):
+        DDRNetConfig(sampler="half_fixed")

@@ -1,4 +1,4 @@
-"""A classical (no learned weights) plane-sweep stereo baseline built from the library's blocks."""
+"""A classical plane-sweep stereo baseline (no learned weights), built from the library's blocks."""
 
 from __future__ import annotations
 

@@ -1,6 +1,25 @@
 """Cost volumes: variance and group-wise correlation aggregation over any number of views."""
 
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation
-from mvsblocks.cost.volume import AGGREGATIONS, CostVolume, cost_volume
+from mvsblocks.cost.fused import can_fuse_first_block, fused_cost_volume_block
+from mvsblocks.cost.module import CostVolume
+from mvsblocks.cost.volume import (
+    AGGREGATIONS,
+    PreparedCostVolume,
+    cost_volume,
+    prepare_cost_volume,
+    validate_cost_inputs,
+)
 
-__all__ = ["AGGREGATIONS", "CostVolume", "cost_volume", "groupwise_correlation", "variance_aggregation"]
+__all__ = [
+    "AGGREGATIONS",
+    "CostVolume",
+    "PreparedCostVolume",
+    "can_fuse_first_block",
+    "cost_volume",
+    "fused_cost_volume_block",
+    "groupwise_correlation",
+    "prepare_cost_volume",
+    "validate_cost_inputs",
+    "variance_aggregation",
+]

@@ -1,4 +1,4 @@
-"""Multi-view cost volumes: warp every source view onto the reference and aggregate.
+"""Multi-view cost volumes (functional): warp every source view onto the reference and aggregate.
 
 Convention:
     ``features (B, V, C, H, W)`` with view 0 the reference, ``proj (B, V, 4, 4)`` projection matrices
@@ -12,7 +12,6 @@ from collections.abc import Iterator
 from typing import NamedTuple, Optional
 
 import torch
-from torch import nn
 
 from mvsblocks._checks import (
     check_choice,
@@ -24,9 +23,10 @@ from mvsblocks._checks import (
     check_shape,
 )
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation
-from mvsblocks.geometry.homography import _warp_unchecked, homogeneous_pixels, relative_projection
+from mvsblocks.geometry.homography import warp_source_view
+from mvsblocks.geometry.homography_grid import homogeneous_pixels, relative_projection
 
-__all__ = ["AGGREGATIONS", "CostVolume", "cost_volume"]
+__all__ = ["AGGREGATIONS", "PreparedCostVolume", "cost_volume", "prepare_cost_volume", "validate_cost_inputs"]
 
 AGGREGATIONS = ("variance", "groupwise_correlation")
 
@@ -41,9 +41,19 @@ def _depth_chunk(B: int, C: int, D: int, H: int, W: int, depth_chunk: Optional[i
     return max(1, min(D, max(math.ceil(D / 8), _CHUNK_ELEMENTS // max(per_plane, 1))))
 
 
-def _validate_cost_inputs(
-    features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor, aggregation: str, groups: Optional[int]
+def validate_cost_inputs(
+    features: torch.Tensor,
+    proj: torch.Tensor,
+    hypotheses: torch.Tensor,
+    aggregation: str,
+    groups: Optional[int],
+    check_values: bool = True,
 ) -> None:
+    """Raise a clear error for inputs :func:`cost_volume` cannot take.
+
+    Shapes, dtypes and settings are always checked; ``check_values`` also checks that the hypotheses
+    are positive and the reference projections invertible (these read values, i.e. synchronise).
+    """
     check_shape(features, "features", ["B", "V", "C", "H", "W"])
     check_shape(proj, "proj", ["B", "V", "4", "4"])
     check_shape(hypotheses, "hypotheses", ["B", "D"], ["B", "D", "H", "W"])
@@ -61,89 +71,114 @@ def _validate_cost_inputs(
             f"`hypotheses` (B, D, H, W)={tuple(hypotheses.shape)} must match the feature size "
             f"(H, W)={tuple(features.shape[-2:])}"
         )
-    check_positive(hypotheses.detach(), "hypotheses")
-    check_invertible(proj[:, 0].detach(), "proj[:, 0]")
     check_choice(aggregation, "aggregation", AGGREGATIONS)
     if aggregation == "groupwise_correlation":
         check_positive_int(groups, "groups")
         if features.shape[2] % groups:
             raise ValueError(f"`groups`={groups} must divide the channel count C={features.shape[2]}")
+    if check_values:
+        check_positive(hypotheses.detach(), "hypotheses")
+        check_invertible(proj[:, 0].detach(), "proj[:, 0]")
 
 
-def _warped_views(
-    features: torch.Tensor,
-    src_T_ref: torch.Tensor,
-    hypotheses: torch.Tensor,
-    align_corners: bool,
-    pixels: torch.Tensor,
-) -> Iterator[torch.Tensor]:
-    """Yield the warped volume of each source view in turn (only one is alive at a time)."""
-    ref_size = (features.shape[-2], features.shape[-1])
-    for view in range(1, features.shape[1]):
-        yield _warp_unchecked(
-            features[:, view], src_T_ref[:, view], hypotheses, ref_size, align_corners=align_corners, pixels=pixels
-        ).warped
+class PreparedCostVolume(NamedTuple):
+    """What every depth chunk (or streamed window) of one cost volume shares, computed once per call.
 
+    Made by :func:`prepare_cost_volume`; :meth:`aggregate` builds the volume of any subset of
+    hypotheses, so callers can build it whole, in depth chunks, or a few planes at a time.
 
-class _Prepared(NamedTuple):
-    """What every depth chunk of one cost volume shares, computed once per call."""
+    Attributes:
+        features: ``(B, V, C, H, W)``.
+        src_T_ref: ``(B, V, 4, 4)``, ``src_P @ inv(ref_P)`` per view.
+        ref: ``(B, C, 1, H, W)``, the reference broadcast over depth (never repeated).
+        ref_square: ``ref * ref`` for the in-place variance (autograd off), else ``None``.
+        pixels: ``(1, 3, H*W)`` homogeneous reference pixels.
+        aggregation: ``"variance"`` or ``"groupwise_correlation"``.
+        groups: ``G`` of the group-wise correlation.
+        align_corners: the warp's pixel-centre convention.
+    """
 
     features: torch.Tensor
-    src_T_ref: torch.Tensor  # noqa: N815 (B, V, 4, 4), the frame-naming convention
-    ref: torch.Tensor  # (B, C, 1, H, W): broadcast over depth, never repeated
-    ref_square: Optional[torch.Tensor]  # ref * ref for the in-place variance, else None
-    pixels: torch.Tensor  # (1, 3, H*W)
+    src_T_ref: torch.Tensor  # noqa: N815 - the frame-naming convention
+    ref: torch.Tensor
+    ref_square: Optional[torch.Tensor]
+    pixels: torch.Tensor
     aggregation: str
     groups: Optional[int]
     align_corners: bool
 
+    @property
+    def out_channels(self) -> int:
+        """``C`` for variance, ``G`` for group-wise correlation."""
+        return self.features.shape[2] if self.aggregation == "variance" else int(self.groups)
 
-def _prepare(
-    features: torch.Tensor, proj: torch.Tensor, aggregation: str, groups: Optional[int], align_corners: bool
-) -> _Prepared:
+    @property
+    def dtype(self) -> torch.dtype:
+        """The volume's dtype (float32 for half-precision features)."""
+        return self.ref.dtype
+
+    def _warped_views(self, hypotheses: torch.Tensor) -> Iterator[torch.Tensor]:
+        """Yield the warped volume of each source view in turn (only one is alive at a time)."""
+        ref_size = (self.features.shape[-2], self.features.shape[-1])
+        for view in range(1, self.features.shape[1]):
+            yield warp_source_view(
+                self.features[:, view],
+                self.src_T_ref[:, view],
+                hypotheses,
+                ref_size,
+                align_corners=self.align_corners,
+                pixels=self.pixels,
+            )
+
+    def aggregate(
+        self, hypotheses: torch.Tensor, out: Optional[torch.Tensor] = None, inplace: bool = False
+    ) -> torch.Tensor:
+        """The volume ``(B, C|G, D', H, W)`` of ``hypotheses (B, D')`` or ``(B, D', H, W)``, written into
+        ``out`` when given (``inplace`` needs autograd off)."""
+        views = self._warped_views(hypotheses)
+        V = self.features.shape[1]
+        if self.aggregation == "variance":
+            return variance_aggregation(self.ref, views, V, out=out, inplace=inplace, ref_square=self.ref_square)
+        return groupwise_correlation(self.ref, views, V, self.groups, out=out, inplace=inplace)
+
+    def fill_(self, hypotheses: torch.Tensor, out: torch.Tensor, depth_chunk: Optional[int] = None) -> torch.Tensor:
+        """Write the volume of ``hypotheses`` into ``out`` chunk by chunk, in place (autograd off)."""
+        B, _, C, H, W = self.features.shape
+        D = hypotheses.shape[1]
+        step = _depth_chunk(B, C, D, H, W, depth_chunk)
+        for start in range(0, D, step):
+            stop = min(start + step, D)
+            self.aggregate(hypotheses[:, start:stop], out[:, :, start:stop], inplace=True)
+        return out
+
+    def build(self, hypotheses: torch.Tensor, depth_chunk: Optional[int] = None) -> torch.Tensor:
+        """The whole volume: out of place with autograd, else in place in depth chunks."""
+        if torch.is_grad_enabled():
+            return self.aggregate(hypotheses)
+        B, _, _, H, W = self.features.shape
+        out = torch.empty(B, self.out_channels, hypotheses.shape[1], H, W, dtype=self.dtype, device=self.ref.device)
+        return self.fill_(hypotheses, out, depth_chunk)
+
+
+def prepare_cost_volume(
+    features: torch.Tensor,
+    proj: torch.Tensor,
+    aggregation: str = "variance",
+    groups: Optional[int] = None,
+    align_corners: bool = True,
+) -> PreparedCostVolume:
+    """The per-call state of a cost volume (no input checks; :func:`cost_volume` validates).
+
+    Args:
+        features: ``(B, V, C, H, W)``; view 0 is the reference.
+        proj: ``(B, V, 4, 4)`` at the features' resolution.
+        aggregation, groups, align_corners: as for :func:`cost_volume`.
+    """
     src_T_ref = relative_projection(proj, proj[:, :1])
     ref = features[:, 0, :, None].to(torch.promote_types(features.dtype, torch.float32))
     ref_square = ref * ref if aggregation == "variance" and not torch.is_grad_enabled() else None
     pixels = homogeneous_pixels(tuple(features.shape[-2:]), features.device, src_T_ref.dtype)
-    return _Prepared(features, src_T_ref, ref, ref_square, pixels, aggregation, groups, align_corners)
-
-
-def _aggregate(prep: _Prepared, hypotheses: torch.Tensor, out: Optional[torch.Tensor], inplace: bool) -> torch.Tensor:
-    views = _warped_views(prep.features, prep.src_T_ref, hypotheses, prep.align_corners, prep.pixels)
-    V = prep.features.shape[1]
-    if prep.aggregation == "variance":
-        return variance_aggregation(prep.ref, views, V, out=out, inplace=inplace, ref_square=prep.ref_square)
-    return groupwise_correlation(prep.ref, views, V, prep.groups, out=out, inplace=inplace)
-
-
-def _fill(prep: _Prepared, hypotheses: torch.Tensor, out: torch.Tensor, depth_chunk: Optional[int]) -> torch.Tensor:
-    """Write the volume of ``hypotheses`` into ``out`` chunk by chunk, in place (autograd off)."""
-    B, _, C, H, W = prep.features.shape
-    D = hypotheses.shape[1]
-    step = _depth_chunk(B, C, D, H, W, depth_chunk)
-    for start in range(0, D, step):
-        stop = min(start + step, D)
-        _aggregate(prep, hypotheses[:, start:stop], out[:, :, start:stop], inplace=True)
-    return out
-
-
-def _cost_volume_unchecked(
-    features: torch.Tensor,
-    proj: torch.Tensor,
-    hypotheses: torch.Tensor,
-    aggregation: str = "variance",
-    groups: Optional[int] = None,
-    depth_chunk: Optional[int] = None,
-    align_corners: bool = True,
-) -> torch.Tensor:
-    """:func:`cost_volume` without input validation."""
-    prep = _prepare(features, proj, aggregation, groups, align_corners)
-    if torch.is_grad_enabled():
-        return _aggregate(prep, hypotheses, None, inplace=False)
-    B, _, C, H, W = features.shape
-    out_channels = C if aggregation == "variance" else groups
-    out = torch.empty(B, out_channels, hypotheses.shape[1], H, W, dtype=prep.ref.dtype, device=features.device)
-    return _fill(prep, hypotheses, out, depth_chunk)
+    return PreparedCostVolume(features, src_T_ref, ref, ref_square, pixels, aggregation, groups, align_corners)
 
 
 def cost_volume(
@@ -154,6 +189,7 @@ def cost_volume(
     groups: Optional[int] = None,
     depth_chunk: Optional[int] = None,
     align_corners: bool = True,
+    check_values: bool = True,
 ) -> torch.Tensor:
     """Build the cost volume of a reference view against ``V - 1`` source views.
 
@@ -169,6 +205,8 @@ def cost_volume(
         groups: ``G`` for group-wise correlation; must divide ``C``.
         depth_chunk: hypotheses per chunk in inference (default: automatic, about 1/8 of ``D``).
         align_corners: see :func:`mvsblocks.geometry.homography_warp`.
+        check_values: also check that the hypotheses are positive and ``proj[:, 0]`` invertible
+            (shapes are always checked); callers that validated them once may skip it.
 
     Returns:
         ``(B, C, D, H, W)`` for variance, ``(B, G, D, H, W)`` for group-wise correlation (float32
@@ -181,56 +219,6 @@ def cost_volume(
         >>> cost_volume(feats, P, torch.tensor([[1.0, 2.0]])).abs().max().item() < 1e-6
         True
     """
-    _validate_cost_inputs(features, proj, hypotheses, aggregation, groups)
-    return _cost_volume_unchecked(features, proj, hypotheses, aggregation, groups, depth_chunk, align_corners)
-
-
-class CostVolume(nn.Module):
-    """Module form of :func:`cost_volume`; holds the aggregation settings.
-
-    Args:
-        aggregation: ``"variance"`` or ``"groupwise_correlation"``.
-        groups: number of groups ``G`` for group-wise correlation.
-        depth_chunk: hypotheses per chunk in inference (``None``: automatic).
-        align_corners: integer pixel centres (default).
-
-    Shape:
-        - features: ``(B, V, C, H, W)``, proj: ``(B, V, 4, 4)``, hypotheses: ``(B, D)`` or ``(B, D, H, W)``
-        - output: ``(B, C, D, H, W)`` or ``(B, G, D, H, W)``
-
-    Example:
-        >>> cv = CostVolume("groupwise_correlation", groups=4)
-        >>> P = torch.eye(4).repeat(2, 3, 1, 1)
-        >>> P[..., :3, :3] = torch.tensor([[40.0, 0, 15.5], [0, 40, 11.5], [0, 0, 1]])
-        >>> cv(torch.rand(2, 3, 8, 24, 32), P, torch.rand(2, 5) + 1).shape
-        torch.Size([2, 4, 5, 24, 32])
-    """
-
-    def __init__(
-        self,
-        aggregation: str = "variance",
-        groups: Optional[int] = None,
-        depth_chunk: Optional[int] = None,
-        align_corners: bool = True,
-    ) -> None:
-        super().__init__()
-        check_choice(aggregation, "aggregation", AGGREGATIONS)
-        if aggregation == "groupwise_correlation":
-            check_positive_int(groups, "groups")
-        self.aggregation = aggregation
-        self.groups = groups
-        self.depth_chunk = depth_chunk
-        self.align_corners = align_corners
-
-    def out_channels(self, in_channels: int) -> int:
-        """Channels of the cost volume built from ``in_channels``-channel features."""
-        return in_channels if self.aggregation == "variance" else int(self.groups)
-
-    def forward(self, features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:
-        return cost_volume(
-            features, proj, hypotheses, self.aggregation, self.groups, self.depth_chunk, self.align_corners
-        )
-
-    def extra_repr(self) -> str:
-        extra = f", groups={self.groups}" if self.aggregation != "variance" else ""
-        return f"aggregation={self.aggregation!r}{extra}"
+    validate_cost_inputs(features, proj, hypotheses, aggregation, groups, check_values)
+    prepared = prepare_cost_volume(features, proj, aggregation, groups, align_corners)
+    return prepared.build(hypotheses, depth_chunk)

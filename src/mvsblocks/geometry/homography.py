@@ -9,39 +9,35 @@ Convention:
       the matching normalisation ``2 u / (W - 1) - 1``.
     - Points at or behind the source camera (z <= ``eps``) are invalid: they sample zeros and never
       produce inf or NaN.
+
+Three functions, one return type each: :func:`homography_warp` (checked, the warped volume),
+:func:`homography_warp_with_mask` (checked, the volume and its validity mask) and
+:func:`warp_source_view` (unchecked, for loops that validated their inputs once, such as the cost volume).
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple, Optional
 
 import torch
 import torch.nn.functional as F
-from kornia.geometry import create_meshgrid
 from torch import nn
 
-from mvsblocks._checks import (
-    check_dim_size,
-    check_floating,
-    check_invertible,
-    check_positive,
-    check_shape,
-)
+from mvsblocks._checks import check_dim_size, check_floating, check_invertible, check_positive, check_shape
+from mvsblocks.geometry.homography_grid import homography_grid, inside_mask, relative_projection, sampling_dtype
 
 __all__ = [
     "DifferentiableHomography",
     "HomographyWarpOutput",
-    "homogeneous_pixels",
-    "homography_grid",
     "homography_warp",
-    "relative_projection",
+    "homography_warp_with_mask",
+    "warp_source_view",
 ]
-
-_OUTSIDE = 3.0  # a normalised coordinate that samples only padding (at least one pixel beyond the border)
 
 
 class HomographyWarpOutput(NamedTuple):
-    """Result of :func:`homography_warp` with ``return_mask=True``.
+    """Result of :func:`homography_warp_with_mask`.
 
     Attributes:
         warped: ``(B, C, D, H, W)`` source features on the reference grid (float32 for half inputs).
@@ -53,137 +49,61 @@ class HomographyWarpOutput(NamedTuple):
     mask: torch.Tensor
 
 
-def _grid_dtype(dtype: torch.dtype) -> torch.dtype:
-    """The grid is computed in at least float32 (never in half precision, also under autocast)."""
-    return torch.float64 if dtype == torch.float64 else torch.float32
-
-
-def _compact(hypotheses: torch.Tensor) -> torch.Tensor:
-    """Planes ``(B, D)``, or ``(B, D, H, W)`` expanded from planes, as ``(B, D, 1, 1)``; else unchanged."""
-    if hypotheses.dim() == 2:
-        return hypotheses[..., None, None]
-    if hypotheses.stride(-1) == 0 and hypotheses.stride(-2) == 0:
-        return hypotheses[..., :1, :1]
-    return hypotheses
-
-
-def homogeneous_pixels(ref_size: tuple[int, int], device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-    """``[u, v, 1]`` of every pixel of an ``(H, W)`` grid, row-major: ``(1, 3, H*W)``."""
-    pixels = create_meshgrid(ref_size[0], ref_size[1], False, device, dtype).reshape(1, -1, 2)
-    return torch.cat([pixels, torch.ones_like(pixels[..., :1])], dim=-1).transpose(1, 2)
-
-
-def _source_points(
-    src_T_ref: torch.Tensor,
-    depth_hypotheses: torch.Tensor,
-    ref_size: tuple[int, int],
-    pixels: Optional[torch.Tensor] = None,
-) -> torch.Tensor:
-    """``src_T_ref @ [u d, v d, d, 1]`` for every reference pixel and hypothesis: ``(B, 3, D, H*W)``."""
-    B, D = src_T_ref.shape[0], depth_hypotheses.shape[1]
-    if pixels is None:
-        pixels = homogeneous_pixels(ref_size, src_T_ref.device, src_T_ref.dtype)
-    rays = torch.matmul(src_T_ref[:, :3, :3], pixels.to(src_T_ref.dtype))  # (B, 3, HW)
-    depth = _compact(depth_hypotheses).to(src_T_ref.dtype).reshape(B, 1, D, -1)  # (B, 1, D, HW or 1)
-    # the official order of operations (rotate, scale by depth, then translate) and its rounding:
-    # a fused multiply-add would be faster but moves the grid by an ulp, which random features amplify
-    points = rays.unsqueeze(2) * depth
-    translation = src_T_ref[:, :3, 3].view(B, 3, 1, 1)
-    return points + translation if points.requires_grad else points.add_(translation)
-
-
-def homography_grid(
-    src_T_ref: torch.Tensor,
-    depth_hypotheses: torch.Tensor,
-    ref_size: tuple[int, int],
-    src_size: tuple[int, int],
-    eps: float = 1e-6,
-    pixels: Optional[torch.Tensor] = None,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """The ``grid_sample`` grid of every reference pixel and hypothesis (no input checks).
-
-    Args:
-        src_T_ref: ``src_P @ inv(ref_P)``, ``(B, 4, 4)``.
-        depth_hypotheses: ``(B, D)`` or ``(B, D, H, W)``.
-        ref_size: reference grid ``(H, W)``.
-        src_size: source image ``(H_src, W_src)``.
-        eps: minimal depth in front of the source camera.
-        pixels: the reference pixels from :func:`homogeneous_pixels`, to reuse across calls.
-
-    Returns:
-        ``(grid, in_front)``: align-corners-normalised source coordinates ``(B, D, H, W, 2)`` (x first;
-        points at or behind the camera are moved outside the image) and the bool in-front mask
-        ``(B, D, H, W)``.
-
-    Convention:
-        ``grid = (u / ((W_src - 1) / 2) - 1, v / ((H_src - 1) / 2) - 1)`` with ``(u, v)`` the source pixel.
-    """
-    height, width = ref_size
-    B, D = src_T_ref.shape[0], depth_hypotheses.shape[1]
-    points = _source_points(src_T_ref, depth_hypotheses, ref_size, pixels)
-    z = points[:, 2]
-    in_front = z > eps
-    half_w, half_h = (src_size[1] - 1) / 2, (src_size[0] - 1) / 2
-    if points.requires_grad:
-        z = torch.where(in_front, z, torch.ones_like(z))
-        grid = torch.stack([points[:, 0] / z / half_w - 1.0, points[:, 1] / z / half_h - 1.0], dim=-1)
-        grid = torch.where(in_front[..., None], grid, torch.full_like(grid, _OUTSIDE)).clamp(-_OUTSIDE, _OUTSIDE)
-    else:  # the same arithmetic, written in place into one interleaved buffer
-        grid = points.new_empty(B, D, height * width, 2)
-        gx, gy = grid[..., 0], grid[..., 1]
-        torch.div(points[:, 0], z, out=gx)
-        torch.div(points[:, 1], z, out=gy)
-        del points
-        gx.div_(half_w).sub_(1.0)
-        gy.div_(half_h).sub_(1.0)
-        # z > eps bounds |u| and |v|, so only points behind the camera need moving out
-        if torch.compiler.is_compiling() or not bool(in_front.all()):
-            grid.masked_fill_(~in_front.unsqueeze(-1), _OUTSIDE)
-    return grid.view(B, D, height, width, 2), in_front.view(B, D, height, width)
-
-
-def _inside_mask(grid: torch.Tensor, in_front: torch.Tensor) -> torch.Tensor:
-    """In front of the camera and inside the source image (``-1 <= g <= 1`` on both axes)."""
-    return in_front & (grid.abs() <= 1.0 + 1e-6).all(dim=-1)
-
-
-def _warp_unchecked(
-    src_features: torch.Tensor,
-    src_T_ref: torch.Tensor,
-    depth_hypotheses: torch.Tensor,
-    ref_size: tuple[int, int],
-    return_mask: bool = False,
-    hypotheses_grad: bool = False,
-    align_corners: bool = True,
-    eps: float = 1e-6,
-    pixels: Optional[torch.Tensor] = None,
-) -> HomographyWarpOutput:
-    """:func:`homography_warp` without input validation; ``src_T_ref = src_P @ inv(ref_P)``."""
-    B, C = src_features.shape[:2]
+def _grid(src_features, src_T_ref, depth_hypotheses, ref_size, hypotheses_grad, eps, pixels, with_mask):
     src_size = (src_features.shape[-2], src_features.shape[-1])
-    height, width = ref_size
-    D = depth_hypotheses.shape[1]
-    device_type = src_features.device.type
-    grid_dtype = _grid_dtype(src_features.dtype)
+    dtype = sampling_dtype(src_features.dtype)
     with (
         torch.set_grad_enabled(hypotheses_grad and torch.is_grad_enabled()),
-        torch.autocast(device_type, enabled=False),
+        torch.autocast(src_features.device.type, enabled=False),
     ):
         grid, in_front = homography_grid(
-            src_T_ref.to(grid_dtype), depth_hypotheses.to(grid_dtype), ref_size, src_size, eps, pixels
+            src_T_ref.to(dtype), depth_hypotheses.to(dtype), ref_size, src_size, eps, pixels
         )
-        mask = _inside_mask(grid, in_front) if return_mask else None
+        return grid, inside_mask(grid, in_front) if with_mask else None
+
+
+def _sample(src_features: torch.Tensor, grid: torch.Tensor, align_corners: bool) -> torch.Tensor:
     # Half-precision features are sampled (and returned) in float32: a half-precision grid is pixels
     # off at 1600 px, and the variance of half-precision features cancels catastrophically.
-    with torch.autocast(device_type, enabled=False):
+    B, C = src_features.shape[:2]
+    _, D, height, width, _ = grid.shape
+    with torch.autocast(src_features.device.type, enabled=False):
         warped = F.grid_sample(
-            src_features.to(grid_dtype),
+            src_features.to(grid.dtype),
             grid.view(B, D * height, width, 2),
             mode="bilinear",
             padding_mode="zeros",
             align_corners=align_corners,
         )
-    return HomographyWarpOutput(warped.view(B, C, D, height, width), mask)
+    return warped.view(B, C, D, height, width)
+
+
+def warp_source_view(
+    src_features: torch.Tensor,
+    src_T_ref: torch.Tensor,
+    depth_hypotheses: torch.Tensor,
+    ref_size: tuple[int, int],
+    *,
+    hypotheses_grad: bool = False,
+    align_corners: bool = True,
+    eps: float = 1e-6,
+    pixels: Optional[torch.Tensor] = None,
+) -> torch.Tensor:
+    """:func:`homography_warp` from a precomputed ``src_T_ref = src_P @ inv(ref_P)``, without input checks.
+
+    Args:
+        src_features: ``(B, C, H_src, W_src)``.
+        src_T_ref: ``(B, 4, 4)``, e.g. from :func:`mvsblocks.geometry.relative_projection`.
+        depth_hypotheses: ``(B, D)`` or ``(B, D, H, W)``.
+        ref_size: the reference grid ``(H, W)``.
+        hypotheses_grad, align_corners, eps: as for :func:`homography_warp`.
+        pixels: :func:`mvsblocks.geometry.homogeneous_pixels` of ``ref_size``, to reuse across calls.
+
+    Returns:
+        ``(B, C, D, H, W)``.
+    """
+    grid, _ = _grid(src_features, src_T_ref, depth_hypotheses, ref_size, hypotheses_grad, eps, pixels, False)
+    return _sample(src_features, grid, align_corners)
 
 
 def _validate_warp_inputs(
@@ -202,6 +122,12 @@ def _validate_warp_inputs(
     if src_features.shape[-1] < 2 or src_features.shape[-2] < 2:
         raise ValueError(f"`src_features` must be at least 2x2 pixels, got {tuple(src_features.shape)}")
     check_positive(depth_hypotheses.detach(), "depth_hypotheses")
+    check_invertible(ref_proj.detach(), "ref_proj")
+
+
+def _ref_size(src_features: torch.Tensor, depth_hypotheses: torch.Tensor) -> tuple[int, int]:
+    shape = depth_hypotheses.shape if depth_hypotheses.dim() == 4 else src_features.shape
+    return (shape[-2], shape[-1])
 
 
 def homography_warp(
@@ -210,11 +136,11 @@ def homography_warp(
     ref_proj: torch.Tensor,
     depth_hypotheses: torch.Tensor,
     *,
-    return_mask: bool = False,
     hypotheses_grad: bool = False,
     align_corners: bool = True,
     eps: float = 1e-6,
-):
+    return_mask: Optional[bool] = None,
+) -> torch.Tensor:
     """Warp source features onto the reference grid for every depth hypothesis.
 
     A drop-in for CasMVSNet's ``homo_warping(src_fea, src_proj, ref_proj, depth_values)``.
@@ -225,17 +151,16 @@ def homography_warp(
         ref_proj: ``(B, 4, 4)`` reference projection matrix at the features' resolution.
         depth_hypotheses: ``(B, D)`` fronto-parallel planes shared by all pixels, or ``(B, D, H, W)``
             per-pixel hypotheses (their ``H, W`` define the reference grid).
-        return_mask: also return the validity mask (in front of the source camera, inside the image).
         hypotheses_grad: let the gradient reach ``depth_hypotheses`` and the projection matrices
             through the sampling grid. By default the grid is built without gradient, like the
             official code; the gradient always reaches ``src_features``.
         align_corners: ``True`` (default) samples pixel centres at integer coordinates. ``False``
             reproduces the official code run under torch >= 1.3, which is off by half a pixel.
         eps: minimal source-camera depth of a valid point.
+        return_mask: deprecated; use :func:`homography_warp_with_mask`.
 
     Returns:
-        ``warped (B, C, D, H, W)``, or :class:`HomographyWarpOutput` ``(warped, mask (B, D, H, W))``
-        when ``return_mask`` is True.
+        ``warped (B, C, D, H, W)``.
 
     Convention:
         Projection matrices are ``pad(K) @ E`` with world→camera ``E``; depth is camera z; pixel
@@ -252,29 +177,76 @@ def homography_warp(
         >>> homography_warp(feats, src_proj, ref_proj, torch.tensor([[1.0, 2.0, 4.0]])).shape
         torch.Size([1, 8, 3, 24, 32])
     """
+    if return_mask is not None:
+        warnings.warn(
+            "homography_warp(return_mask=...) is deprecated; call homography_warp_with_mask for the mask",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        if return_mask:
+            return homography_warp_with_mask(  # type: ignore[return-value]
+                src_features, src_proj, ref_proj, depth_hypotheses, hypotheses_grad=hypotheses_grad,
+                align_corners=align_corners, eps=eps,
+            )  # fmt: skip
     _validate_warp_inputs(src_features, src_proj, ref_proj, depth_hypotheses)
-    check_invertible(ref_proj.detach(), "ref_proj")
     src_T_ref = relative_projection(src_proj, ref_proj)
-    ref_size = tuple(depth_hypotheses.shape[-2:]) if depth_hypotheses.dim() == 4 else tuple(src_features.shape[-2:])
-    out = _warp_unchecked(
-        src_features, src_T_ref, depth_hypotheses, ref_size, return_mask, hypotheses_grad, align_corners, eps
+    return warp_source_view(
+        src_features,
+        src_T_ref,
+        depth_hypotheses,
+        _ref_size(src_features, depth_hypotheses),
+        hypotheses_grad=hypotheses_grad,
+        align_corners=align_corners,
+        eps=eps,
     )
-    return out if return_mask else out.warped
+
+
+def homography_warp_with_mask(
+    src_features: torch.Tensor,
+    src_proj: torch.Tensor,
+    ref_proj: torch.Tensor,
+    depth_hypotheses: torch.Tensor,
+    *,
+    hypotheses_grad: bool = False,
+    align_corners: bool = True,
+    eps: float = 1e-6,
+) -> HomographyWarpOutput:
+    """:func:`homography_warp` and the validity mask of every warped sample.
+
+    Args:
+        src_features, src_proj, ref_proj, depth_hypotheses, hypotheses_grad, align_corners, eps: as for
+            :func:`homography_warp`.
+
+    Returns:
+        :class:`HomographyWarpOutput` ``(warped (B, C, D, H, W), mask (B, D, H, W))``.
+
+    Example:
+        >>> P = torch.eye(4)[None]
+        >>> P[:, :3, :3] = torch.tensor([[50.0, 0, 15.5], [0, 50, 11.5], [0, 0, 1]])
+        >>> out = homography_warp_with_mask(torch.rand(1, 4, 24, 32), P, P, torch.tensor([[1.0, 3.0]]))
+        >>> out.warped.shape, bool(out.mask.all())
+        (torch.Size([1, 4, 2, 24, 32]), True)
+    """
+    _validate_warp_inputs(src_features, src_proj, ref_proj, depth_hypotheses)
+    src_T_ref = relative_projection(src_proj, ref_proj)
+    ref_size = _ref_size(src_features, depth_hypotheses)
+    grid, mask = _grid(src_features, src_T_ref, depth_hypotheses, ref_size, hypotheses_grad, eps, None, True)
+    return HomographyWarpOutput(_sample(src_features, grid, align_corners), mask)
 
 
 class DifferentiableHomography(nn.Module):
     """Module form of :func:`homography_warp`; it holds the settings and calls the function.
 
-    Args:
-        return_mask: return :class:`HomographyWarpOutput` with the validity mask.
+    Args (keyword-only):
         hypotheses_grad: let the gradient reach the hypotheses through the sampling grid.
         align_corners: integer pixel centres (default) or the official torch>=1.3 half-pixel behaviour.
         eps: minimal source-camera depth of a valid point.
+        return_mask: deprecated; call :meth:`with_mask` for the mask.
 
     Shape:
         - src_features: ``(B, C, H, W)``; src_proj, ref_proj: ``(B, 4, 4)``
         - depth_hypotheses: ``(B, D)`` or ``(B, D, H, W)``
-        - output: ``(B, C, D, H, W)``
+        - output: ``(B, C, D, H, W)``; :meth:`with_mask` also gives the mask ``(B, D, H, W)``
 
     Example:
         >>> warp = DifferentiableHomography()
@@ -287,50 +259,39 @@ class DifferentiableHomography(nn.Module):
 
     def __init__(
         self,
-        return_mask: bool = False,
+        *,
         hypotheses_grad: bool = False,
         align_corners: bool = True,
         eps: float = 1e-6,
+        return_mask: Optional[bool] = None,
     ) -> None:
         super().__init__()
-        self.return_mask = return_mask
+        if return_mask is not None:
+            warnings.warn(
+                "DifferentiableHomography(return_mask=...) is deprecated; call .with_mask(...) for the mask",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+        self.return_mask = bool(return_mask)
         self.hypotheses_grad = hypotheses_grad
         self.align_corners = align_corners
         self.eps = eps
 
+    def _settings(self) -> dict:
+        return {"hypotheses_grad": self.hypotheses_grad, "align_corners": self.align_corners, "eps": self.eps}
+
     def forward(
-        self,
-        src_features: torch.Tensor,
-        src_proj: torch.Tensor,
-        ref_proj: torch.Tensor,
-        depth_hypotheses: torch.Tensor,
-    ):
-        return homography_warp(
-            src_features,
-            src_proj,
-            ref_proj,
-            depth_hypotheses,
-            return_mask=self.return_mask,
-            hypotheses_grad=self.hypotheses_grad,
-            align_corners=self.align_corners,
-            eps=self.eps,
-        )
+        self, src_features: torch.Tensor, src_proj: torch.Tensor, ref_proj: torch.Tensor, depth_hypotheses: torch.Tensor
+    ) -> torch.Tensor:
+        if self.return_mask:  # deprecated
+            return self.with_mask(src_features, src_proj, ref_proj, depth_hypotheses)  # type: ignore[return-value]
+        return homography_warp(src_features, src_proj, ref_proj, depth_hypotheses, **self._settings())
+
+    def with_mask(
+        self, src_features: torch.Tensor, src_proj: torch.Tensor, ref_proj: torch.Tensor, depth_hypotheses: torch.Tensor
+    ) -> HomographyWarpOutput:
+        """The warped volume and its validity mask (:func:`homography_warp_with_mask`)."""
+        return homography_warp_with_mask(src_features, src_proj, ref_proj, depth_hypotheses, **self._settings())
 
     def extra_repr(self) -> str:
-        return (
-            f"return_mask={self.return_mask}, hypotheses_grad={self.hypotheses_grad}, "
-            f"align_corners={self.align_corners}"
-        )
-
-
-def relative_projection(src_proj: torch.Tensor, ref_proj: torch.Tensor) -> torch.Tensor:
-    """``src_P @ inv(ref_P)``, ``(..., 4, 4)`` (no checks).
-
-    Computed in the inputs' precision, exactly like the official code, so that official checkpoints
-    reproduce their outputs to float rounding (a float64 inverse is more accurate but drifts further
-    from the numbers the official models were trained and evaluated with). Never in half precision,
-    also under autocast.
-    """
-    dtype = _grid_dtype(torch.promote_types(src_proj.dtype, ref_proj.dtype))
-    with torch.autocast(src_proj.device.type, enabled=False):
-        return torch.matmul(src_proj.to(dtype), torch.linalg.inv(ref_proj.to(dtype)))
+        return f"hypotheses_grad={self.hypotheses_grad}, align_corners={self.align_corners}"

@@ -17,6 +17,7 @@ and :class:`mvsblocks.models.DDRNetOutput` all work. Keys read from each stage:
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any, Optional
 
@@ -145,20 +146,30 @@ def _parse_call(args: Sequence[Any], kwargs: dict[str, Any]):
     return refine, depth_gt_ms, mask_ms
 
 
-def cas_mvsnet_loss(inputs: Mapping[str, Any], depth_gt_ms, mask_ms, **kwargs) -> tuple[torch.Tensor, torch.Tensor]:
+def cas_mvsnet_loss(inputs: Mapping[str, Any], *args: Any, **kwargs: Any) -> tuple[torch.Tensor, torch.Tensor]:
     """Drop-in for CasMVSNet's ``cas_mvsnet_loss(inputs, depth_gt_ms, mask_ms, dlossw=...)``.
 
+    Also takes DDR-Net's official form ``(inputs, refine_depth_map, depth_gt_ms, mask_ms, dlossw=...)``.
     Plain CasMVSNet outputs give exactly the CasMVSNet loss; DDR-Net outputs that carry the keys listed
     in this module's docstring also get the refined terms with ``β = refined_weights`` (default (3, 0)).
+
+    Example:
+        >>> gt = {f"stage{i}": torch.full((1, 2, 2), 2.0) for i in (1, 2, 3)}
+        >>> mask = {k: torch.ones(1, 2, 2) for k in gt}
+        >>> total, last = cas_mvsnet_loss({k: {"depth": v + 1.0} for k, v in gt.items()}, gt, mask, dlossw=[1, 1, 1])
+        >>> round(total.item(), 3)
+        1.5
     """
     refined_weights = kwargs.pop("refined_weights", (3.0, 0.0))
     loss = MultiStageDepthLoss(dlossw=None, refined_weights=refined_weights)
-    return loss(inputs, depth_gt_ms, mask_ms, **kwargs)
-
-
-def ddr_loss(inputs: Mapping[str, Any], *args, **kwargs) -> tuple[torch.Tensor, torch.Tensor]:
-    """DDR-Net's loss; accepts ``(inputs, depth_gt_ms, mask_ms)`` and the official
-    ``(inputs, refine_depth_map, depth_gt_ms, mask_ms)`` forms, with ``dlossw=[...]``."""
-    refined_weights = kwargs.pop("refined_weights", (3.0, 0.0))
-    loss = MultiStageDepthLoss(dlossw=None, refined_weights=refined_weights)
     return loss(inputs, *args, **kwargs)
+
+
+def ddr_loss(inputs: Mapping[str, Any], *args: Any, **kwargs: Any) -> tuple[torch.Tensor, torch.Tensor]:
+    """Deprecated alias of :func:`cas_mvsnet_loss`, which takes both call forms."""
+    warnings.warn(
+        "ddr_loss is deprecated; cas_mvsnet_loss takes both the CasMVSNet and the DDR-Net call forms",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return cas_mvsnet_loss(inputs, *args, **kwargs)

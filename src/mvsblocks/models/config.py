@@ -1,4 +1,9 @@
-"""The frozen configuration of :class:`mvsblocks.models.DDRNet`."""
+"""The frozen configuration of :class:`mvsblocks.models.DDRNet`.
+
+Every field is a :func:`mvsblocks.settings.setting`: its help text is the ``--flag`` help of
+``mvsblocks train``, the row of the options table in ``docs/training.md`` and the ``Attributes`` entry
+below; ``sampler`` takes its choices from the sampler registry (:mod:`mvsblocks.ranges.registry`).
+"""
 
 from __future__ import annotations
 
@@ -8,92 +13,87 @@ from typing import Any, Optional
 
 from mvsblocks._checks import check_choice
 from mvsblocks.cost.volume import AGGREGATIONS
+from mvsblocks.ranges.registry import SAMPLERS, sampler_names
+from mvsblocks.settings import documented, field_choices, setting
 
 __all__ = ["CLAMP_POLICIES", "DDRNetConfig"]
 
 CLAMP_POLICIES = ("always", "official", "never")
 
+_PER_STAGE = ("num_hypotheses", "interval_ratios", "regularizer_channels")
 
+
+@documented
 @dataclass(frozen=True)
 class DDRNetConfig:
     """Settings of the reference DDR-Net; every sequence is a tuple with one entry per stage.
 
-    Attributes:
-        num_hypotheses: ``D_k`` per stage (paper: 48, 32, 8).
-        interval_ratios: ``r_k`` per stage (4, 2, 1).
-        sampler: ``"learned"`` (DDR-Net, REM + Eq. 4), ``"fixed"`` (CasMVSNet) or ``"variance"`` (UCSNet).
-        range_scale: the learned range's half-width is ``range_scale · (D_k/2) · r_k · Δ0 · C`` (1.5),
-            and the fixed range's is ``(D_k/2) · r_k · Δ0`` times ``fixed_scale``.
-        range_lambda: an absolute ``λ`` in scene units for the learned range (overrides ``range_scale``).
-        fixed_scale: factor of the fixed range's half-width.
-        variance_lambda: ``λ`` of the variance range.
-        clamp: ``"always"`` clamps every stage's range to the scene bounds (default for new models);
-            ``"official"`` only the second stage's (the official DDR-Net); ``"never"`` none (CasMVSNet).
-        depth_loss_weights: ``α_k`` (0.5, 1, 2).
-        refined_loss_weights: ``β_k`` (3, 0).
-        feature_channels: FPN base width (8 → 32/16/8 channels).
-        regularizer_channels: 3D U-Net base width per stage (8, 8, 8).
-        rem_channels: REM base width (8 → 16/32/32/16).
-        rem_plain_last: REM's last layer is a plain conv, so ``C ∈ (0, 1)`` instead of ``[0.5, 1)``.
-        aggregation: ``"variance"`` or ``"groupwise_correlation"`` (then ``groups`` per stage apply).
-        groups: group count per stage for group-wise correlation.
-        inverse_depth: sample the first stage uniformly in inverse depth.
-        first_item_only: take ``Δ0`` and the clamp bounds from batch item 0 (official behaviour).
-        align_corners: integer pixel centres in the warp (``False``: official code under torch >= 1.3).
-        soft_temperature: soft clamp window of the refined depth (``None``: the official hard clamp).
-        clamp_eps: ``eps`` of the refined depth (1e-10).
+    Example:
+        >>> config = DDRNetConfig(num_hypotheses=(16, 8, 8))
+        >>> config.num_stages, config.uses_rem, config.size_multiple
+        (3, True, 32)
+        >>> DDRNetConfig.official_casmvsnet().sampler_options()
+        {'scale': 1.0}
     """
 
-    num_hypotheses: tuple[int, ...] = (48, 32, 8)
-    interval_ratios: tuple[float, ...] = (4.0, 2.0, 1.0)
-    sampler: str = "learned"
-    range_scale: float = 1.5
-    range_lambda: Optional[float] = None
-    fixed_scale: float = 1.0
-    variance_lambda: float = 1.5
-    clamp: str = "always"
-    depth_loss_weights: tuple[float, ...] = (0.5, 1.0, 2.0)
-    refined_loss_weights: tuple[float, ...] = (3.0, 0.0)
-    feature_channels: int = 8
-    regularizer_channels: tuple[int, ...] = (8, 8, 8)
-    rem_channels: int = 8
-    rem_plain_last: bool = False
-    aggregation: str = "variance"
-    groups: tuple[int, ...] = (8, 8, 4)
-    inverse_depth: bool = False
-    first_item_only: bool = False
-    align_corners: bool = True
-    soft_temperature: Optional[float] = None
-    clamp_eps: float = 1e-10
+    num_hypotheses: tuple[int, ...] = setting((48, 32, 8), "D_k, hypotheses per stage (multiples of 8).")
+    interval_ratios: tuple[float, ...] = setting((4.0, 2.0, 1.0), "r_k, the interval ratio per stage.")
+    sampler: str = setting(
+        "learned",
+        "Next-stage range: DDR-Net's REM range, CasMVSNet's fixed range or UCSNet's variance range.",
+        choices=sampler_names,
+    )
+    range_scale: float = setting(1.5, "Learned range half-width range_scale · (D_k/2) · r_k · Δ0 · C.")
+    range_lambda: Optional[float] = setting(
+        None, "An absolute λ in scene units for the learned range (overrides range_scale)."
+    )
+    fixed_scale: float = setting(1.0, "Factor of the fixed range's half-width (D_k/2) · r_k · Δ0.")
+    variance_lambda: float = setting(1.5, "λ of the variance range.")
+    clamp: str = setting(
+        "always",
+        "Clamp the ranges to the scene bounds at every stage, only at stage 2 (the official DDR-Net), "
+        "or never (CasMVSNet).",
+        choices=CLAMP_POLICIES,
+    )
+    depth_loss_weights: tuple[float, ...] = setting((0.5, 1.0, 2.0), "α_k, depth-loss weight per stage.")
+    refined_loss_weights: tuple[float, ...] = setting(
+        (3.0, 0.0), "β_k, clamp-refined loss weight per stage (missing entries count as 0)."
+    )
+    feature_channels: int = setting(8, "FPN base width (8 gives 32/16/8 channels).")
+    regularizer_channels: tuple[int, ...] = setting((8, 8, 8), "3D U-Net base width per stage.")
+    rem_channels: int = setting(8, "REM base width (8 gives 16/32/32/16).")
+    rem_plain_last: bool = setting(False, "REM ends in a plain conv, so C lies in (0, 1) instead of [0.5, 1).")
+    aggregation: str = setting("variance", "Cost aggregation.", choices=AGGREGATIONS)
+    groups: tuple[int, ...] = setting((8, 8, 4), "Groups per stage of the group-wise correlation.")
+    inverse_depth: bool = setting(False, "Sample the first stage uniformly in inverse depth.")
+    first_item_only: bool = setting(False, "Take Δ0 and the clamp bounds from batch item 0 (the official behaviour).")
+    align_corners: bool = setting(
+        True, "Integer pixel centres in the warp (off: the official code under torch >= 1.3)."
+    )
+    soft_temperature: Optional[float] = setting(
+        None, "Soft clamp window of the refined depth, in hypothesis spacings (unset: the official hard clamp)."
+    )
+    clamp_eps: float = setting(1e-10, "eps of the clamp-refined depth.")
 
     def __post_init__(self) -> None:
-        for name in (
-            "num_hypotheses",
-            "interval_ratios",
-            "depth_loss_weights",
-            "refined_loss_weights",
-            "regularizer_channels",
-            "groups",
-        ):
-            value = getattr(self, name)
-            if not isinstance(value, tuple):
-                object.__setattr__(self, name, tuple(value))
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, list):
+                object.__setattr__(self, f.name, tuple(value))
+            choices = field_choices(f)
+            if choices is not None:
+                check_choice(getattr(self, f.name), f.name, choices)
         n = len(self.num_hypotheses)
         if n < 1:
             raise ValueError("`num_hypotheses` must hold at least one stage")
-        for name in ("interval_ratios", "regularizer_channels"):
+        for name in _PER_STAGE[1:] + (("groups",) if self.aggregation == "groupwise_correlation" else ()):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"`{name}` must have one entry per stage ({n}), got {getattr(self, name)}")
-        if self.aggregation == "groupwise_correlation" and len(self.groups) != n:
-            raise ValueError(f"`groups` must have one entry per stage ({n}), got {self.groups}")
         for d in self.num_hypotheses:
             if d < 2 or d % 8:
                 raise ValueError(
                     f"`num_hypotheses` entries must be multiples of 8 (3D U-Net), got {self.num_hypotheses}"
                 )
-        check_choice(self.sampler, "sampler", ("learned", "fixed", "variance"))
-        check_choice(self.clamp, "clamp", CLAMP_POLICIES)
-        check_choice(self.aggregation, "aggregation", AGGREGATIONS)
 
     @property
     def num_stages(self) -> int:
@@ -112,8 +112,12 @@ class DDRNetConfig:
 
     @property
     def uses_rem(self) -> bool:
-        """Whether stages ``1 .. N-1`` carry a REM (only the learned sampler needs it)."""
-        return self.sampler == "learned"
+        """Whether stages ``1 .. N-1`` carry a REM (samplers that read the uncertainty ``C`` need one)."""
+        return SAMPLERS[self.sampler].needs_uncertainty
+
+    def sampler_options(self) -> dict[str, Any]:
+        """The constructor options of the configured sampler, read from this config's fields."""
+        return {arg: getattr(self, name) for arg, name in SAMPLERS[self.sampler].config_fields.items()}
 
     def clamp_stage(self, stage: int) -> bool:
         """Whether stage ``stage`` (0-based) clamps its range to the scene bounds."""

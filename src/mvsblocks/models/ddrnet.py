@@ -9,68 +9,59 @@ Convention:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from importlib import resources
 from typing import Any, Optional, Union
 
 import torch
 from torch import nn
 
 from mvsblocks._checks import check_dim_size, check_floating, check_shape
-from mvsblocks.cost.volume import CostVolume
 from mvsblocks.geometry.cameras import Cameras, casmvsnet_projection_matrices
+from mvsblocks.interfaces import FeatureNet
 from mvsblocks.losses.clamp_refined import clamp_refined_depth
 from mvsblocks.losses.multistage import MultiStageDepthLoss
-from mvsblocks.models.config import DDRNetConfig
-from mvsblocks.models.outputs import DDRNetOutput, StageOutput
-from mvsblocks.models.stage import DepthStage
-from mvsblocks.nn.fpn import FeaturePyramid
-from mvsblocks.nn.onednn import MIN_ELEMENTS
-from mvsblocks.nn.unet3d import CostRegularizer3d
-from mvsblocks.ranges.rem import RangeEstimationModule
-from mvsblocks.ranges.samplers import (
-    DepthRangeSampler,
-    FixedRange,
-    FullRange,
-    LearnedRange,
-    PreviousStage,
-    VarianceRange,
+from mvsblocks.models.builders import (
+    RegularizerFactory,
+    RemFactory,
+    build_stage,
+    default_feature_net,
+    default_regularizer_factory,
+    default_rem_factory,
 )
+from mvsblocks.models.checkpoint import load_state_dict_strict
+from mvsblocks.models.config import DDRNetConfig
+from mvsblocks.models.official_keys import library_to_official_keys, official_to_library_keys
+from mvsblocks.models.outputs import DDRNetOutput, StageOutput
+from mvsblocks.nn.kernels import set_fast_inference
+from mvsblocks.nn.onednn import MIN_ELEMENTS
+from mvsblocks.ranges.sampler_base import PreviousStage
 from mvsblocks.ranges.scene import SceneRange
+from mvsblocks.settings import from_plain
 
-__all__ = ["DDRNet"]
+__all__ = ["DDRNet", "shipped_weights"]
 
 CameraInput = Union[Cameras, Mapping[str, torch.Tensor]]
 
 
-def _make_sampler(config: DDRNetConfig, stage: int) -> DepthRangeSampler:
-    if stage == 0:
-        return FullRange(inverse_depth=config.inverse_depth)
-    if config.sampler == "learned":
-        return LearnedRange(lam=config.range_lambda, scale=config.range_scale)
-    if config.sampler == "fixed":
-        return FixedRange(scale=config.fixed_scale)
-    return VarianceRange(lam=config.variance_lambda)
+def shipped_weights() -> list[str]:
+    """The names of the weights that ship inside the package (``mvsblocks/weights/{name}.pt``)."""
+    folder = resources.files("mvsblocks").joinpath("weights")
+    return sorted(p.name[:-3] for p in folder.iterdir() if p.name.endswith(".pt")) if folder.is_dir() else []
 
 
-def _make_stage(config: DDRNetConfig, stage: int, in_channels: int) -> DepthStage:
-    aggregation = config.aggregation
-    groups = config.groups[stage] if aggregation == "groupwise_correlation" else None
-    cost = CostVolume(aggregation, groups, align_corners=config.align_corners)
-    has_rem = config.uses_rem and stage < config.num_stages - 1
-    rem = (
-        RangeEstimationModule(config.num_hypotheses[stage], config.rem_channels, config.rem_plain_last)
-        if has_rem
-        else None
-    )
-    return DepthStage(
-        num_hypotheses=config.num_hypotheses[stage],
-        interval_ratio=config.interval_ratios[stage],
-        sampler=_make_sampler(config, stage),
-        regularizer=CostRegularizer3d(cost.out_channels(in_channels), config.regularizer_channels[stage]),
-        cost_volume=cost,
-        rem=rem,
-        clamp=config.clamp_stage(stage),
-    )
+def _check_feature_net(feature_net: nn.Module, num_stages: int) -> None:
+    declared = isinstance(feature_net, nn.Module) and isinstance(feature_net, FeatureNet)
+    if not declared or not isinstance(feature_net.out_channels, Sequence):
+        raise TypeError(
+            "`feature_net` must be an nn.Module with a sequence `out_channels` (channels per level, coarse first), "
+            f"got {type(feature_net).__name__}"
+        )
+    if len(feature_net.out_channels) != num_stages:
+        raise ValueError(
+            f"`feature_net` gives {len(feature_net.out_channels)} levels ({list(feature_net.out_channels)}) "
+            f"but the config has {num_stages} stages"
+        )
 
 
 class DDRNet(nn.Module):
@@ -78,6 +69,15 @@ class DDRNet(nn.Module):
 
     Args:
         config: a :class:`DDRNetConfig` (default: the paper's settings with the library's fixes).
+        feature_net: a :class:`mvsblocks.interfaces.FeatureNet` giving one feature map per stage, coarse
+            first (default: the paper's FPN, :func:`mvsblocks.models.builders.default_feature_net`).
+        regularizer_factory: ``(in_channels, stage) → nn.Module`` mapping a cost volume to logits
+            (default: a 3D U-Net per stage).
+        rem_factory: ``(num_hypotheses, stage) → nn.Module`` mapping a probability volume to the
+            uncertainty ``C`` (default: the paper's REM); used when the sampler needs ``C``.
+
+    Injected blocks keep the default parameter names (``feature.*``, ``stages.k.regularizer.*``,
+    ``stages.k.rem.*``), so checkpoints of the same architecture load.
 
     Forward:
         ``model(imgs, cameras_or_proj_matrices, depth_values)`` →
@@ -94,12 +94,25 @@ class DDRNet(nn.Module):
         (torch.Size([1, 64, 64]), torch.Size([1, 16, 16]))
     """
 
-    def __init__(self, config: Optional[DDRNetConfig] = None) -> None:
+    def __init__(
+        self,
+        config: Optional[DDRNetConfig] = None,
+        *,
+        feature_net: Optional[nn.Module] = None,
+        regularizer_factory: Optional[RegularizerFactory] = None,
+        rem_factory: Optional[RemFactory] = None,
+    ) -> None:
         super().__init__()
-        self.config = config or DDRNetConfig()
-        n = self.config.num_stages
-        self.feature = FeaturePyramid(self.config.feature_channels, num_stages=n)
-        self.stages = nn.ModuleList(_make_stage(self.config, k, self.feature.out_channels[k]) for k in range(n))
+        config = config or DDRNetConfig()
+        self.config = config
+        self.feature = feature_net if feature_net is not None else default_feature_net(config)
+        _check_feature_net(self.feature, config.num_stages)
+        regularizers = regularizer_factory or default_regularizer_factory(config)
+        rems = rem_factory or default_rem_factory(config)
+        channels = self.feature.out_channels
+        self.stages = nn.ModuleList(
+            build_stage(config, k, channels[k], regularizers, rems) for k in range(config.num_stages)
+        )
         self._register_load_state_dict_pre_hook(_accept_official_keys, with_module=True)
 
     # ------------------------------------------------------------------ inputs
@@ -147,7 +160,7 @@ class DDRNet(nn.Module):
         """Per-stage features ``(B, V, C_k, H_k, W_k)``, one FPN pass per view (BN statistics per view)."""
         stacked: list[Optional[torch.Tensor]] = [None] * self.config.num_stages
         # large inference inputs run channels-last (oneDNN's layout); small ones keep the official kernels
-        elements = imgs[:, 0].numel() * self.feature.conv0[0].out_channels
+        elements = imgs[:, 0].numel() * self.feature.out_channels[-1]
         large = self.lean_inference and not torch.is_grad_enabled() and elements >= MIN_ELEMENTS
         layout = torch.channels_last if large else torch.contiguous_format
         for view in range(imgs.shape[1]):
@@ -212,9 +225,7 @@ class DDRNet(nn.Module):
         """
         for stage in self.stages:
             stage.lean_inference = bool(enabled)
-        for module in self.modules():
-            if hasattr(module, "fast_inference"):
-                module.fast_inference = bool(enabled)
+        set_fast_inference(self, enabled)
         return self
 
     def loss(self) -> MultiStageDepthLoss:
@@ -228,22 +239,28 @@ class DDRNet(nn.Module):
 
     def official_state_dict(self) -> dict[str, torch.Tensor]:
         """The state dict under the official key names (``cost_regularization.k.*``, ``REM.k.*``)."""
-        from mvsblocks.models.checkpoint import library_to_official_keys
-
         return library_to_official_keys(self.state_dict())
 
     @classmethod
     def pretrained(cls, name: str = "synthetic", map_location: Any = "cpu") -> DDRNet:
-        """Load weights shipped with the package (see ``docs/weights.md``)."""
-        from mvsblocks.models.checkpoint import load_shipped_weights
+        """Load weights shipped with the package (see ``docs/weights.md``), in eval mode.
 
-        return load_shipped_weights(name, map_location)
+        Raises:
+            ValueError: no shipped weights of that name (the available ones are listed).
+        """
+        available = shipped_weights()
+        if name not in available:
+            raise ValueError(f"no shipped weights named {name!r}; available: {available}")
+        folder = resources.files("mvsblocks").joinpath("weights")
+        with resources.as_file(folder.joinpath(f"{name}.pt")) as path:
+            payload = torch.load(path, map_location=map_location, weights_only=True)
+        model = cls(from_plain(DDRNetConfig, payload["config"], f"shipped weights {name!r}"))
+        load_state_dict_strict(model, payload["model"], f"shipped weights {name!r}")
+        return model.eval()
 
 
 def _accept_official_keys(module, state_dict, prefix, local_metadata, strict, missing, unexpected, errors):
     """Rename official checkpoint keys in place so ``load_state_dict(official)`` just works."""
-    from mvsblocks.models.checkpoint import official_to_library_keys
-
     own = [k for k in state_dict if k.startswith(prefix)]
     renamed = official_to_library_keys({k[len(prefix) :]: state_dict[k] for k in own})
     if set(renamed) != {k[len(prefix) :] for k in own}:

@@ -1,7 +1,16 @@
-"""One coarse-to-fine stage: sample → warp → aggregate → regularise → softmax → soft-argmin → REM.
+"""One coarse-to-fine stage: sample → warp + aggregate → regularise → soft-argmin → REM.
 
 The same class serves every stage; what differs between stages (hypothesis count, interval ratio,
-sampler, clamping, whether a REM follows) is configuration, not control flow.
+clamping, sampler, whether a REM follows) lives in the blocks it is given, not in control flow. The
+stage composes public blocks through their declared interfaces:
+
+- a :class:`mvsblocks.ranges.DepthRangeSampler` (``sampler(prev, scene, size)``, ``sampler.bounds``);
+- a :class:`mvsblocks.cost.CostVolume`;
+- a regulariser ``(B, C, D, H, W) → (B, 1, D, H, W)`` logits; when it declares
+  :class:`mvsblocks.interfaces.StreamableRegularizer`, inference may stream the cost volume through its
+  first block instead of materialising the volume;
+- a :class:`mvsblocks.regression.SoftArgmin`;
+- optionally a REM ``(B, D, H, W) → (B, H, W)``.
 """
 
 from __future__ import annotations
@@ -9,16 +18,15 @@ from __future__ import annotations
 from typing import NamedTuple, Optional
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
-from mvsblocks.cost.fused import can_fuse_first_block, fused_cost_volume_block
-from mvsblocks.cost.volume import CostVolume, _cost_volume_unchecked
+from mvsblocks.cost.module import CostVolume
+from mvsblocks.interfaces import StreamableRegularizer
 from mvsblocks.models.outputs import StageOutput
 from mvsblocks.nn.onednn import MIN_ELEMENTS
-from mvsblocks.ranges.samplers import DepthRangeSampler, PreviousStage
+from mvsblocks.ranges.sampler_base import DepthRangeSampler, PreviousStage
 from mvsblocks.ranges.scene import SceneRange
-from mvsblocks.regression import _expected, photometric_confidence
+from mvsblocks.regression.soft_argmin import SoftArgmin
 
 __all__ = ["DepthStage", "StageResult"]
 
@@ -40,42 +48,53 @@ class DepthStage(nn.Module):
     """A depth-estimation stage.
 
     Args:
-        num_hypotheses: ``D_k``.
-        interval_ratio: ``r_k``.
-        sampler: the range sampler (:class:`mvsblocks.ranges.FullRange` for the first stage).
+        sampler: the range sampler, holding ``D_k``, ``r_k`` and the clamp
+            (:class:`mvsblocks.ranges.FullRange` for the first stage).
         regularizer: maps the cost volume ``(B, C', D, H, W)`` to logits ``(B, 1, D, H, W)``.
-        cost_volume: the :class:`mvsblocks.cost.CostVolume` settings.
+        cost_volume: the :class:`mvsblocks.cost.CostVolume` (default: variance).
+        soft_argmin: the :class:`mvsblocks.regression.SoftArgmin` applied to the logits (default: logits).
         rem: a REM applied to this stage's probability volume, or ``None``.
-        clamp: clamp this stage's range to the scene bounds.
 
     Attributes:
-        lean_inference: without autograd, stream large cost volumes through the regulariser's first
-            block instead of materialising them (default True; see :mod:`mvsblocks.cost.fused`).
+        lean_inference: without autograd, stream large cost volumes through a
+            :class:`~mvsblocks.interfaces.StreamableRegularizer`'s first block instead of materialising
+            them (default True; see :mod:`mvsblocks.cost.fused`).
 
     Shape:
         - features: ``(B, V, C, H, W)``; proj: ``(B, V, 4, 4)`` at this stage's resolution
         - output: :class:`StageResult`
+
+    Example:
+        >>> from mvsblocks.nn import CostRegularizer3d
+        >>> from mvsblocks.ranges import FullRange
+        >>> stage = DepthStage(FullRange(8), CostRegularizer3d(4))
+        >>> P = torch.eye(4).repeat(1, 2, 1, 1); P[0, 1, 0, 3] = -1.0
+        >>> P[..., :3, :3] = torch.tensor([[20.0, 0, 7.5], [0, 20, 7.5], [0, 0, 1]])
+        >>> scene = SceneRange.from_depth_values(torch.linspace(2.0, 9.0, 32)[None])
+        >>> stage(torch.rand(1, 2, 4, 16, 16), P, scene).output.depth.shape
+        torch.Size([1, 16, 16])
     """
 
     def __init__(
         self,
-        num_hypotheses: int,
-        interval_ratio: float,
         sampler: DepthRangeSampler,
         regularizer: nn.Module,
-        cost_volume: CostVolume,
+        cost_volume: Optional[CostVolume] = None,
+        soft_argmin: Optional[SoftArgmin] = None,
         rem: Optional[nn.Module] = None,
-        clamp: bool = True,
     ) -> None:
         super().__init__()
-        self.num_hypotheses = num_hypotheses
-        self.interval_ratio = float(interval_ratio)
-        self.clamp = clamp
         self.sampler = sampler
-        self.cost_volume = cost_volume
+        self.cost_volume = cost_volume if cost_volume is not None else CostVolume()
         self.regularizer = regularizer
+        self.soft_argmin = soft_argmin if soft_argmin is not None else SoftArgmin("logits")
         self.rem = rem
         self.lean_inference = True
+
+    @property
+    def num_hypotheses(self) -> int:
+        """``D_k`` (held by the sampler)."""
+        return self.sampler.num_hypotheses
 
     def forward(
         self,
@@ -85,51 +104,39 @@ class DepthStage(nn.Module):
         prev: Optional[PreviousStage] = None,
     ) -> StageResult:
         size = (features.shape[-2], features.shape[-1])
-        sample = self.sampler(prev, self.num_hypotheses, self.interval_ratio, size, scene, self.clamp)
-        prev_bounds = None
-        if prev is not None:
-            prev_bounds = self.sampler.bounds(prev, self.num_hypotheses, self.interval_ratio, scene, self.clamp)
+        sample = self.sampler(prev, scene, size)
+        prev_bounds = self.sampler.bounds(prev, scene) if prev is not None else None
         # The warp never differentiates through the hypotheses; the regression does (as in the official
         # code), which is how the next stages' depth losses reach the previous stage's REM.
         hypotheses = sample.hypotheses
         logits = self._regularised_cost(features, proj, hypotheses.detach()).squeeze(1)
-        probability = F.softmax(logits.float(), dim=1)
-        depth = _expected(probability, hypotheses)
-        confidence = photometric_confidence(probability)
+        regressed = self.soft_argmin(logits, hypotheses)
+        probability = regressed.probability
         uncertainty = self.rem(probability.detach()) if self.rem is not None else None
-        output = StageOutput(depth, confidence, probability, hypotheses.detach(), uncertainty)
+        output = StageOutput(regressed.depth, regressed.confidence, probability, hypotheses.detach(), uncertainty)
         return StageResult(output, prev_bounds)
 
-    def _lean(self, volume_elements: int) -> bool:
-        """Stream the cost volume through the first 3D block: inference on large volumes only.
+    def _streams(self, features: torch.Tensor, hypotheses: torch.Tensor) -> bool:
+        """Stream the cost volume through the regulariser's first block: inference on large volumes only.
 
         Small volumes (below :data:`mvsblocks.nn.onednn.MIN_ELEMENTS`) take the plain path, whose
         numbers match the official code's to float rounding.
         """
-        first = getattr(self.regularizer, "conv0", None)
-        return (
-            self.lean_inference
-            and not torch.is_grad_enabled()
-            and not torch.compiler.is_compiling()  # compiled graphs fuse the plain path themselves
-            and volume_elements >= MIN_ELEMENTS
-            and hasattr(self.regularizer, "decode")
-            and first is not None
-            and can_fuse_first_block(first)
-        )
+        if not (self.lean_inference and isinstance(self.regularizer, StreamableRegularizer)):
+            return False
+        if torch.compiler.is_compiling():  # compiled graphs fuse the plain path themselves
+            return False
+        B, _, C, H, W = features.shape
+        elements = B * self.cost_volume.out_channels(C) * hypotheses.shape[1] * H * W
+        return elements >= MIN_ELEMENTS and self.cost_volume.can_stream_into(self.regularizer.first_block())
 
     def _regularised_cost(self, features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:
-        """Logits ``(B, 1, D, H, W)``; in inference the cost volume streams through the first 3D block."""
-        cv = self.cost_volume
-        B, _, C, H, W = features.shape
-        if self._lean(B * cv.out_channels(C) * hypotheses.shape[1] * H * W):
-            first = fused_cost_volume_block(
-                features, proj, hypotheses, self.regularizer.conv0, cv.aggregation, cv.groups, cv.align_corners
-            )
-            return self.regularizer.decode(first)
-        volume = _cost_volume_unchecked(
-            features, proj, hypotheses, cv.aggregation, cv.groups, cv.depth_chunk, cv.align_corners
-        )
-        return self.regularizer(volume)
+        """Logits ``(B, 1, D, H, W)``; in inference the cost volume may stream through the first block."""
+        if self._streams(features, hypotheses):
+            regularizer: StreamableRegularizer = self.regularizer  # type: ignore[assignment]
+            first = self.cost_volume.stream_first_block(features, proj, hypotheses, regularizer.first_block())
+            return regularizer.decode(first)
+        return self.regularizer(self.cost_volume(features, proj, hypotheses))
 
     def extra_repr(self) -> str:
-        return f"num_hypotheses={self.num_hypotheses}, interval_ratio={self.interval_ratio}, clamp={self.clamp}"
+        return f"lean_inference={self.lean_inference}"

@@ -1,9 +1,11 @@
 """Network blocks: ConvNormAct layers, the FPN feature net and the 3D U-Net regulariser."""
 
 from mvsblocks.nn.fpn import FeaturePyramid
+from mvsblocks.nn.kernels import set_fast_inference
 from mvsblocks.nn.layers import (
     ConvNormAct2d,
     ConvNormAct3d,
+    ConvNormActNd,
     ConvTransposeNormAct2d,
     ConvTransposeNormAct3d,
     LayerFactory,
@@ -13,9 +15,11 @@ from mvsblocks.nn.unet3d import CostRegularizer3d
 __all__ = [
     "ConvNormAct2d",
     "ConvNormAct3d",
+    "ConvNormActNd",
     "ConvTransposeNormAct2d",
     "ConvTransposeNormAct3d",
     "CostRegularizer3d",
     "FeaturePyramid",
     "LayerFactory",
+    "set_fast_inference",
 ]

@@ -13,12 +13,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from mvsblocks.interfaces import FeatureNet
 from mvsblocks.nn.layers import ConvNormAct2d, LayerFactory
 
 __all__ = ["FeaturePyramid"]
 
 
-class FeaturePyramid(nn.Module):
+class FeaturePyramid(nn.Module, FeatureNet):
     """A top-down feature pyramid over a stride-2 encoder.
 
     Encoder level 0 is two 3×3 convs at full resolution; level ``i >= 1`` is a 5×5 stride-2 conv and two

@@ -13,11 +13,13 @@ import torch
 from torch import nn
 from torch.nn.modules.batchnorm import _BatchNorm
 
+from mvsblocks.interfaces import DepthLocalBlock
 from mvsblocks.nn.onednn import conv_forward, use_onednn
 
 __all__ = [
     "ConvNormAct2d",
     "ConvNormAct3d",
+    "ConvNormActNd",
     "ConvTransposeNormAct2d",
     "ConvTransposeNormAct3d",
     "LayerFactory",
@@ -37,7 +39,9 @@ def _act(act_layer: Optional[LayerFactory]) -> nn.Module:
         return act_layer()
 
 
-class _ConvNormAct(nn.Module):
+class ConvNormActNd(nn.Module):
+    """Base of the ``Conv → norm → activation`` blocks; subclasses set ``conv_type`` and ``default_norm``."""
+
     conv_type: type[nn.Module] = nn.Conv2d
     default_norm: type[nn.Module] = nn.BatchNorm2d
     #: fold an eval-mode BatchNorm into the convolution when autograd is off (see :meth:`can_fold`)
@@ -75,8 +79,11 @@ class _ConvNormAct(nn.Module):
         self.bn = norm_layer(out_channels) if norm_layer is not None else nn.Identity()
         self.act = _act(act_layer)
 
-    def forward(self, x: torch.Tensor, padding: Optional[tuple[int, ...]] = None) -> torch.Tensor:
-        """Apply the block; ``padding`` overrides the convolution's (used to stream depth chunks)."""
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self._apply_block(x, None)
+
+    def _apply_block(self, x: torch.Tensor, padding: Optional[tuple[int, ...]]) -> torch.Tensor:
+        """The block with the convolution's padding replaced by ``padding`` (when given)."""
         fast = self.fast_inference
         if self.can_fold(x):
             weight, bias = self.folded_parameters()
@@ -104,6 +111,28 @@ class _ConvNormAct(nn.Module):
             return False
         return bool(self.fold_norm) or (x is not None and self.fast_inference and use_onednn(x, self.conv.weight))
 
+    def is_depth_local(self) -> bool:
+        """Whether output depth plane ``d`` reads only input planes ``d-1 .. d+1`` in the current mode.
+
+        True for a 3D, 3-deep, stride-1, dilation-1, zero-padded-by-1 convolution without groups whose
+        norm is none or an eval-mode BatchNorm (a training-mode or group norm would see only a chunk).
+        """
+        conv, norm = self.conv, self.bn
+        if not isinstance(conv, nn.Conv3d) or conv.groups != 1 or conv.padding_mode != "zeros":
+            return False
+        shape_ok = conv.kernel_size[0] == 3 and conv.padding[0] == 1
+        shape_ok = shape_ok and conv.stride == (1, 1, 1) and conv.dilation == (1, 1, 1)
+        norm_ok = isinstance(norm, nn.Identity) or (isinstance(norm, _BatchNorm) and not norm.training)
+        return shape_ok and norm_ok
+
+    def forward_depth_window(self, window: torch.Tensor) -> torch.Tensor:
+        """The block without depth padding: ``(B, C_in, n + 2, H, W) → (B, C_out, n, H, W)``.
+
+        Streams a volume through a depth-local block (:meth:`is_depth_local`) a few planes at a time;
+        the caller supplies the depth neighbours (or zero planes at the volume's ends).
+        """
+        return self._apply_block(window, (0, *self.conv.padding[1:]))
+
     def folded_parameters(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(weight, bias)`` of the convolution with the eval-mode BatchNorm folded in."""
         bn, conv = self.bn, self.conv
@@ -121,7 +150,7 @@ class _ConvNormAct(nn.Module):
         return conv.weight * scale.view(shape), shift
 
 
-class ConvNormAct2d(_ConvNormAct):
+class ConvNormAct2d(ConvNormActNd):
     """``Conv2d → norm → activation``; ``(B, C_in, H, W) → (B, C_out, H', W')``.
 
     Args:
@@ -140,7 +169,7 @@ class ConvNormAct2d(_ConvNormAct):
     default_norm = nn.BatchNorm2d
 
 
-class ConvNormAct3d(_ConvNormAct):
+class ConvNormAct3d(ConvNormActNd, DepthLocalBlock):
     """``Conv3d → norm → activation``; ``(B, C_in, D, H, W) → (B, C_out, D', H', W')``.
 
     Example:
@@ -152,7 +181,7 @@ class ConvNormAct3d(_ConvNormAct):
     default_norm = nn.BatchNorm3d
 
 
-class ConvTransposeNormAct2d(_ConvNormAct):
+class ConvTransposeNormAct2d(ConvNormActNd):
     """``ConvTranspose2d → norm → activation`` (pass ``output_padding=1`` for an exact 2× upsampling).
 
     Example:
@@ -164,7 +193,7 @@ class ConvTransposeNormAct2d(_ConvNormAct):
     default_norm = nn.BatchNorm2d
 
 
-class ConvTransposeNormAct3d(_ConvNormAct):
+class ConvTransposeNormAct3d(ConvNormActNd):
     """``ConvTranspose3d → norm → activation``; the 3D U-Net's decoder block.
 
     Example:

@@ -12,13 +12,14 @@ from typing import Optional
 import torch
 from torch import nn
 
+from mvsblocks.interfaces import StreamableRegularizer
 from mvsblocks.nn.layers import ConvNormAct3d, ConvTransposeNormAct3d, LayerFactory
 from mvsblocks.nn.onednn import conv_forward
 
 __all__ = ["CostRegularizer3d"]
 
 
-class CostRegularizer3d(nn.Module):
+class CostRegularizer3d(nn.Module, StreamableRegularizer):
     """3D U-Net that turns a cost volume into one logit per hypothesis.
 
     Args:
@@ -63,6 +64,10 @@ class CostRegularizer3d(nn.Module):
 
     def forward(self, volume: torch.Tensor) -> torch.Tensor:
         return self.decode(self.conv0(volume))
+
+    def first_block(self) -> ConvNormAct3d:
+        """``conv0``, the block a cost volume may be streamed through (:mod:`mvsblocks.cost.fused`)."""
+        return self.conv0
 
     def decode(self, conv0: torch.Tensor) -> torch.Tensor:
         """Everything after ``conv0``: ``(B, base, D, H, W) → (B, 1, D, H, W)``.

@@ -1,17 +1,9 @@
-"""Depth ranges: the scene range, range samplers (full, fixed, variance, learned) and REM."""
+"""Depth ranges: the scene range, range samplers (full, fixed, variance, learned), their registry and REM."""
 
+from mvsblocks.ranges.registry import SAMPLERS, make_sampler, register_sampler, sampler_names
 from mvsblocks.ranges.rem import REM, RangeEstimationModule
-from mvsblocks.ranges.samplers import (
-    SAMPLERS,
-    DepthRangeSampler,
-    FixedRange,
-    FullRange,
-    LearnedRange,
-    PreviousStage,
-    RangeSample,
-    VarianceRange,
-    make_sampler,
-)
+from mvsblocks.ranges.sampler_base import DepthRangeSampler, PreviousStage, RangeSample, RelativeRange
+from mvsblocks.ranges.samplers import FixedRange, FullRange, LearnedRange, VarianceRange
 from mvsblocks.ranges.scene import SceneRange, uniform_hypotheses
 
 __all__ = [
@@ -24,8 +16,11 @@ __all__ = [
     "PreviousStage",
     "RangeEstimationModule",
     "RangeSample",
+    "RelativeRange",
     "SceneRange",
     "VarianceRange",
     "make_sampler",
+    "register_sampler",
+    "sampler_names",
     "uniform_hypotheses",
 ]

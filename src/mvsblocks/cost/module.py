@@ -1,0 +1,100 @@
+"""The :class:`CostVolume` module: the settings of :func:`mvsblocks.cost.cost_volume`, and its streamed form."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import torch
+from torch import nn
+
+from mvsblocks._checks import check_choice, check_positive_int
+from mvsblocks.cost.fused import can_fuse_first_block, fused_cost_volume_block
+from mvsblocks.cost.volume import AGGREGATIONS, cost_volume, validate_cost_inputs
+from mvsblocks.interfaces import DepthLocalBlock
+
+__all__ = ["CostVolume"]
+
+
+class CostVolume(nn.Module):
+    """Module form of :func:`~mvsblocks.cost.cost_volume`; holds the aggregation settings.
+
+    Args:
+        aggregation: ``"variance"`` or ``"groupwise_correlation"``.
+        groups: number of groups ``G`` for group-wise correlation.
+        depth_chunk: hypotheses per chunk in inference (``None``: automatic).
+        align_corners: integer pixel centres (default).
+        check_values: check that hypotheses are positive and reference projections invertible on every
+            call (``False`` for callers, such as :class:`mvsblocks.models.DDRNet`, that validate their
+            cameras once at their boundary). Shapes are always checked.
+
+    Shape:
+        - features: ``(B, V, C, H, W)``, proj: ``(B, V, 4, 4)``, hypotheses: ``(B, D)`` or ``(B, D, H, W)``
+        - output: ``(B, C, D, H, W)`` or ``(B, G, D, H, W)``
+
+    Example:
+        >>> cv = CostVolume("groupwise_correlation", groups=4)
+        >>> P = torch.eye(4).repeat(2, 3, 1, 1)
+        >>> P[..., :3, :3] = torch.tensor([[40.0, 0, 15.5], [0, 40, 11.5], [0, 0, 1]])
+        >>> cv(torch.rand(2, 3, 8, 24, 32), P, torch.rand(2, 5) + 1).shape
+        torch.Size([2, 4, 5, 24, 32])
+    """
+
+    def __init__(
+        self,
+        aggregation: str = "variance",
+        groups: Optional[int] = None,
+        depth_chunk: Optional[int] = None,
+        align_corners: bool = True,
+        check_values: bool = True,
+    ) -> None:
+        super().__init__()
+        check_choice(aggregation, "aggregation", AGGREGATIONS)
+        if aggregation == "groupwise_correlation":
+            check_positive_int(groups, "groups")
+        self.aggregation = aggregation
+        self.groups = groups
+        self.depth_chunk = depth_chunk
+        self.align_corners = align_corners
+        self.check_values = check_values
+
+    def out_channels(self, in_channels: int) -> int:
+        """Channels of the cost volume built from ``in_channels``-channel features."""
+        return in_channels if self.aggregation == "variance" else int(self.groups)
+
+    def forward(self, features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:
+        return cost_volume(
+            features,
+            proj,
+            hypotheses,
+            self.aggregation,
+            self.groups,
+            self.depth_chunk,
+            self.align_corners,
+            self.check_values,
+        )
+
+    def can_stream_into(self, block: object) -> bool:
+        """Whether :meth:`stream_first_block` can take ``block`` now (autograd off, depth-local block)."""
+        return not torch.is_grad_enabled() and can_fuse_first_block(block)
+
+    def stream_first_block(
+        self, features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor, block: DepthLocalBlock
+    ) -> torch.Tensor:
+        """``block(self(features, proj, hypotheses))`` built a few planes at a time (autograd off).
+
+        Args:
+            features, proj, hypotheses: as for :meth:`forward`.
+            block: a :class:`~mvsblocks.interfaces.DepthLocalBlock`, e.g. a regulariser's
+                :meth:`~mvsblocks.interfaces.StreamableRegularizer.first_block`.
+
+        Returns:
+            ``(B, C_out, D, H, W)`` in ``channels_last_3d``, equal to the block of the whole volume.
+        """
+        validate_cost_inputs(features, proj, hypotheses, self.aggregation, self.groups, self.check_values)
+        return fused_cost_volume_block(
+            features, proj, hypotheses, block, self.aggregation, self.groups, self.align_corners
+        )
+
+    def extra_repr(self) -> str:
+        extra = f", groups={self.groups}" if self.aggregation != "variance" else ""
+        return f"aggregation={self.aggregation!r}{extra}"

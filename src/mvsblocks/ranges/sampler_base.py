@@ -1,0 +1,158 @@
+"""The interface every depth-range sampler implements, and the base of the ranges around the previous depth.
+
+A sampler turns the previous stage into this stage's per-pixel hypotheses. Its per-stage constants (the
+hypothesis count ``D_k``, the interval ratio ``r_k``, whether to clamp to the scene) are given to its
+constructor; a call takes only what changes per forward: the previous stage, the scene range and the
+output size.
+
+- :meth:`DepthRangeSampler.forward` ``(prev, scene, size)`` → :class:`RangeSample` at ``size``;
+- :meth:`DepthRangeSampler.bounds` ``(prev, scene)`` → the same range ``(lo, hi)`` at the previous
+  stage's resolution (what the clamp-refined loss of the previous stage needs).
+
+:class:`RelativeRange` is the base of the ranges ``[d - below, d + above]`` around the previous depth
+``d``: subclasses define only :meth:`RelativeRange.half_widths`. The range is formed at the requested
+size (maps upsampled bilinearly, ``align_corners=False``), clamped to the scene's ``[min, max]`` when
+the sampler clamps, and sampled with ``D_k`` uniformly spaced hypotheses, spacing ``(hi - lo) / (D_k - 1)``.
+
+Convention:
+    ``r_k`` is the stage's interval ratio (4, 2, 1 on DTU) and ``Δ0`` the scene's base interval
+    (:class:`mvsblocks.ranges.SceneRange`), both per batch item. Depth maps are ``(B, H, W)``.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Mapping
+from typing import ClassVar, NamedTuple, Optional
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from mvsblocks._checks import check_positive_int
+from mvsblocks.ranges.scene import SceneRange, uniform_hypotheses
+
+__all__ = ["DepthRangeSampler", "PreviousStage", "RangeSample", "RelativeRange", "stage_interval", "upsample_map"]
+
+
+class PreviousStage(NamedTuple):
+    """What a sampler reads from the previous stage (all at that stage's resolution).
+
+    Attributes:
+        depth: ``(B, h, w)``.
+        probability: ``(B, D_prev, h, w)``.
+        hypotheses: ``(B, D_prev, h, w)`` or ``(B, D_prev)``.
+        uncertainty: ``(B, h, w)`` REM output ``C``, or ``None``.
+    """
+
+    depth: torch.Tensor
+    probability: torch.Tensor
+    hypotheses: torch.Tensor
+    uncertainty: Optional[torch.Tensor] = None
+
+
+class RangeSample(NamedTuple):
+    """A sampled range.
+
+    Attributes:
+        hypotheses: ``(B, D_k, H, W)``, uniformly spaced from ``lo`` to ``hi``.
+        lo: ``(B, H, W)`` lower bound.
+        hi: ``(B, H, W)`` upper bound.
+    """
+
+    hypotheses: torch.Tensor
+    lo: torch.Tensor
+    hi: torch.Tensor
+
+
+def upsample_map(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Bilinear upsampling (``align_corners=False``) of a ``(B, h, w)`` map to ``size = (H, W)``."""
+    if tuple(x.shape[-2:]) == tuple(size):
+        return x
+    return F.interpolate(x.unsqueeze(1), size=size, mode="bilinear", align_corners=False).squeeze(1)
+
+
+def stage_interval(interval_ratio: float, scene: SceneRange, like: torch.Tensor, factor: float = 1.0) -> torch.Tensor:
+    """``factor · r_k · Δ0`` per item as ``(B, 1, 1)``, formed in float64 and rounded once to ``like``'s dtype."""
+    return (factor * interval_ratio * scene.interval.double()).to(like.dtype).view(-1, 1, 1)
+
+
+class DepthRangeSampler(nn.Module, abc.ABC):
+    """The sampler interface.
+
+    Args:
+        num_hypotheses: ``D_k``, hypotheses per pixel.
+
+    Attributes:
+        needs_uncertainty: whether the previous stage must carry a REM uncertainty ``C``.
+        config_fields: constructor arguments that :class:`mvsblocks.models.DDRNetConfig` fields supply,
+            ``{argument: config field}``.
+    """
+
+    needs_uncertainty: ClassVar[bool] = False
+    config_fields: ClassVar[Mapping[str, str]] = {}
+
+    def __init__(self, num_hypotheses: int) -> None:
+        super().__init__()
+        check_positive_int(num_hypotheses, "num_hypotheses")
+        self.num_hypotheses = num_hypotheses
+
+    @abc.abstractmethod
+    def forward(self, prev: Optional[PreviousStage], scene: SceneRange, size: tuple[int, int]) -> RangeSample:
+        """Sample ``D_k`` hypotheses per pixel at ``size = (H, W)``.
+
+        Args:
+            prev: the previous stage (detached by the caller), or ``None`` at the first stage.
+            scene: per-item scene bounds and ``Δ0``.
+            size: this stage's ``(H, W)``.
+        """
+
+    @abc.abstractmethod
+    def bounds(self, prev: PreviousStage, scene: SceneRange) -> tuple[torch.Tensor, torch.Tensor]:
+        """The range ``(lo, hi)`` that :meth:`forward` samples, at the previous stage's resolution ``(B, h, w)``."""
+
+
+class RelativeRange(DepthRangeSampler):
+    """A range ``[d - below, d + above]`` around the previous depth ``d``.
+
+    Args:
+        num_hypotheses: ``D_k``.
+        interval_ratio: ``r_k``.
+        clamp: clamp the range to the scene's ``[min, max]``.
+    """
+
+    def __init__(self, num_hypotheses: int, interval_ratio: float, *, clamp: bool = True) -> None:
+        super().__init__(num_hypotheses)
+        self.interval_ratio = float(interval_ratio)
+        self.clamp = bool(clamp)
+
+    @abc.abstractmethod
+    def half_widths(
+        self, prev: PreviousStage, scene: SceneRange, size: tuple[int, int]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(below, above)``, broadcastable to ``(B, *size)``: the range is ``[d - below, d + above]``.
+
+        Maps the widths depend on (``C``, ``σ``) are upsampled to ``size`` before they are scaled, in the
+        order of operations of the official code.
+        """
+
+    def _bounds_at(self, prev: PreviousStage, scene: SceneRange, size: tuple[int, int]):
+        depth = upsample_map(prev.depth, size)
+        below, above = self.half_widths(prev, scene, size)
+        lo, hi = depth - below, depth + above
+        if not self.clamp:
+            return lo, hi
+        depth_min, depth_max = scene.view()
+        return torch.maximum(lo, depth_min), torch.minimum(hi, depth_max)
+
+    def bounds(self, prev: PreviousStage, scene: SceneRange) -> tuple[torch.Tensor, torch.Tensor]:
+        return self._bounds_at(prev, scene, (prev.depth.shape[-2], prev.depth.shape[-1]))
+
+    def forward(self, prev: Optional[PreviousStage], scene: SceneRange, size: tuple[int, int]) -> RangeSample:
+        if prev is None:
+            raise ValueError(f"{type(self).__name__} needs the previous stage; use FullRange for the first stage")
+        lo, hi = self._bounds_at(prev, scene, size)
+        return RangeSample(uniform_hypotheses(lo, hi, self.num_hypotheses), lo, hi)
+
+    def extra_repr(self) -> str:
+        return f"num_hypotheses={self.num_hypotheses}, interval_ratio={self.interval_ratio}, clamp={self.clamp}"

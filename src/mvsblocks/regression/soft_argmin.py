@@ -1,0 +1,161 @@
+"""Soft-argmin depth regression (paper Eq. 3): from a logit, cost or probability volume to depth.
+
+Convention:
+    Volumes are ``(B, D, H, W)``; hypotheses are ``(B, D)`` planes or ``(B, D, H, W)`` per-pixel
+    depths; depth and confidence maps are ``(B, H, W)``. The softmax runs in at least float32.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import NamedTuple, Optional, Union
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from mvsblocks._checks import check_choice, check_dim_size, check_floating, check_shape
+from mvsblocks.regression.confidence import photometric_confidence
+
+__all__ = ["INPUTS", "SoftArgmin", "SoftArgminOutput", "depth_regression", "soft_argmin", "soft_argmin_from_cost"]
+
+#: what a :class:`SoftArgmin` input volume holds: softmax(x), softmax(-x), or already probabilities
+INPUTS = ("logits", "cost", "probability")
+
+
+class SoftArgminOutput(NamedTuple):
+    """Result of :class:`SoftArgmin` / :func:`depth_regression`.
+
+    Attributes:
+        depth: ``(B, H, W)`` expected depth ``Σ_j P_j L_j``.
+        confidence: ``(B, H, W)`` photometric confidence (see :func:`photometric_confidence`).
+        probability: ``(B, D, H, W)`` the probability volume used.
+    """
+
+    depth: torch.Tensor
+    confidence: torch.Tensor
+    probability: torch.Tensor
+
+
+def _validate(volume: torch.Tensor, hypotheses: torch.Tensor, name: str = "probability") -> None:
+    check_shape(volume, name, ["B", "D", "H", "W"])
+    check_shape(hypotheses, "hypotheses", ["B", "D"], ["B", "D", "H", "W"])
+    check_floating(volume, name)
+    check_floating(hypotheses, "hypotheses")
+    check_dim_size(hypotheses, "hypotheses", 0, volume.shape[0], "B", name)
+    check_dim_size(hypotheses, "hypotheses", 1, volume.shape[1], "D", name)
+    if hypotheses.dim() == 4 and hypotheses.shape[-2:] != volume.shape[-2:]:
+        raise ValueError(f"`hypotheses` {tuple(hypotheses.shape)} and `{name}` {tuple(volume.shape)} must share (H, W)")
+
+
+def _expected(probability: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:
+    values = hypotheses.view(*hypotheses.shape, 1, 1) if hypotheses.dim() == 2 else hypotheses
+    return torch.sum(probability * values, dim=1)
+
+
+def soft_argmin(probability: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:
+    """Expected depth ``Σ_j P_j · L_j`` (paper Eq. 3).
+
+    Args:
+        probability: ``(B, D, H, W)``, summing to 1 over ``D``.
+        hypotheses: ``(B, D)`` or ``(B, D, H, W)``.
+
+    Returns:
+        Depth ``(B, H, W)``.
+
+    Example:
+        >>> p = torch.zeros(1, 4, 2, 2); p[:, 2] = 1.0
+        >>> soft_argmin(p, torch.tensor([[1.0, 2.0, 3.0, 4.0]]))
+        tensor([[[3., 3.],
+                 [3., 3.]]])
+    """
+    _validate(probability, hypotheses)
+    return _expected(probability, hypotheses)
+
+
+def depth_regression(volume: torch.Tensor, hypotheses: torch.Tensor, input: str = "logits") -> SoftArgminOutput:
+    """Probability volume, soft-argmin depth and photometric confidence from a regularised volume.
+
+    Args:
+        volume: ``(B, D, H, W)``. ``input="logits"`` (the CasMVSNet convention, larger is more likely)
+            softmaxes it over ``D``; ``"cost"`` softmaxes ``-volume``; ``"probability"`` uses it as is.
+        hypotheses: ``(B, D)`` or ``(B, D, H, W)``.
+        input: one of :data:`INPUTS`.
+
+    Returns:
+        :class:`SoftArgminOutput`; the probability is in at least float32.
+
+    Example:
+        >>> out = depth_regression(torch.tensor([[[[0.0]], [[9.0]]]]), torch.tensor([[1.0, 2.0]]))
+        >>> round(float(out.depth), 3)
+        2.0
+    """
+    check_choice(input, "input", INPUTS)
+    _validate(volume, hypotheses, "volume")
+    if input == "probability":
+        probability = volume
+    else:
+        volume = volume.to(torch.promote_types(volume.dtype, torch.float32))
+        probability = F.softmax(volume if input == "logits" else -volume, dim=1)
+    return SoftArgminOutput(_expected(probability, hypotheses), photometric_confidence(probability), probability)
+
+
+def soft_argmin_from_cost(cost: torch.Tensor, hypotheses: torch.Tensor, *, logits: bool = True) -> SoftArgminOutput:
+    """Deprecated: use ``depth_regression(cost, hypotheses, input="logits" | "cost")``."""
+    warnings.warn(
+        'soft_argmin_from_cost is deprecated; use depth_regression(volume, hypotheses, input="logits" or "cost")',
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return depth_regression(cost, hypotheses, "logits" if logits else "cost")
+
+
+def _legacy_input(from_logits: Optional[bool], logits: Optional[bool]) -> str:
+    warnings.warn(
+        "SoftArgmin(from_logits=..., logits=...) is deprecated; "
+        'use SoftArgmin(input="logits" | "cost" | "probability")',
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    if from_logits is False:
+        return "probability"
+    return "cost" if logits is False else "logits"
+
+
+class SoftArgmin(nn.Module):
+    """Soft-argmin regression with photometric confidence (module form of :func:`depth_regression`).
+
+    Args:
+        input: what the input volume holds: ``"logits"`` (default, softmax over ``D``), ``"cost"``
+            (softmax of the negated volume) or ``"probability"`` (used as is).
+
+    Shape:
+        - input: ``(B, D, H, W)``; hypotheses ``(B, D)`` or ``(B, D, H, W)``
+        - output: :class:`SoftArgminOutput` of ``(B, H, W)``, ``(B, H, W)``, ``(B, D, H, W)``
+
+    Example:
+        >>> out = SoftArgmin()(torch.randn(2, 8, 4, 5), torch.linspace(1, 2, 8).expand(2, 8))
+        >>> out.depth.shape, out.confidence.shape
+        (torch.Size([2, 4, 5]), torch.Size([2, 4, 5]))
+    """
+
+    def __init__(
+        self,
+        input: Union[str, bool] = "logits",
+        *,
+        from_logits: Optional[bool] = None,
+        logits: Optional[bool] = None,
+    ) -> None:
+        super().__init__()
+        if isinstance(input, bool):  # the 0.1 positional form SoftArgmin(from_logits)
+            from_logits, input = input, "logits"
+        if from_logits is not None or logits is not None:
+            input = _legacy_input(from_logits, logits)
+        check_choice(input, "input", INPUTS)
+        self.input = input
+
+    def forward(self, volume: torch.Tensor, hypotheses: torch.Tensor) -> SoftArgminOutput:
+        return depth_regression(volume, hypotheses, self.input)
+
+    def extra_repr(self) -> str:
+        return f"input={self.input!r}"
