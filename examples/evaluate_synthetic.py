@@ -14,17 +14,17 @@ import argparse
 
 import torch
 
+from mvsblocks.baselines import plane_sweep
 from mvsblocks.data.synthetic import SyntheticMVSDataset
 from mvsblocks.geometry import casmvsnet_projection_matrices
 from mvsblocks.metrics import depth_errors, range_stats
 from mvsblocks.models import DDRNet, load_checkpoint_file
-from mvsblocks.models.plane_sweep import plane_sweep
 
 
 def _model(args) -> DDRNet:
     if args.checkpoint is None:
         return DDRNet.pretrained("synthetic")
-    from mvsblocks.train import model_config_from_dict, read_training_checkpoint
+    from mvsblocks.training import model_config_from_dict, read_training_checkpoint
 
     payload = read_training_checkpoint(args.checkpoint)
     model = DDRNet(model_config_from_dict(payload["config"]))

@@ -49,3 +49,15 @@ def test_bad_arguments_exit_with_usage():
     with pytest.raises(SystemExit):
         main(["demo", "--views", "many"])
     assert torch.is_grad_enabled()
+
+
+def test_train_help_and_a_missing_run_folder(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", "--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    for group in ("run:", "data:", "optimisation:", "model:"):
+        assert group in text
+    assert "--workers" in text and "--refined-loss-weights [R ...]" in text and "--no-rem-plain-last" in text
+    assert main(["train", "--device", "cpu"]) == 2  # neither --out nor --resume
+    assert "pass --out DIR" in capsys.readouterr().err

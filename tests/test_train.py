@@ -3,20 +3,26 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import importlib
 import json
+import re
+import warnings
 from pathlib import Path
 
 import pytest
 import torch
 
 from mvsblocks.cli import main
-from mvsblocks.models import DDRNet, load_checkpoint_file
-from mvsblocks.train import (
+from mvsblocks.models import DDRNet, DDRNetConfig, load_checkpoint_file
+from mvsblocks.settings import field_flag, from_plain
+from mvsblocks.training import (
     TrainConfig,
     add_train_arguments,
     config_from_args,
     load_config_file,
     lr_milestones,
+    options_table,
     train,
 )
 from mvsblocks.training.checkpoint import atomic_save, model_config_from_dict
@@ -29,7 +35,7 @@ TOY = [
 ]  # fmt: skip
 TOY_CONFIG = TrainConfig(
     device="cpu",
-    num_hypotheses=(16, 8, 8),
+    model=DDRNetConfig(num_hypotheses=(16, 8, 8)),
     height=32,
     width=64,
     views=2,
@@ -86,8 +92,12 @@ def test_cli_writes_loadable_checkpoints_and_metrics(tmp_path):
     model = DDRNet(model_config_from_dict(payload["config"]))
     model.load_state_dict(state_dict, strict=True)
     assert model.config.num_hypotheses == (16, 8, 8)
-    assert payload["train_config"]["num_hypotheses"] == [16, 8, 8]
-    assert TrainConfig(**json.loads((run / "config.json").read_text())) == TOY_CONFIG.replace(out=str(run))
+    assert payload["config"] == payload["train_config"]["model"]  # settings.to_plain of model.config
+    assert payload["train_config"]["model"]["num_hypotheses"] == [16, 8, 8]
+    # config.json is the nested plain form, read back by settings.from_plain and by --config
+    stored = json.loads((run / "config.json").read_text())
+    assert from_plain(TrainConfig, stored) == TOY_CONFIG.replace(out=str(run))
+    assert config_from_args(_parse(["--config", str(run / "config.json")])) == TOY_CONFIG.replace(out=str(run))
 
     lines = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     assert [line["epoch"] for line in lines] == [0, 1]
@@ -156,7 +166,7 @@ def test_config_file_and_flag_precedence(tmp_path):
     path = tmp_path / "options.json"
     path.write_text(json.dumps({"epochs": 5, "num-hypotheses": [16, 8, 8], "lr": 0.01, "scans": "list.txt"}))
     config = config_from_args(_parse(["--config", str(path), "--lr", "0.002", "--out", "x"]))
-    assert (config.epochs, config.num_hypotheses, config.lr, config.scans, config.out) == (
+    assert (config.epochs, config.model.num_hypotheses, config.lr, config.scans, config.out) == (
         5,
         (16, 8, 8),
         0.002,
@@ -205,7 +215,7 @@ def test_lr_milestones_scale_the_paper_schedule(tmp_path):
 
 
 def test_trains_from_an_eval_layout_folder(tmp_path):
-    from mvsblocks.data.synthetic_layout import write_synthetic_scenes
+    from mvsblocks.data.synthetic import write_synthetic_scenes
 
     data = tmp_path / "data"
     write_synthetic_scenes(data, 2, num_views=3, height=32, width=64, num_depth=32)
@@ -217,3 +227,112 @@ def test_trains_from_an_eval_layout_folder(tmp_path):
     line = json.loads((run / "metrics.jsonl").read_text().splitlines()[-1])
     assert line["count"] > 0 and line["step"] == 2
     assert (run / "model_000000_step00000002.ckpt").is_file()
+
+
+def test_nested_options_file_and_its_errors(tmp_path):
+    path = tmp_path / "options.json"
+    path.write_text(json.dumps({"model": {"num-hypotheses": [16, 8, 8], "sampler": "variance"}, "epochs": 3}))
+    config = config_from_args(_parse(["--config", str(path), "--refined-loss-weights", "1", "0"]))
+    assert (config.epochs, config.model.num_hypotheses, config.model.sampler) == (3, (16, 8, 8), "variance")
+    assert config.model.refined_loss_weights == (1.0, 0.0)  # the flag wins over the file
+    assert load_config_file(path) == {"epochs": 3, "num_hypotheses": (16, 8, 8), "sampler": "variance"}
+    path.write_text(json.dumps({"model": {"num_hypotheses": "16"}}))
+    with pytest.raises(ValueError, match=r"options.json.*`num_hypotheses` must be a list"):
+        load_config_file(path)
+    path.write_text(json.dumps({"model": {"epochs": 3}}))
+    with pytest.raises(ValueError, match=r"options.json.*unknown key\(s\) \['epochs'\]"):
+        load_config_file(path)
+    path.write_text(json.dumps({"model": {"sampler": "fixed"}, "sampler": "learned"}))
+    with pytest.raises(ValueError, match="both at the top level and under `model`"):
+        load_config_file(path)
+    path.write_text(json.dumps({"model": [16, 8, 8]}))
+    with pytest.raises(ValueError, match="`model` must be an object"):
+        load_config_file(path)
+
+
+def test_resume_reads_the_flat_options_of_older_checkpoints(tmp_path):
+    """Checkpoints written before the nested TrainConfig hold flat options, with None for default weights."""
+    flat = {"out": "elsewhere", "sampler": "fixed", "num_hypotheses": [16, 8, 8], "interval_ratios": [4, 2, 1]}
+    flat |= {"clamp": "never", "depth_loss_weights": None, "refined_loss_weights": None, "epochs": 3, "lr": 0.01}
+    model = DDRNetConfig(sampler="fixed", num_hypotheses=(16, 8, 8), clamp="never", refined_loss_weights=())
+    payload = {"epoch": 0, "step": 2, "model": {}, "optimizer": {}, "scheduler": {}, "train_config": flat}
+    atomic_save({**payload, "config": dataclasses.asdict(model)}, tmp_path / "model_000000.ckpt")
+    config = config_from_args(_parse(["--resume", str(tmp_path), "--epochs", "4"]))
+    assert config.model == model  # the sampler rule gives the baseline β = (), as the old trainer did
+    assert (config.epochs, config.lr, config.out, config.resume) == (4, 0.01, None, str(tmp_path))
+
+
+def test_flat_model_fields_are_deprecated_but_equal_the_nested_form():
+    nested = TrainConfig(model=DDRNetConfig(num_hypotheses=(16, 8, 8), clamp="never"), height=32)
+    with pytest.warns(DeprecationWarning, match=r"pass model=DDRNetConfig\(\.\.\.\)"):
+        flat = TrainConfig(num_hypotheses=[16, 8, 8], clamp="never", height=32)
+    assert flat == nested and flat.to_dict() == nested.to_dict()
+    with pytest.warns(DeprecationWarning, match="model=DDRNetConfig"):
+        changed = nested.replace(num_hypotheses=(16, 16, 8), epochs=3)
+    assert changed.model == nested.model.replace(num_hypotheses=(16, 16, 8)) and changed.epochs == 3
+    with pytest.warns(DeprecationWarning, match=r"TrainConfig\.model\.num_hypotheses"):
+        assert nested.num_hypotheses == (16, 8, 8)
+    with pytest.raises(AttributeError):
+        nested.no_such_option
+    # the legacy flat form keeps the trainer's sampler rule (the baselines train with CasMVSNet's loss)
+    with pytest.warns(DeprecationWarning):
+        assert TrainConfig(sampler="fixed").model.refined_loss_weights == ()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the nested form warns about nothing
+        assert TrainConfig(model=DDRNetConfig(sampler="fixed")).model.refined_loss_weights == (3.0, 0.0)
+    with pytest.raises(TypeError, match="DDRNetConfig"):
+        TrainConfig(model={"sampler": "fixed"})
+
+
+def test_sampler_rule_from_flags():
+    def model(*argv: str) -> DDRNetConfig:
+        return config_from_args(_parse(list(argv))).model
+
+    default = DDRNetConfig()
+    assert model("--sampler", "fixed").refined_loss_weights == ()  # CasMVSNet's loss
+    assert model("--sampler", "variance").refined_loss_weights == ()
+    assert model("--sampler", "learned").refined_loss_weights == default.refined_loss_weights
+    assert model().refined_loss_weights == default.refined_loss_weights
+    assert model("--sampler", "fixed", "--refined-loss-weights", "2", "0").refined_loss_weights == (2.0, 0.0)
+    assert model("--refined-loss-weights").refined_loss_weights == ()  # zero values: no refined term
+    assert model("--sampler", "fixed").depth_loss_weights == default.depth_loss_weights
+    assert model("--depth-loss-weights", "1", "1", "1").depth_loss_weights == (1.0, 1.0, 1.0)
+    assert model("--no-align-corners", "--rem-plain-last").align_corners is False
+    assert model("--rem-plain-last").rem_plain_last is True
+
+
+def test_every_setting_has_a_flag():
+    parser = argparse.ArgumentParser()
+    add_train_arguments(parser)
+    text = parser.format_help()
+    for cls in (TrainConfig, DDRNetConfig):
+        for field in dataclasses.fields(cls):
+            if field.name != "model":
+                assert re.search(rf"{re.escape(field_flag(field))}\b", text), field.name
+    # today's spellings keep working
+    args = _parse(["--workers", "2", "--resize", "64", "96", "--force", "--no-rem-plain-last", "--scans", "a", "b"])
+    given = (args.num_workers, args.resize, args.force, args.rem_plain_last, args.scans)
+    assert given == (2, [64, 96], True, False, ["a", "b"])
+    assert not vars(_parse([]))  # nothing given: nothing in the namespace (file and checkpoint values show)
+
+
+def test_docs_options_table_is_the_generated_one():
+    text = (Path(__file__).parents[1] / "docs" / "training.md").read_text(encoding="utf-8")
+    match = re.search(r"<!-- options-table:start -->\n(.*?)<!-- options-table:end -->", text, re.S)
+    assert match, "docs/training.md lacks the options-table markers"
+    assert match.group(1).strip() == options_table().strip(), (
+        "run: python -c 'from mvsblocks.training import options_table; print(options_table())'"
+    )
+
+
+def test_import_mvsblocks_train_warns():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        shim = importlib.import_module("mvsblocks.train")
+    with pytest.warns(DeprecationWarning, match=r"mvsblocks\.train is deprecated; use mvsblocks\.training"):
+        importlib.reload(shim)
+    import mvsblocks.training as training
+
+    for name in shim.__all__:
+        if name != "run_training":
+            assert getattr(shim, name) is getattr(training, name), name

@@ -72,8 +72,8 @@ def _errors(depth, sample):
 
 def _plane_sweep_report(sample):
     """The no-learning baseline: variance of raw intensities, 5x5 box filter, winner-take-all."""
+    from mvsblocks.baselines import plane_sweep
     from mvsblocks.geometry import projection_matrices
-    from mvsblocks.models.plane_sweep import plane_sweep
 
     proj = projection_matrices(sample.intrinsics, sample.extrinsics)[None].float()
     depth = plane_sweep(sample.images[None].float(), proj, sample.depth_values[None].float(), window=5)[0]
@@ -136,7 +136,7 @@ def _pretrained_report(sample):
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from mvsblocks.data.synthetic_layout import write_synthetic_scenes
+    from mvsblocks.data.synthetic import write_synthetic_scenes
 
     paths = write_synthetic_scenes(
         args.out,
@@ -179,7 +179,7 @@ def _build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--force", action="store_true", help="overwrite existing scene folders")
     gen.set_defaults(func=_generate)
 
-    from mvsblocks.train import add_train_arguments
+    from mvsblocks.training import add_train_arguments
 
     train = sub.add_parser("train", help="train DDRNet (or the fixed/variance baselines)")
     add_train_arguments(train)
@@ -188,12 +188,9 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from mvsblocks.train import config_from_args, train
+    from mvsblocks.training import run_from_args
 
-    config = config_from_args(args)
-    if config.out is None and config.resume is None:
-        raise ValueError("pass --out DIR (the run folder), or --resume a checkpoint to continue its run")
-    result = train(config, progress=_progress)
+    result = run_from_args(args, progress=_progress)
     if result.checkpoint is not None:  # rank 0 writes, and reports
         print(f"trained to epoch {result.epoch + 1}, step {result.step}; checkpoint {result.checkpoint}")
         if result.metrics:

@@ -50,7 +50,7 @@ T = TypeVar("T")
 _UNION_TYPES = (typing.Union,) + ((types.UnionType,) if hasattr(types, "UnionType") else ())
 
 #: ``metadata`` keys that :func:`setting` understands
-_HELP, _CHOICES, _FLAG, _CLI = "help", "choices", "flag", "cli"
+_HELP, _CHOICES, _FLAG, _CLI, _NARGS, _METAVAR = "help", "choices", "flag", "cli", "nargs", "metavar"
 
 
 def setting(
@@ -60,6 +60,8 @@ def setting(
     choices: Union[Iterable[Any], Callable[[], Iterable[Any]], None] = None,
     flag: Optional[str] = None,
     cli: bool = True,
+    nargs: Union[int, str, None] = None,
+    metavar: Union[str, tuple[str, ...], None] = None,
 ) -> Any:
     """A dataclass field with its help text, choices and command-line flag.
 
@@ -70,8 +72,11 @@ def setting(
             grow after import are honoured).
         flag: the command-line flag (default ``--`` + the field name with ``-`` for ``_``).
         cli: ``False`` keeps the field off the command line.
+        nargs: values a tuple field takes on the command line (default ``"+"``, ``"*"`` when the default is
+            empty); e.g. ``"*"`` for a tuple that may be emptied, ``2`` for a pair.
+        metavar: the value's name in ``--help`` (a tuple names each of ``nargs`` values).
     """
-    metadata = {_HELP: help, _CHOICES: choices, _FLAG: flag, _CLI: cli}
+    metadata = {_HELP: help, _CHOICES: choices, _FLAG: flag, _CLI: cli, _NARGS: nargs, _METAVAR: metavar}
     if dataclasses.is_dataclass(default) and not isinstance(default, type):
         return dataclasses.field(default_factory=lambda: default, metadata=metadata)
     return dataclasses.field(default=default, metadata=metadata)
@@ -233,10 +238,12 @@ def add_arguments(parser: Union[argparse.ArgumentParser, Any], cls: type, skip: 
         if inner is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         elif typing.get_origin(inner) is tuple:
-            item = typing.get_args(inner)[0]
-            kwargs.update(type=item, nargs="*" if field.default == () else "+", metavar=field.name[0].upper())
+            nargs = field.metadata.get(_NARGS) or ("*" if field.default == () else "+")
+            kwargs.update(type=typing.get_args(inner)[0], nargs=nargs, metavar=field.name[0].upper())
         else:
             kwargs.update(type=inner)
+        if field.metadata.get(_METAVAR):
+            kwargs["metavar"] = field.metadata[_METAVAR]
         choices = field_choices(field)
         if choices is not None:
             kwargs["choices"] = choices
@@ -248,7 +255,7 @@ def add_arguments(parser: Union[argparse.ArgumentParser, Any], cls: type, skip: 
 
 
 def options_table(cls: type, skip: Iterable[str] = ()) -> str:
-    """A Markdown table ``| flag | default | choices | meaning |`` of the command-line fields of ``cls``."""
+    """A Markdown table ``| flag | default | meaning |`` (the choices end the meaning) of the fields of ``cls``."""
     skipped = set(skip)
     rows = ["| flag | default | meaning |", "| --- | --- | --- |"]
     for field in _cli_fields(cls):

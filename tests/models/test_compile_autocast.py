@@ -1,4 +1,9 @@
-"""torch.compile and bf16 autocast work at toy size (speed is measured in benchmarks/)."""
+"""torch.compile and bf16 autocast work at toy size (speed is measured in benchmarks/).
+
+The default run traces the whole model with Dynamo in one graph (``fullgraph=True``, the ``aot_eager``
+backend: no graph break, AOT autograd's functionalisation) in seconds; the inductor code generation of
+the same model takes over a minute on a cold cache, so it is in the slow set (``pytest -m slow``).
+"""
 
 import pytest
 import torch
@@ -28,9 +33,19 @@ def test_bf16_autocast_runs_and_stays_close(setup):
     assert rel < 2e-2
 
 
+def test_the_whole_model_traces_in_one_graph_and_matches_eager(setup):
+    model, inputs, reference = setup
+    torch._dynamo.reset()
+    traced = torch.compile(model, dynamic=False, backend="aot_eager", fullgraph=True)
+    with torch.no_grad():
+        out = traced(*inputs)
+    assert torch.allclose(out.depth, reference.depth, atol=1e-2, rtol=1e-4)
+
+
 @pytest.mark.slow
 def test_torch_compile_matches_eager(setup):
     model, inputs, reference = setup
+    torch._dynamo.reset()
     compiled = torch.compile(model, dynamic=False)
     with torch.no_grad():
         out = compiled(*inputs)

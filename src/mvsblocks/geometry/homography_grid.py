@@ -94,7 +94,7 @@ def homography_grid(
     z = points[:, 2]
     in_front = z > eps
     half_w, half_h = (src_size[1] - 1) / 2, (src_size[0] - 1) / 2
-    if points.requires_grad:
+    if points.requires_grad or torch.compiler.is_compiling():  # compiled graphs fuse this themselves
         z = torch.where(in_front, z, torch.ones_like(z))
         grid = torch.stack([points[:, 0] / z / half_w - 1.0, points[:, 1] / z / half_h - 1.0], dim=-1)
         grid = torch.where(in_front[..., None], grid, torch.full_like(grid, _OUTSIDE)).clamp(-_OUTSIDE, _OUTSIDE)

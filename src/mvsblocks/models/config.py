@@ -57,7 +57,7 @@ class DDRNetConfig:
     )
     depth_loss_weights: tuple[float, ...] = setting((0.5, 1.0, 2.0), "α_k, depth-loss weight per stage.")
     refined_loss_weights: tuple[float, ...] = setting(
-        (3.0, 0.0), "β_k, clamp-refined loss weight per stage (missing entries count as 0)."
+        (3.0, 0.0), "β_k, clamp-refined loss weight per stage (missing entries count as 0).", nargs="*"
     )
     feature_channels: int = setting(8, "FPN base width (8 gives 32/16/8 channels).")
     regularizer_channels: tuple[int, ...] = setting((8, 8, 8), "3D U-Net base width per stage.")

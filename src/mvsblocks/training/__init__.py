@@ -1,4 +1,49 @@
-"""Helpers of :mod:`mvsblocks.train`: options, data, checkpoints, distributed set-up, validation.
+"""Training DDRNet (and the CasMVSNet / UCSNet baselines): :func:`train` and ``mvsblocks train``.
 
-Use :mod:`mvsblocks.train` (the entry module); these modules are its implementation.
+Programmatic use::
+
+    from mvsblocks.models import DDRNetConfig
+    from mvsblocks.training import TrainConfig, train
+
+    config = TrainConfig(out="runs/toy", model=DDRNetConfig(num_hypotheses=(16, 8, 8)), height=64, width=64)
+    result = train(config.replace(epochs=2))
+    result.checkpoint, result.metrics[-1]["mae"]
+
+Command line: ``mvsblocks train --out runs/toy --data synthetic --epochs 2`` (see ``docs/training.md``),
+also under ``torchrun --nproc_per_node=N -m mvsblocks train ...``. Every flag is a :class:`TrainConfig`
+field or a field of its ``model`` (:class:`~mvsblocks.models.DDRNetConfig`); :func:`run_from_args` is the
+command's one entry.
+
+Modules: :mod:`~.config` (the options), :mod:`~.options` (flags, files, resume precedence),
+:mod:`~.loop` (the loop), :mod:`~.data`, :mod:`~.checkpoint`, :mod:`~.run_folder`, :mod:`~.distributed`,
+:mod:`~.validation`.
 """
+
+from mvsblocks.training.checkpoint import model_config_from_dict, read_training_checkpoint
+from mvsblocks.training.config import PAPER_MILESTONE_FRACTIONS, TrainConfig, lr_milestones
+from mvsblocks.training.loop import Progress, TrainResult, train
+from mvsblocks.training.options import (
+    add_train_arguments,
+    config_from_args,
+    load_config_file,
+    options_table,
+    run_from_args,
+)
+from mvsblocks.training.run_folder import METRICS_FILE
+
+__all__ = [
+    "METRICS_FILE",
+    "PAPER_MILESTONE_FRACTIONS",
+    "Progress",
+    "TrainConfig",
+    "TrainResult",
+    "add_train_arguments",
+    "config_from_args",
+    "load_config_file",
+    "lr_milestones",
+    "model_config_from_dict",
+    "options_table",
+    "read_training_checkpoint",
+    "run_from_args",
+    "train",
+]

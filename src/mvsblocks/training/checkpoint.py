@@ -9,8 +9,8 @@ A checkpoint is a dict of plain Python types and tensors only, so ``torch.load(w
      "step": int,             # optimiser steps in total
      "model": state_dict,     # DDRNet's keys (no "module." prefix)
      "optimizer": ..., "scheduler": ...,
-     "config": dict,          # DDRNetConfig fields (tuples as lists)
-     "train_config": dict,    # TrainConfig fields (tuples as lists)
+     "config": dict,          # DDRNetConfig fields, settings.to_plain(model.config) (tuples as lists)
+     "train_config": dict,    # settings.to_plain(TrainConfig), nested {"model": {...}, ...} (older: flat)
      "rng": {"torch": ByteTensor, "cuda": [ByteTensor], "numpy": {...}, "python": [...]},
      "format": "mvsblocks.train/1"}
 """
@@ -18,7 +18,6 @@ A checkpoint is a dict of plain Python types and tensors only, so ``torch.load(w
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import os
 import random
 import re
@@ -31,6 +30,7 @@ import numpy as np
 import torch
 
 from mvsblocks.models.config import DDRNetConfig
+from mvsblocks.settings import from_plain, to_plain
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -38,7 +38,7 @@ __all__ = [
     "atomic_write_text",
     "checkpoint_files",
     "checkpoint_name",
-    "config_to_dict",
+    "checkpoint_payload",
     "get_rng_state",
     "latest_checkpoint",
     "model_config_from_dict",
@@ -85,14 +85,33 @@ def latest_checkpoint(folder: Union[str, os.PathLike]) -> Path:
     return files[-1]
 
 
-def config_to_dict(config: Any) -> dict[str, Any]:
-    """A dataclass config as a plain dict, tuples as lists."""
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(config).items()}
+def model_config_from_dict(values: Mapping[str, Any], source: str = "checkpoint `config`") -> DDRNetConfig:
+    """The :class:`DDRNetConfig` stored in a checkpoint's ``"config"`` entry (``settings.from_plain``)."""
+    return from_plain(DDRNetConfig, values, source)
 
 
-def model_config_from_dict(values: Mapping[str, Any]) -> DDRNetConfig:
-    """The :class:`DDRNetConfig` stored in a checkpoint's ``"config"`` entry."""
-    return DDRNetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+def checkpoint_payload(
+    model: torch.nn.Module,
+    optimizer: torch.optim.Optimizer,
+    scheduler: Any,
+    train_config: Any,
+    position: tuple[int, bool, int, int],
+) -> dict[str, Any]:
+    """What a trainer checkpoint holds, at ``position = (epoch, epoch_complete, batch_in_epoch, step)``."""
+    epoch, complete, batch, step = position
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "epoch": epoch,
+        "epoch_complete": complete,
+        "batch_in_epoch": batch,
+        "step": step,
+        "model": model.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "scheduler": scheduler.state_dict(),
+        "config": to_plain(model.config),
+        "train_config": to_plain(train_config),
+        "rng": get_rng_state(),
+    }
 
 
 @contextlib.contextmanager
@@ -188,10 +207,13 @@ def set_rng_state(state: Mapping[str, Any]) -> None:
     random.setstate((int(version), tuple(int(v) for v in internal), gauss_next))
 
 
-def read_training_checkpoint(path: Union[str, os.PathLike], map_location: Any = "cpu") -> dict[str, Any]:
+def read_training_checkpoint(
+    path: Union[str, os.PathLike], map_location: Any = "cpu", mmap: bool = False
+) -> dict[str, Any]:
     """Read a checkpoint written by the trainer (``weights_only=True``) and check it can be resumed.
 
-    ``path`` may be a run folder: its latest checkpoint is read.
+    ``path`` may be a run folder: its latest checkpoint is read. ``mmap=True`` maps the tensors instead
+    of reading them (cheap when only the options are needed).
 
     Raises:
         FileNotFoundError: no such file (or no checkpoint in the folder).
@@ -203,7 +225,7 @@ def read_training_checkpoint(path: Union[str, os.PathLike], map_location: Any = 
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint to resume from not found: {path}")
     try:
-        payload = torch.load(path, map_location=map_location, weights_only=True)
+        payload = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap)
     except Exception as error:
         raise ValueError(f"{path} is not a loadable torch checkpoint (weights_only=True): {error}") from error
     required = ("epoch", "step", "model", "optimizer", "scheduler", "config", "train_config")

@@ -1,34 +1,43 @@
-"""The frozen :class:`TrainConfig` of ``mvsblocks train``, its JSON file form and the LR schedule.
+"""The frozen :class:`TrainConfig` of ``mvsblocks train`` and the LR schedule.
 
-Every option of the trainer lives in :class:`TrainConfig`. The command line maps onto it (``--num-hypotheses``
-→ ``num_hypotheses``), and so does a ``--config file.json`` whose keys are the field names (``-`` and ``_``
-both accepted). Precedence: the defaults, then (when resuming from the command line) the checkpoint's
-stored options, then the file, then the flags given on the command line.
+:class:`TrainConfig` holds the model's :class:`~mvsblocks.models.DDRNetConfig` in its ``model`` field and
+the run, data and optimisation options beside it. Every field is a :func:`mvsblocks.settings.setting`, so
+the command-line flags (:mod:`mvsblocks.training.options`), the options table of ``docs/training.md`` and
+the JSON form (``settings.to_plain`` / ``settings.from_plain``, nested: ``{"model": {...}, "out": ...}``)
+all come from the declarations below.
+
+Example:
+    >>> from mvsblocks.models import DDRNetConfig
+    >>> config = TrainConfig(model=DDRNetConfig(num_hypotheses=(16, 8, 8)), epochs=8)
+    >>> config.model.num_hypotheses, config.milestones
+    ((16, 8, 8), (5, 6, 7))
+    >>> model_from_options({"sampler": "fixed"}).refined_loss_weights  # the baselines: CasMVSNet's loss
+    ()
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
+import functools
 import math
-import os
-import types
-import typing
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Optional, Union
+from typing import Any, Optional
 
 from mvsblocks._checks import check_choice
-from mvsblocks.models.config import CLAMP_POLICIES, DDRNetConfig
+from mvsblocks.models.config import DDRNetConfig
+from mvsblocks.ranges.registry import SAMPLERS
+from mvsblocks.settings import coerce_fields, documented, field_choices, setting, to_plain
 
 __all__ = [
+    "LEGACY_NULLABLE",
+    "MODEL_KEYS",
     "PAPER_MILESTONE_FRACTIONS",
     "RUN_LOCAL_KEYS",
     "TrainConfig",
-    "config_from_mapping",
-    "load_config_file",
     "lr_milestones",
+    "model_from_options",
 ]
 
 #: The paper halves the learning rate at epochs 10, 12 and 14 of 16.
@@ -37,9 +46,11 @@ PAPER_MILESTONE_FRACTIONS = (10 / 16, 12 / 16, 14 / 16)
 #: Options that belong to one invocation and are never inherited from a checkpoint on resume.
 RUN_LOCAL_KEYS = frozenset({"resume", "force", "max_steps", "device", "num_workers", "out"})
 
-_SAMPLERS = ("learned", "fixed", "variance")
-_LAYOUTS = ("eval", "dtu_train")
-_DEVICES = ("cpu", "cuda")
+#: The :class:`DDRNetConfig` field names: the keys of the flat (legacy, command-line) form of ``model``.
+MODEL_KEYS = frozenset(f.name for f in dataclasses.fields(DDRNetConfig))
+
+#: Flat model options for which older trainers took ``None`` to mean "the default" (dropped when read).
+LEGACY_NULLABLE = frozenset({"depth_loss_weights", "refined_loss_weights"})
 
 
 def lr_milestones(epochs: int, fractions: Sequence[float] = PAPER_MILESTONE_FRACTIONS) -> tuple[int, ...]:
@@ -57,102 +68,120 @@ def lr_milestones(epochs: int, fractions: Sequence[float] = PAPER_MILESTONE_FRAC
     return tuple(math.floor(epochs * f + 0.5) for f in fractions)
 
 
+def model_from_options(values: Mapping[str, Any], base: Optional[DDRNetConfig] = None) -> DDRNetConfig:
+    """``base`` (default: ``DDRNetConfig()``) with the flat model options ``values`` applied.
+
+    The trainer's one model rule: options that name a ``sampler`` but no ``refined_loss_weights`` get
+    that sampler's β, ``()`` (CasMVSNet's loss) for samplers that read no uncertainty (``fixed``,
+    ``variance``) and DDR-Net's default otherwise. A ``DDRNetConfig`` built directly keeps its own
+    defaults. ``None`` for the loss weights (:data:`LEGACY_NULLABLE`, older trainers) means "not given".
+
+    Raises:
+        ValueError: an unknown key, a value of the wrong type or one :class:`DDRNetConfig` rejects.
+    """
+    given = {k: v for k, v in values.items() if not (k in LEGACY_NULLABLE and v is None)}
+    changes = coerce_fields(DDRNetConfig, given, "model options")
+    sampler = changes.get("sampler")
+    if sampler in SAMPLERS and "refined_loss_weights" not in changes:
+        needs_beta = SAMPLERS[sampler].needs_uncertainty
+        changes["refined_loss_weights"] = DDRNetConfig().refined_loss_weights if needs_beta else ()
+    return (base if base is not None else DDRNetConfig()).replace(**changes)
+
+
+def _fold_flat_model_fields(kwargs: dict[str, Any], base: Optional[DDRNetConfig], stacklevel: int) -> None:
+    """Move deprecated flat model fields (``num_hypotheses=...``) of ``kwargs`` into ``kwargs["model"]``."""
+    flat = {key: kwargs.pop(key) for key in list(kwargs) if key in MODEL_KEYS}
+    if flat:
+        warnings.warn(
+            f"TrainConfig({', '.join(sorted(flat))}=...) with flat model fields is deprecated; "
+            "pass model=DDRNetConfig(...)",
+            DeprecationWarning,
+            stacklevel=stacklevel + 1,
+        )
+        kwargs["model"] = model_from_options(flat, kwargs.get("model", base))
+
+
+def _accept_flat_model_fields(cls: type) -> type:
+    """Wrap the generated ``__init__`` so that deprecated flat model fields fold into ``model``."""
+    generated = cls.__init__
+
+    @functools.wraps(generated)
+    def init(self, *args: Any, **kwargs: Any) -> None:
+        _fold_flat_model_fields(kwargs, None, stacklevel=2)
+        generated(self, *args, **kwargs)
+
+    cls.__init__ = init  # type: ignore[misc]
+    return cls
+
+
+@_accept_flat_model_fields
+@documented
 @dataclass(frozen=True)
 class TrainConfig:
-    """Every option of ``mvsblocks train`` (the flag of field ``a_b`` is ``--a-b``).
+    """Every option of ``mvsblocks train``: the model's settings and those of the run, data and optimiser.
 
-    Attributes:
-        out: run folder (checkpoints, ``metrics.jsonl``, ``config.json``); ``None`` writes nothing
-            (programmatic use only; the command needs it, or a ``resume`` checkpoint whose folder is used).
-        resume: a checkpoint file, or a run folder (its latest checkpoint), to resume from.
-        force: overwrite existing checkpoint files and accept a non-empty run folder.
-        sampler: ``"learned"`` (DDR-Net), ``"fixed"`` (CasMVSNet) or ``"variance"`` (UCSNet).
-        num_hypotheses: ``D_k`` per stage.
-        interval_ratios: ``r_k`` per stage.
-        clamp: range clamping policy (see :class:`DDRNetConfig`).
-        soft_temperature: soft clamp window of the refined depth (``None``: the official hard clamp).
-        rem_plain_last: REM's last layer is a plain conv (``C`` in (0, 1)).
-        depth_loss_weights: ``α_k`` (``None``: the model's default (0.5, 1, 2)).
-        refined_loss_weights: ``β_k`` (``None``: (3, 0) for the learned sampler, none for the baselines,
-            whose loss is then CasMVSNet's).
-        data: ``"synthetic"`` or a dataset folder.
-        layout: ``"eval"`` or ``"dtu_train"`` (folder data).
-        scans: training scans (names, or one list file); ``None``: every scan in the folder minus the
-            validation ones.
-        val_scans: validation scans; ``None``: the last ``ceil(val_fraction · n)`` scans are held out
-            (with a single scan, its last samples are).
-        val_fraction: share held out when ``val_scans`` is not given.
-        interval_scale: multiplies the cams' depth interval (folder data; CasMVSNet uses 1.06 on DTU).
-        resize: ``(H, W)`` every folder image is resized to (``None``: native size).
-        train_size: synthetic training items.
-        val_size: synthetic validation items (drawn with seed ``data_seed + 1``).
-        data_seed: seed of the synthetic training scenes.
-        height, width: synthetic image size (multiples of 32).
-        views: ``V``, reference plus source views.
-        num_depth: ``D0`` of ``depth_values``.
-        epochs: epochs to train.
-        batch_size: items per step and per process.
-        lr: Adam's learning rate, halved at :func:`lr_milestones` ``(epochs)``.
-        max_steps: stop after this many optimiser steps in total (``None``: no cap).
-        seed: seeds Python, NumPy, torch, the DataLoader generator and its workers.
-        val_every: validate every this many epochs (and after the last); 0 disables validation.
-        num_workers: DataLoader workers.
-        device: ``"cpu"`` or ``"cuda"``; ``None``: CUDA when available.
-        sync_bn: convert BatchNorm to SyncBatchNorm (distributed CUDA runs).
+    The flag of field ``a_b`` is ``--a-b`` (``num_workers``: ``--workers``); the model's fields are flags
+    too (``--num-hypotheses``).
     """
 
-    out: Optional[str] = None
-    resume: Optional[str] = None
-    force: bool = False
-    # model
-    sampler: str = "learned"
-    num_hypotheses: tuple[int, ...] = (48, 32, 8)
-    interval_ratios: tuple[float, ...] = (4.0, 2.0, 1.0)
-    clamp: str = "always"
-    soft_temperature: Optional[float] = None
-    rem_plain_last: bool = False
-    depth_loss_weights: Optional[tuple[float, ...]] = None
-    refined_loss_weights: Optional[tuple[float, ...]] = None
+    # a frozen instance, shared safely (setting() gives it a default_factory)
+    model: DDRNetConfig = setting(DDRNetConfig(), "The model's settings (every field is a flag too).")  # noqa: RUF009
+    # run
+    out: Optional[str] = setting(
+        None,
+        "Run folder (checkpoints, metrics.jsonl, config.json); unset writes nothing (programmatic use; "
+        "the command needs it, or a resumed checkpoint whose folder is used).",
+    )
+    resume: Optional[str] = setting(None, "A checkpoint file, or a run folder (its latest checkpoint), to resume.")
+    force: bool = setting(False, "Overwrite existing checkpoints and accept a non-empty run folder.")
     # data
-    data: str = "synthetic"
-    layout: str = "eval"
-    scans: Optional[tuple[str, ...]] = None
-    val_scans: Optional[tuple[str, ...]] = None
-    val_fraction: float = 0.1
-    interval_scale: float = 1.06
-    resize: Optional[tuple[int, ...]] = None
-    train_size: int = 64
-    val_size: int = 8
-    data_seed: int = 0
-    height: int = 128
-    width: int = 160
-    views: int = 3
-    num_depth: int = 192
+    data: str = setting("synthetic", "`synthetic` (generated scenes) or a dataset folder.")
+    layout: str = setting("eval", "Layout of a dataset folder.", choices=("eval", "dtu_train"))
+    scans: Optional[tuple[str, ...]] = setting(
+        None, "Training scans (names, or one list file); unset: every scan minus the validation ones."
+    )
+    val_scans: Optional[tuple[str, ...]] = setting(
+        None, "Validation scans (names, or one list file); unset: the last ones, a share of val_fraction."
+    )
+    val_fraction: float = setting(0.1, "Share of the scans (of one scan: its samples) held out for validation.")
+    interval_scale: float = setting(1.06, "Multiplies the cams' depth interval (CasMVSNet's DTU setting: 1.06).")
+    resize: Optional[tuple[int, ...]] = setting(
+        None, "H W every folder image is resized to (unset: native size).", nargs=2, metavar=("H", "W")
+    )
+    train_size: int = setting(64, "Synthetic training items.")
+    val_size: int = setting(8, "Synthetic validation items (drawn with seed data_seed + 1).")
+    data_seed: int = setting(0, "Seed of the synthetic training scenes.")
+    height: int = setting(128, "Synthetic image height (a multiple of 32).")
+    width: int = setting(160, "Synthetic image width (a multiple of 32).")
+    views: int = setting(3, "V, the reference plus the source views.")
+    num_depth: int = setting(192, "D0, the planes of depth_values.")
     # optimisation
-    epochs: int = 16
-    batch_size: int = 2
-    lr: float = 1e-3
-    max_steps: Optional[int] = None
-    seed: int = 0
-    val_every: int = 1
-    num_workers: int = 0
-    device: Optional[str] = None
-    sync_bn: bool = False
+    epochs: int = setting(16, "Epochs to train.")
+    batch_size: int = setting(2, "Items per step and per process.")
+    lr: float = setting(1e-3, "Adam's learning rate, halved at the paper's milestones scaled to the epochs.")
+    max_steps: Optional[int] = setting(None, "Stop after this many optimiser steps in total (unset: no cap).")
+    seed: int = setting(0, "Seeds Python, NumPy, torch, the DataLoader generator and its workers.")
+    val_every: int = setting(1, "Validate every this many epochs (and after the last); 0 disables validation.")
+    num_workers: int = setting(0, "DataLoader workers.", flag="--workers")
+    device: Optional[str] = setting(None, "Training device (unset: CUDA when available).", choices=("cpu", "cuda"))
+    sync_bn: bool = setting(False, "Convert BatchNorm to SyncBatchNorm (distributed CUDA runs).")
 
     def __post_init__(self) -> None:
+        if not isinstance(self.model, DDRNetConfig):
+            raise TypeError(f"`model` must be a DDRNetConfig, got {type(self.model).__name__}")
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
             if isinstance(value, list):
-                object.__setattr__(self, field.name, tuple(value))
-        check_choice(self.sampler, "sampler", _SAMPLERS)
-        check_choice(self.clamp, "clamp", CLAMP_POLICIES)
-        check_choice(self.layout, "layout", _LAYOUTS)
-        if self.device is not None:
-            check_choice(self.device, "device", _DEVICES)
+                object.__setattr__(self, field.name, value := tuple(value))
+            choices = field_choices(field)
+            if choices is not None and value is not None:
+                check_choice(value, field.name, choices)
+        self._check_ranges()
+
+    def _check_ranges(self) -> None:
         for name in ("epochs", "batch_size", "num_depth"):
-            value = getattr(self, name)
-            if value < 1:
-                raise ValueError(f"`{name}` must be >= 1, got {value}")
+            if getattr(self, name) < 1:
+                raise ValueError(f"`{name}` must be >= 1, got {getattr(self, name)}")
         if self.views < 2:
             raise ValueError(f"`views` must be >= 2 (a reference and a source view), got {self.views}")
         for name in ("train_size", "val_size", "val_every", "num_workers"):
@@ -166,7 +195,15 @@ class TrainConfig:
             raise ValueError(f"`val_fraction` must lie in (0, 1), got {self.val_fraction}")
         if self.resize is not None and (len(self.resize) != 2 or min(self.resize) < 1):
             raise ValueError(f"`resize` must be (H, W) with positive sizes, got {self.resize}")
-        self.model_config()  # validates the model options (DDRNetConfig raises on bad ones)
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached when normal lookup fails: deprecated flat reads of the model's fields
+        if name in MODEL_KEYS:
+            warnings.warn(
+                f"TrainConfig.{name} is deprecated; read TrainConfig.model.{name}", DeprecationWarning, stacklevel=2
+            )
+            return getattr(object.__getattribute__(self, "model"), name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def synthetic(self) -> bool:
@@ -179,112 +216,17 @@ class TrainConfig:
         return lr_milestones(self.epochs)
 
     def model_config(self) -> DDRNetConfig:
-        """The :class:`DDRNetConfig` these options describe."""
-        changes: dict[str, Any] = {
-            "sampler": self.sampler,
-            "num_hypotheses": tuple(self.num_hypotheses),
-            "interval_ratios": tuple(float(r) for r in self.interval_ratios),
-            "clamp": self.clamp,
-            "soft_temperature": self.soft_temperature,
-            "rem_plain_last": self.rem_plain_last,
-        }
-        if self.depth_loss_weights is not None:
-            changes["depth_loss_weights"] = tuple(self.depth_loss_weights)
-        if self.refined_loss_weights is not None:
-            changes["refined_loss_weights"] = tuple(self.refined_loss_weights)
-        elif self.sampler != "learned":
-            changes["refined_loss_weights"] = ()
-        return DDRNetConfig(**changes)
+        """Deprecated: the ``model`` field."""
+        warnings.warn(
+            "TrainConfig.model_config() is deprecated; read TrainConfig.model", DeprecationWarning, stacklevel=2
+        )
+        return self.model
 
     def to_dict(self) -> dict[str, Any]:
-        """A plain dict (tuples as lists): JSON-serialisable and readable with ``weights_only=True``."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        """``settings.to_plain(self)``: nested (``{"model": {...}, "out": ...}``), JSON- and ``weights_only``-safe."""
+        return to_plain(self)
 
     def replace(self, **changes: Any) -> TrainConfig:
-        """A copy with ``changes`` applied (the config is frozen)."""
+        """A copy with ``changes`` applied (the config is frozen); flat model fields are deprecated."""
+        _fold_flat_model_fields(changes, self.model, stacklevel=2)
         return dataclasses.replace(self, **changes)
-
-
-def _field_types() -> dict[str, Any]:
-    return typing.get_type_hints(TrainConfig)
-
-
-def _unwrap_optional(tp: Any) -> tuple[Any, bool]:
-    origin = typing.get_origin(tp)
-    union_types = (typing.Union,) + ((types.UnionType,) if hasattr(types, "UnionType") else ())
-    if origin in union_types:
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        return args[0], True
-    return tp, False
-
-
-def _coerce(name: str, value: Any, tp: Any, source: str) -> Any:
-    inner, optional = _unwrap_optional(tp)
-    if value is None:
-        if optional:
-            return None
-        raise ValueError(f"{source}: `{name}` must not be null")
-    if typing.get_origin(inner) is tuple:
-        (item_type, _ellipsis) = typing.get_args(inner)
-        if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
-            if item_type is str and isinstance(value, str):
-                return (value,)
-            raise ValueError(f"{source}: `{name}` must be a list, got {value!r}")
-        return tuple(_coerce(f"{name}[{i}]", v, item_type, source) for i, v in enumerate(value))
-    if inner is bool:
-        if not isinstance(value, bool):
-            raise ValueError(f"{source}: `{name}` must be true or false, got {value!r}")
-        return value
-    if inner is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"{source}: `{name}` must be an integer, got {value!r}")
-        return value
-    if inner is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{source}: `{name}` must be a number, got {value!r}")
-        return float(value)
-    if inner is str:
-        if not isinstance(value, (str, os.PathLike)):
-            raise ValueError(f"{source}: `{name}` must be a string, got {value!r}")
-        return os.fspath(value)
-    return value  # pragma: no cover - every field type is handled above
-
-
-def config_from_mapping(values: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
-    """Check and coerce ``values`` (field names, ``-`` or ``_``) into :class:`TrainConfig` keyword arguments.
-
-    Raises:
-        ValueError: an unknown key (the valid ones are listed) or a value of the wrong type.
-    """
-    types_ = _field_types()
-    out: dict[str, Any] = {}
-    unknown = []
-    for key, value in values.items():
-        name = str(key).replace("-", "_")
-        if name not in types_:
-            unknown.append(key)
-            continue
-        out[name] = _coerce(name, value, types_[name], source)
-    if unknown:
-        raise ValueError(f"{source}: unknown key(s) {sorted(map(str, unknown))}; valid keys are {sorted(types_)}")
-    return out
-
-
-def load_config_file(path: Union[str, os.PathLike]) -> dict[str, Any]:
-    """Read a JSON options file (one object of :class:`TrainConfig` fields) into checked keyword arguments.
-
-    Raises:
-        FileNotFoundError: no such file.
-        ValueError: not a JSON object, unknown keys or wrong types (the message names the file).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"config file not found: {path}")
-    try:
-        with open(path, encoding="utf-8") as handle:
-            values = json.load(handle)
-    except json.JSONDecodeError as error:
-        raise ValueError(f"config file {path} is not valid JSON: {error}") from error
-    if not isinstance(values, dict):
-        raise ValueError(f"config file {path} must hold one JSON object of options, got {type(values).__name__}")
-    return config_from_mapping(values, f"config file {path}")

@@ -51,7 +51,7 @@ def _folder_datasets(config: TrainConfig) -> tuple[Dataset, Dataset]:
         "num_depth": config.num_depth,
         "interval_scale": config.interval_scale,
         "resize_hw": tuple(config.resize) if config.resize is not None else None,
-        "size_multiple": config.model_config().size_multiple,
+        "size_multiple": config.model.size_multiple,
     }
     val_lights = {"lights": (3,)} if config.layout == "dtu_train" else {}
     train_spec, val_spec = _scan_spec(config.scans), _scan_spec(config.val_scans)

@@ -64,42 +64,56 @@ def validate(
     was_training = model.training
     model.eval()
     num_stages = len(model.config.num_hypotheses)
-    # sums: loss, items, |err|, count, within x3, then per range stage: covered, length, count
-    n_range = num_stages - 1
-    sums = torch.zeros(4 + len(THRESHOLDS) + 3 * n_range, dtype=torch.float64)
+    sums = torch.zeros(_range_base(num_stages - 1), dtype=torch.float64)
     try:
         for batch in batches:
             check_ground_truth(batch)
             batch = move_batch(batch, ctx.device)
             out = model(batch["imgs"], batch["proj_matrices"], batch["depth_values"])
             loss, _ = loss_fn(out, batch["depth"], batch["mask"])
-            B = batch["imgs"].shape[0]
-            sums[0] += float(loss) * B
-            sums[1] += B
-            last = f"stage{num_stages}"
-            for b in range(B):
-                dv = batch["depth_values"][b]
-                interval = float(dv[1] - dv[0])
-                errors = depth_errors(
-                    out.depth[b], batch["depth"][last][b], batch["mask"][last][b], [t * interval for t in THRESHOLDS]
-                )
-                sums[2] += errors.mae * errors.count
-                sums[3] += errors.count
-                for i, within in enumerate(errors.within):
-                    sums[4 + i] += round(within * errors.count)
-            for k in range(n_range):
-                stage = out.stages[k]
-                if stage.lo is None or stage.hi is None:
-                    continue
-                key = f"stage{k + 1}"
-                stats = range_stats(stage.lo, stage.hi, batch["depth"][key], batch["mask"][key])
-                base = 4 + len(THRESHOLDS) + 3 * k
-                sums[base] += round(stats.coverage * stats.count)
-                sums[base + 1] += stats.mean_length * stats.count
-                sums[base + 2] += stats.count
+            _accumulate(sums, float(loss), out, batch, num_stages)
     finally:
         model.train(was_training)
-    sums = all_reduce_sum(sums, ctx)
+    return _metrics(all_reduce_sum(sums, ctx), num_stages)
+
+
+def _range_base(k: int) -> int:
+    """The index in the sums of range stage ``k``'s (covered, length, count); the length of the sums at N-1.
+
+    The sums are: loss, items, |err|, count, one per threshold, then 3 per range stage.
+    """
+    return 4 + len(THRESHOLDS) + 3 * k
+
+
+def _accumulate(sums: torch.Tensor, loss: float, out: Any, batch: Mapping[str, Any], num_stages: int) -> None:
+    """Add one batch's pooled statistics to ``sums``."""
+    B = batch["imgs"].shape[0]
+    sums[0] += loss * B
+    sums[1] += B
+    last = f"stage{num_stages}"
+    for b in range(B):
+        dv = batch["depth_values"][b]
+        interval = float(dv[1] - dv[0])
+        thresholds = [t * interval for t in THRESHOLDS]
+        errors = depth_errors(out.depth[b], batch["depth"][last][b], batch["mask"][last][b], thresholds)
+        sums[2] += errors.mae * errors.count
+        sums[3] += errors.count
+        for i, within in enumerate(errors.within):
+            sums[4 + i] += round(within * errors.count)
+    for k in range(num_stages - 1):
+        stage = out.stages[k]
+        if stage.lo is None or stage.hi is None:
+            continue
+        key = f"stage{k + 1}"
+        stats = range_stats(stage.lo, stage.hi, batch["depth"][key], batch["mask"][key])
+        base = _range_base(k)
+        sums[base] += round(stats.coverage * stats.count)
+        sums[base + 1] += stats.mean_length * stats.count
+        sums[base + 2] += stats.count
+
+
+def _metrics(sums: torch.Tensor, num_stages: int) -> dict[str, Any]:
+    """The metrics of the (all-reduced) sums."""
     count = float(sums[3])
     metrics: dict[str, Any] = {
         "val_loss": float(sums[0] / sums[1]) if sums[1] > 0 else None,
@@ -108,8 +122,8 @@ def validate(
     for i, t in enumerate(THRESHOLDS):
         metrics[f"within_{t}"] = float(sums[4 + i]) / count if count else None
     metrics["count"] = int(count)
-    for k in range(n_range):
-        base = 4 + len(THRESHOLDS) + 3 * k
+    for k in range(num_stages - 1):
+        base = _range_base(k)
         range_count = float(sums[base + 2])
         metrics[f"stage{k + 1}_coverage"] = float(sums[base]) / range_count if range_count else None
         metrics[f"stage{k + 1}_range_length"] = float(sums[base + 1]) / range_count if range_count else None
