@@ -18,6 +18,7 @@ from torch import nn
 
 from mvsblocks._checks import check_dim_size, check_floating, check_shape
 from mvsblocks.losses.masked import masked_smooth_l1
+from mvsblocks.losses.numerics import accumulation_dtype, check_nonnegative
 
 __all__ = ["ClampRefinedDepthLoss", "clamp_refined_depth"]
 
@@ -36,6 +37,14 @@ def _validate(probability: torch.Tensor, hypotheses: torch.Tensor, lo: torch.Ten
             )
 
 
+def _normalised(kept: torch.Tensor) -> torch.Tensor:
+    """``kept / Σ_D kept``; a pixel whose kept mass is 0 gets uniform weights (the ``eps → 0`` limit)."""
+    total = kept.sum(dim=1, keepdim=True)
+    empty = total <= 0
+    weights = kept / torch.where(empty, torch.ones_like(total), total)
+    return torch.where(empty, torch.full_like(kept, 1.0 / kept.shape[1]), weights)
+
+
 def _official_clamp(hypotheses: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> torch.Tensor:
     """The official two-step clamp ``((L - hi).clamp(max=0) + hi - lo).clamp(min=0) + lo``.
 
@@ -46,11 +55,19 @@ def _official_clamp(hypotheses: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor
     return (upper - lo).clamp(min=0) + lo
 
 
-def _soft_window(hypotheses: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor, temperature: float) -> torch.Tensor:
-    """Sigmoid window ``σ((L - lo) / τ) σ((hi - L) / τ)``, ``τ = temperature ×`` the local hypothesis spacing."""
-    spacing = (hypotheses[:, -1] - hypotheses[:, 0]).abs() / max(hypotheses.shape[1] - 1, 1)
-    tau = (temperature * spacing).clamp(min=torch.finfo(hypotheses.dtype).tiny).unsqueeze(1)
-    return torch.sigmoid((hypotheses - lo) / tau) * torch.sigmoid((hi - hypotheses) / tau)
+def _soft_window(
+    hypotheses: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor, temperature: float, inside: torch.Tensor
+) -> torch.Tensor:
+    """Sigmoid window ``σ((L - lo) / τ) σ((hi - L) / τ)``, ``τ = temperature ×`` the local hypothesis spacing.
+
+    Where the spacing is 0 (one hypothesis, or all equal) the window has no width: it is the hard
+    ``inside`` mask, instead of an edge ``1 / tiny`` steep whose gradient would explode.
+    """
+    spacing = ((hypotheses[:, -1] - hypotheses[:, 0]).abs() / max(hypotheses.shape[1] - 1, 1)).unsqueeze(1)
+    spread = spacing > 0
+    tau = temperature * torch.where(spread, spacing, torch.ones_like(spacing))
+    soft = torch.sigmoid((hypotheses - lo) / tau) * torch.sigmoid((hi - hypotheses) / tau)
+    return torch.where(spread, soft, inside.to(soft.dtype))
 
 
 def clamp_refined_depth(
@@ -77,13 +94,25 @@ def clamp_refined_depth(
         lo: ``(B, H, W)`` next-range lower bound at stage ``k``'s resolution.
         hi: ``(B, H, W)`` next-range upper bound.
         eps: added to every probability before renormalising (official: 1e-10), so a range that cuts
-            off all the mass still gives a finite depth (the mean of the clamped hypotheses).
-        soft_temperature: ``None`` for the official hard clamp, else the window's edge width.
+            off all the mass still gives a finite depth (the mean of the clamped hypotheses). A finite
+            number ``>= 0``; with 0, a pixel whose whole mass is cut off gets that same mean, never NaN.
+        soft_temperature: ``None`` for the official hard clamp, else the window's edge width (``> 0``).
         detach_probability: detach ``probability`` and ``hypotheses`` (the official behaviour), so the
             loss trains only the range.
 
     Returns:
-        Refined depth ``(B, H, W)``.
+        Refined depth ``(B, H, W)`` of dtype ``accumulation_dtype(probability, hypotheses, lo, hi)`` (at
+        least float32): the clamp, the renormalisation and the expectation run in that dtype, so
+        float16/bfloat16 volumes give the float32 result (and ``eps`` does not underflow).
+
+    Raises:
+        ValueError: bad shapes, or a negative/non-finite ``eps`` or ``soft_temperature``.
+
+    Convention:
+        A degenerate range ``lo == hi`` gives ``lo``. So does an inverted one, ``lo > hi``, as in the
+        official clamp (every hypothesis is clamped to ``lo``): it can occur legitimately, e.g. with the
+        official ``first_item_only`` bounds on a batch whose items have different depth ranges, so it is
+        not an error (and checking it would cost a device sync per stage).
 
     Example:
         >>> p = torch.softmax(torch.randn(1, 8, 2, 2), dim=1)
@@ -93,19 +122,22 @@ def clamp_refined_depth(
         True
     """
     _validate(probability, hypotheses, lo, hi)
+    eps = check_nonnegative(eps, "eps")
+    soft_temperature = check_nonnegative(soft_temperature, "soft_temperature", positive=True, optional=True)
+    dtype = accumulation_dtype(probability, hypotheses, lo, hi)
     if hypotheses.dim() == 2:
         hypotheses = hypotheses[..., None, None].expand_as(probability)
     if detach_probability:
         probability, hypotheses = probability.detach(), hypotheses.detach()
-    lo, hi = lo.unsqueeze(1), hi.unsqueeze(1)
+    probability, hypotheses = probability.to(dtype), hypotheses.to(dtype)
+    lo, hi = lo.to(dtype).unsqueeze(1), hi.to(dtype).unsqueeze(1)
     clamped = _official_clamp(hypotheses, lo, hi)
+    inside = hypotheses == clamped
     if soft_temperature is None:
-        kept = torch.where(hypotheses != clamped, torch.zeros_like(probability), probability)
+        kept = torch.where(inside, probability, torch.zeros_like(probability))
     else:
-        kept = probability * _soft_window(hypotheses, lo, hi, soft_temperature)
-    kept = kept + eps
-    kept = kept / kept.sum(dim=1, keepdim=True)
-    return torch.sum(kept * clamped, dim=1)
+        kept = probability * _soft_window(hypotheses, lo, hi, soft_temperature, inside)
+    return torch.sum(_normalised(kept + eps) * clamped, dim=1)
 
 
 class ClampRefinedDepthLoss(nn.Module):
@@ -115,7 +147,10 @@ class ClampRefinedDepthLoss(nn.Module):
         eps: see :func:`clamp_refined_depth`.
         soft_temperature: ``None`` (official hard clamp) or the sigmoid window's edge width in
             hypothesis spacings.
-        beta: smooth-L1 threshold.
+        beta: smooth-L1 threshold (finite, ``>= 0``).
+
+    The loss is a scalar of dtype at least float32 (see :func:`masked_smooth_l1`); pixels whose ground
+    truth is NaN, infinite or ``<= 0`` are left out like masked-out pixels.
 
     Shape:
         - probability ``(B, D, H, W)``, hypotheses ``(B, D)``/``(B, D, H, W)``
@@ -132,9 +167,9 @@ class ClampRefinedDepthLoss(nn.Module):
 
     def __init__(self, eps: float = 1e-10, soft_temperature: Optional[float] = None, beta: float = 1.0) -> None:
         super().__init__()
-        self.eps = eps
-        self.soft_temperature = soft_temperature
-        self.beta = beta
+        self.eps = check_nonnegative(eps, "eps")
+        self.soft_temperature = check_nonnegative(soft_temperature, "soft_temperature", positive=True, optional=True)
+        self.beta = check_nonnegative(beta, "beta")
 
     def forward(
         self,

@@ -1,11 +1,12 @@
-"""Masked smooth-L1 depth loss that is safe on empty masks."""
+"""Masked smooth-L1 depth loss that is safe on empty masks, invalid ground truth and half precision."""
 
 from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
 
-from mvsblocks._checks import check_shape
+from mvsblocks._checks import check_floating, check_shape
+from mvsblocks.losses.numerics import accumulation_dtype, check_nonnegative, valid_depth_mask
 
 __all__ = ["masked_smooth_l1"]
 
@@ -13,33 +14,45 @@ __all__ = ["masked_smooth_l1"]
 def masked_smooth_l1(
     estimate: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, beta: float = 1.0
 ) -> torch.Tensor:
-    """Mean smooth-L1 over the pixels where ``mask > 0.5`` (CasMVSNet's depth loss).
+    """Mean smooth-L1 over the valid pixels (CasMVSNet's depth loss).
 
-    Equal to ``F.smooth_l1_loss(estimate[mask], target[mask])`` when the mask is non-empty, without a
-    host sync. An empty mask gives 0 that still carries a graph to ``estimate`` (never NaN), and
-    non-finite values outside the mask do not leak into the loss or its gradient.
+    A pixel is valid where ``mask > 0.5`` and the ground truth is finite and ``> 0``
+    (:func:`~mvsblocks.losses.numerics.valid_depth_mask`). Equal to
+    ``F.smooth_l1_loss(estimate[valid], target[valid])`` when some pixel is valid, without a host sync.
+    No valid pixel gives 0 that still carries a graph to ``estimate`` (never NaN), and non-finite
+    values at invalid pixels do not leak into the loss or its gradient.
+
+    The difference and the mean are computed in float32 for float16/bfloat16 inputs (float64 for
+    float64), so half-precision inputs give the float32 value at any size.
 
     Args:
-        estimate: ``(B, H, W)`` predicted depth.
+        estimate: ``(B, H, W)`` predicted depth (floating point).
         target: ``(B, H, W)`` ground truth.
         mask: ``(B, H, W)`` bool or float (valid where > 0.5).
-        beta: the smooth-L1 threshold.
+        beta: the smooth-L1 threshold, a finite number ``>= 0`` (0 gives L1).
 
     Returns:
-        A scalar loss.
+        A scalar loss of dtype ``accumulation_dtype(estimate, target)``: the promoted dtype of the
+        inputs, at least float32.
 
     Example:
         >>> est = torch.zeros(1, 2, 2, requires_grad=True)
         >>> masked_smooth_l1(est, torch.ones(1, 2, 2), torch.zeros(1, 2, 2)).item()
         0.0
+        >>> masked_smooth_l1(est.half(), torch.ones(1, 2, 2).half(), torch.ones(1, 2, 2)).dtype
+        torch.float32
     """
     check_shape(estimate, "estimate", ["*"])
+    check_floating(estimate, "estimate")
+    beta = check_nonnegative(beta, "beta")
     if estimate.shape != target.shape or estimate.shape != mask.shape:
         raise ValueError(
             f"`estimate` {tuple(estimate.shape)}, `target` {tuple(target.shape)} and `mask` "
             f"{tuple(mask.shape)} must have the same shape (B, H, W)"
         )
-    valid = mask > 0.5 if mask.dtype != torch.bool else mask
-    diff = torch.where(valid, estimate - torch.where(valid, target, torch.zeros_like(target)), 0.0)
+    dtype = accumulation_dtype(estimate, target)
+    valid = valid_depth_mask(target, mask)
+    safe_target = torch.where(valid, target.to(dtype), torch.zeros((), dtype=dtype, device=target.device))
+    diff = torch.where(valid, estimate.to(dtype) - safe_target, torch.zeros((), dtype=dtype, device=target.device))
     per_pixel = F.smooth_l1_loss(diff, torch.zeros_like(diff), reduction="none", beta=beta)
-    return per_pixel.sum() / valid.sum().clamp(min=1).to(per_pixel.dtype)
+    return per_pixel.sum() / valid.sum().clamp(min=1).to(dtype)

@@ -26,6 +26,7 @@ from torch import nn
 
 from mvsblocks.losses.clamp_refined import clamp_refined_depth
 from mvsblocks.losses.masked import masked_smooth_l1
+from mvsblocks.losses.numerics import check_nonnegative, check_weights
 
 __all__ = ["MultiStageDepthLoss", "cas_mvsnet_loss", "ddr_loss", "stage_keys"]
 
@@ -64,16 +65,46 @@ def _weight(weights: Optional[Sequence[float]], index: int, default: float) -> f
     return float(weights[index]) if index < len(weights) else 0.0
 
 
+def _check_lengths(
+    num_stages: int, dlossw: Optional[Sequence[float]], refined_weights: Sequence[float], refine_list: Any
+) -> None:
+    """α needs one entry per stage; β and the official ``refine_depth_map`` may be shorter, never longer."""
+    if dlossw is not None and len(dlossw) != num_stages:
+        raise ValueError(f"`dlossw` must have one weight per stage ({num_stages}), got {len(dlossw)}: {dlossw}")
+    if len(refined_weights) > num_stages:
+        raise ValueError(
+            f"`refined_weights` may have at most one weight per stage ({num_stages}), got {len(refined_weights)}: "
+            f"{refined_weights}"
+        )
+    if refine_list is not None and len(refine_list) > num_stages:
+        raise ValueError(
+            f"`refine_depth_map` may hold at most one refined depth per stage ({num_stages}), got {len(refine_list)}"
+        )
+
+
+def _stage_targets(key: str, depth_gt_ms: Mapping[str, Any], mask_ms: Mapping[str, Any]):
+    for name, ms in (("depth_gt_ms", depth_gt_ms), ("mask_ms", mask_ms)):
+        if key not in ms:
+            raise KeyError(f"`{name}` has no entry {key!r} for the output stage {key!r}; it has {sorted(ms)}")
+    return depth_gt_ms[key], mask_ms[key]
+
+
 class MultiStageDepthLoss(nn.Module):
     """``Σ α_k smoothL1(depth_k) + Σ β_k smoothL1(refined_k)`` over the masked pixels of every stage.
 
     Args:
-        dlossw: ``α`` per stage (default ``(0.5, 1.0, 2.0)``); ``None`` weighs every stage 1.
-        refined_weights: ``β`` per stage (default ``(3.0, 0.0)``; missing entries count as 0). A zero
-            weight still keeps the term in the graph, so DistributedDataParallel sees every parameter.
+        dlossw: ``α`` per stage (default ``(0.5, 1.0, 2.0)``); ``None`` weighs every stage 1. Its length
+            must be the number of stages in the outputs.
+        refined_weights: ``β`` per stage (default ``(3.0, 0.0)``; missing entries count as 0, more entries
+            than stages are an error; ``None`` means no refined terms). A zero weight still keeps the term
+            in the graph, so DistributedDataParallel sees every parameter.
         eps: see :func:`clamp_refined_depth`.
         soft_temperature: soft clamp window for the refined depth (``None``: official hard clamp).
         beta: smooth-L1 threshold.
+
+    Every weight, ``eps`` and ``beta`` must be finite and ``>= 0``, ``soft_temperature`` ``None`` or ``> 0``
+    (checked here and, for a ``dlossw`` passed to the call, at the call). The total is a scalar of the
+    stage losses' promoted dtype, at least float32 (see :func:`masked_smooth_l1`).
 
     Call forms (both return ``(total, last_stage_loss)``):
         - ``loss(outputs, depth_gt_ms, mask_ms, dlossw=None)``: CasMVSNet's ``cas_mvsnet_loss``;
@@ -92,26 +123,28 @@ class MultiStageDepthLoss(nn.Module):
     def __init__(
         self,
         dlossw: Optional[Sequence[float]] = (0.5, 1.0, 2.0),
-        refined_weights: Sequence[float] = (3.0, 0.0),
+        refined_weights: Optional[Sequence[float]] = (3.0, 0.0),
         eps: float = 1e-10,
         soft_temperature: Optional[float] = None,
         beta: float = 1.0,
     ) -> None:
         super().__init__()
-        self.dlossw = None if dlossw is None else tuple(float(w) for w in dlossw)
-        self.refined_weights = tuple(float(w) for w in refined_weights)
-        self.eps = eps
-        self.soft_temperature = soft_temperature
-        self.beta = beta
+        self.dlossw = check_weights(dlossw, "dlossw")
+        self.refined_weights = check_weights(refined_weights, "refined_weights") or ()
+        self.eps = check_nonnegative(eps, "eps")
+        self.soft_temperature = check_nonnegative(soft_temperature, "soft_temperature", positive=True, optional=True)
+        self.beta = check_nonnegative(beta, "beta")
 
     def forward(self, outputs: Mapping[str, Any], *args: Any, **kwargs: Any) -> tuple[torch.Tensor, torch.Tensor]:
         refine_list, depth_gt_ms, mask_ms = _parse_call(args, kwargs)
-        dlossw = kwargs.get("dlossw", self.dlossw)
+        dlossw = check_weights(kwargs["dlossw"], "dlossw") if "dlossw" in kwargs else self.dlossw
+        keys = stage_keys(outputs)
+        _check_lengths(len(keys), dlossw, self.refined_weights, refine_list)
         total: Optional[torch.Tensor] = None
         depth_loss: Optional[torch.Tensor] = None
-        for index, key in enumerate(stage_keys(outputs)):
+        for index, key in enumerate(keys):
             stage = outputs[key]
-            gt, mask = depth_gt_ms[key], mask_ms[key]
+            gt, mask = _stage_targets(key, depth_gt_ms, mask_ms)
             depth_loss = masked_smooth_l1(stage["depth"], gt, mask, self.beta)
             term = _weight(dlossw, index, 1.0) * depth_loss
             refined = refine_list[index] if refine_list is not None and index < len(refine_list) else None

@@ -1,25 +1,46 @@
-"""Depth-map and depth-range metrics over a validity mask (empty masks give NaN-free zeros/counts)."""
+"""Depth-map and depth-range metrics over a validity mask.
+
+Conventions (one rule for every metric):
+
+- A pixel is **valid** where the mask holds and the ground truth is finite and ``> 0``
+  (:func:`~mvsblocks.losses.numerics.valid_depth_mask`); ``count`` is the number of valid pixels.
+- A **non-finite prediction** at a valid pixel (a NaN or ±inf depth, or a NaN/±inf ``lo``/``hi``) is an
+  error larger than every threshold: its absolute error is ``+inf``. It is counted in ``nonfinite``,
+  it is a miss for every ``within`` fraction and never "covers" the ground truth, and it makes the
+  "lower is better" averages (``mae``, ``rmse``, ``mean_length``) ``+inf``; ``median`` is the median
+  with those ``+inf`` errors included. The ``finite_*`` fields give the same averages over the finite
+  predictions only, for diagnosis.
+- Empty (no valid pixel) gives zeros and ``count = 0``, never NaN.
+- Everything is computed in float64, so float16/bfloat16 maps give exact counts and accurate means.
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
 import torch
 
+from mvsblocks.losses.numerics import valid_depth_mask
+
 __all__ = ["DepthErrors", "RangeStats", "depth_errors", "range_stats"]
 
 
 class DepthErrors(NamedTuple):
-    """Errors of a depth map in scene units over the valid pixels.
+    """Errors of a depth map in scene units over the valid pixels (see the module's conventions).
 
     Attributes:
-        mae: mean absolute error.
-        rmse: root mean square error.
-        median: median absolute error.
-        within: fraction of valid pixels within each threshold, in the order given.
+        mae: mean absolute error (``+inf`` if ``nonfinite > 0``).
+        rmse: root mean square error (``+inf`` if ``nonfinite > 0``).
+        median: median absolute error, non-finite predictions counting as ``+inf``.
+        within: fraction of the valid pixels within each threshold, in the order given (non-finite
+            predictions are misses).
         thresholds: the thresholds.
-        count: number of valid pixels.
+        count: number of valid pixels (finite, positive GT inside the mask), non-finite predictions included.
+        nonfinite: how many of them have a NaN or ±inf prediction.
+        finite_mae: MAE over the ``count - nonfinite`` finite predictions (0 if none).
+        finite_rmse: RMSE over the finite predictions (0 if none).
     """
 
     mae: float
@@ -28,67 +49,122 @@ class DepthErrors(NamedTuple):
     within: tuple[float, ...]
     thresholds: tuple[float, ...]
     count: int
+    nonfinite: int = 0
+    finite_mae: float = 0.0
+    finite_rmse: float = 0.0
 
 
-def _valid(estimate: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    if estimate.shape != target.shape or estimate.shape != mask.shape:
-        raise ValueError(
-            f"`estimate` {tuple(estimate.shape)}, `target` {tuple(target.shape)} and `mask` {tuple(mask.shape)} "
-            "must have the same shape"
-        )
-    valid = (mask > 0.5) if mask.dtype != torch.bool else mask
-    return valid & torch.isfinite(estimate) & torch.isfinite(target)
+def _check_same_shape(names: Sequence[str], *tensors: torch.Tensor) -> None:
+    for name, tensor in zip(names, tensors):
+        if not isinstance(tensor, torch.Tensor):
+            raise TypeError(f"`{name}` must be a torch.Tensor, got {type(tensor).__name__}")
+    shapes = [tuple(t.shape) for t in tensors]
+    if any(shape != shapes[0] for shape in shapes):
+        listed = ", ".join(f"`{n}` {s}" for n, s in zip(names, shapes))
+        raise ValueError(f"{listed} must have the same shape")
+
+
+def _check_thresholds(thresholds: Sequence[float]) -> tuple[float, ...]:
+    values = tuple(float(t) for t in thresholds)
+    for i, t in enumerate(values):
+        if math.isnan(t) or t < 0:
+            raise ValueError(f"`thresholds[{i}]` must be a number >= 0, got {t}")
+    return values
+
+
+def _mean(values: torch.Tensor) -> float:
+    return float(values.mean()) if values.numel() else 0.0
 
 
 def depth_errors(
     estimate: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, thresholds: Sequence[float] = (1.0, 2.0, 4.0)
 ) -> DepthErrors:
-    """MAE, RMSE, median and threshold accuracies of ``estimate`` against ``target`` where ``mask``.
+    """MAE, RMSE, median and threshold accuracies of ``estimate`` against ``target`` where valid.
+
+    Args:
+        estimate: predicted depth, any shape (e.g. ``(B, H, W)``).
+        target: ground truth of the same shape.
+        mask: bool or numeric mask of the same shape (valid where ``> 0.5``).
+        thresholds: absolute-error thresholds (numbers ``>= 0``) for the ``within`` fractions.
+
+    Returns:
+        :class:`DepthErrors`, following the module's conventions for non-finite predictions.
 
     Example:
         >>> e = depth_errors(torch.tensor([1.0, 2.0, 5.0]), torch.tensor([1.0, 3.0, 1.0]), torch.ones(3))
         >>> round(e.mae, 3), e.within
-        (1.667, (0.6666666865348816, 0.6666666865348816, 1.0))
+        (1.667, (0.6666666666666666, 0.6666666666666666, 1.0))
+        >>> e = depth_errors(torch.tensor([1.0, float("nan")]), torch.tensor([1.0, 3.0]), torch.ones(2))
+        >>> e.mae, e.within, e.count, e.nonfinite, e.finite_mae
+        (inf, (0.5, 0.5, 0.5), 2, 1, 0.0)
     """
-    valid = _valid(estimate, target, mask)
-    err = (estimate - target)[valid].abs().double()
-    if err.numel() == 0:
-        return DepthErrors(0.0, 0.0, 0.0, tuple(0.0 for _ in thresholds), tuple(thresholds), 0)
-    within = tuple(float((err <= t).float().mean()) for t in thresholds)
+    _check_same_shape(("estimate", "target", "mask"), estimate, target, mask)
+    thresholds = _check_thresholds(thresholds)
+    valid = valid_depth_mask(target, mask)
+    est, gt = estimate[valid].double(), target[valid].double()
+    count = est.numel()
+    if count == 0:
+        return DepthErrors(0.0, 0.0, 0.0, tuple(0.0 for _ in thresholds), thresholds, 0)
+    finite = torch.isfinite(est)
+    err = torch.where(finite, (est - gt).abs(), torch.full_like(est, math.inf))
+    finite_err = err[finite]
     return DepthErrors(
-        float(err.mean()),
-        float(err.square().mean().sqrt()),
-        float(err.median()),
-        within,
-        tuple(thresholds),
-        err.numel(),
+        mae=float(err.mean()),
+        rmse=float(err.square().mean().sqrt()),
+        median=float(err.median()),
+        within=tuple(int((err <= t).sum()) / count for t in thresholds),
+        thresholds=thresholds,
+        count=count,
+        nonfinite=count - finite_err.numel(),
+        finite_mae=_mean(finite_err),
+        finite_rmse=_mean(finite_err.square()) ** 0.5,
     )
 
 
 class RangeStats(NamedTuple):
-    """How well per-pixel ranges ``[lo, hi]`` cover the ground truth.
+    """How well per-pixel ranges ``[lo, hi]`` cover the ground truth (see the module's conventions).
 
     Attributes:
-        coverage: fraction of valid pixels with ``lo <= gt <= hi``.
-        mean_length: mean ``hi - lo`` over the valid pixels.
-        count: number of valid pixels.
+        coverage: fraction of valid pixels with finite ``lo <= gt <= hi``.
+        mean_length: mean ``max(hi - lo, 0)`` over the valid pixels (an inverted range is empty);
+            ``+inf`` if ``nonfinite > 0``.
+        count: number of valid pixels (finite, positive GT inside the mask).
+        nonfinite: how many of them have a NaN or ±inf ``lo`` or ``hi``.
+        finite_mean_length: mean length over the pixels whose bounds are both finite (0 if none).
     """
 
     coverage: float
     mean_length: float
     count: int
+    nonfinite: int = 0
+    finite_mean_length: float = 0.0
 
 
 def range_stats(lo: torch.Tensor, hi: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> RangeStats:
-    """Coverage and mean length of the ranges ``[lo, hi]`` ``(B, H, W)`` over ``mask``.
+    """Coverage and mean length of the ranges ``[lo, hi]`` ``(B, H, W)`` over the valid pixels.
+
+    A range with a non-finite bound never covers and has infinite length; an inverted range
+    (``lo > hi``) covers nothing and has length 0.
 
     Example:
         >>> range_stats(torch.zeros(1, 2), torch.ones(1, 2), torch.tensor([[0.5, 2.0]]), torch.ones(1, 2))
-        RangeStats(coverage=0.5, mean_length=1.0, count=2)
+        RangeStats(coverage=0.5, mean_length=1.0, count=2, nonfinite=0, finite_mean_length=1.0)
+        >>> range_stats(torch.tensor([-float("inf")]), torch.tensor([float("inf")]), torch.ones(1), torch.ones(1))
+        RangeStats(coverage=0.0, mean_length=inf, count=1, nonfinite=1, finite_mean_length=0.0)
     """
-    valid = _valid(lo, target, mask) & torch.isfinite(hi)
-    if not bool(valid.any()):
+    _check_same_shape(("lo", "hi", "target", "mask"), lo, hi, target, mask)
+    valid = valid_depth_mask(target, mask)
+    low, high, gt = lo[valid].double(), hi[valid].double(), target[valid].double()
+    count = gt.numel()
+    if count == 0:
         return RangeStats(0.0, 0.0, 0)
-    gt = target[valid]
-    covered = (lo[valid] <= gt) & (gt <= hi[valid])
-    return RangeStats(float(covered.float().mean()), float((hi - lo)[valid].double().mean()), int(valid.sum()))
+    finite = torch.isfinite(low) & torch.isfinite(high)
+    covered = finite & (low <= gt) & (gt <= high)
+    length = torch.where(finite, (high - low).clamp(min=0), torch.full_like(gt, math.inf))
+    return RangeStats(
+        coverage=int(covered.sum()) / count,
+        mean_length=float(length.mean()),
+        count=count,
+        nonfinite=count - int(finite.sum()),
+        finite_mean_length=_mean(length[finite]),
+    )
