@@ -126,11 +126,17 @@ def test_dtu_layout_batch(tmp_path, cam_dir):
 
 def test_dtu_lights_multiply_samples_and_missing_image_names_the_path(tmp_path):
     _dtu_scene(tmp_path)
-    ds = MVSDataset(tmp_path, "dtu_train", ["scan1"], num_views=2, lights=(3, 0))
-    assert len(ds) == 6 and MVSDataset(tmp_path, "dtu_train", num_views=2).scans == ["scan1"]
-    index = next(i for i in range(len(ds)) if ds.samples[i].light == 0)
-    with pytest.raises(FileNotFoundError, match=r"rect_\d{3}_0_r5000\.png"):
-        ds[index]
+    ds = MVSDataset(tmp_path, "dtu_train", ["scan1"], num_views=2, lights=(3,))
+    assert len(ds) == 3 and MVSDataset(tmp_path, "dtu_train", num_views=2, lights=(3,)).scans == ["scan1"]
+    for name in ("rect_001_0_r5000.png", "rect_002_0_r5000.png", "rect_003_0_r5000.png"):
+        (tmp_path / "Rectified" / "scan1_train" / name).write_bytes(
+            (tmp_path / "Rectified" / "scan1_train" / name.replace("_0_", "_3_")).read_bytes()
+        )
+    assert len(MVSDataset(tmp_path, "dtu_train", ["scan1"], num_views=2, lights=(3, 0))) == 6
+    (tmp_path / "Rectified" / "scan1_train" / "rect_002_0_r5000.png").unlink()
+    # the missing image of light 0 is found when the dataset is built, not when an item is read
+    with pytest.raises(FileNotFoundError, match=r"scan 'scan1': view 1 .*rect_002_0_r5000\.png"):
+        MVSDataset(tmp_path, "dtu_train", ["scan1"], num_views=2, lights=(3, 0))
     with pytest.raises(ValueError, match=r"light index 7 is out of range \[0, 7\)"):
         MVSDataset(tmp_path, "dtu_train", ["scan1"], lights=(7,))
 

@@ -44,6 +44,7 @@ from mvsblocks.data.mvs_samples import (
     SampleSpec,
     ScanSpec,
     check_lights,
+    check_sample_files,
     list_samples,
     resolve_scans,
     sample_view_files,
@@ -51,7 +52,12 @@ from mvsblocks.data.mvs_samples import (
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet, scale_intrinsics
 
 # ``stride_sample`` is defined in mvsblocks.data.image_fit and re-exported here, where it used to live.
-__all__ = ["MVSDataset", "make_depth_values", "stride_sample"]
+__all__ = ["DEFAULT_NUM_DEPTH", "DTU_INTERVAL_SCALE", "MVSDataset", "make_depth_values", "stride_sample"]
+
+#: ``D`` when neither ``num_depth`` nor the cam gives one (CasMVSNet's DTU setting).
+DEFAULT_NUM_DEPTH = 192
+#: CasMVSNet's DTU interval factor, the default for cams without ``depth_num`` (the two-value DTU cams).
+DTU_INTERVAL_SCALE = 1.06
 
 
 def make_depth_values(
@@ -78,8 +84,15 @@ class MVSDataset(Dataset):
             ``#`` comments ignored). ``None`` finds every scan (``Rectified/*_train`` for DTU,
             sub-folders with a ``pair.txt`` for eval).
         num_views: ``V``, the reference plus ``V - 1`` source views.
-        num_depth: ``D`` hypotheses in ``depth_values``; ``None`` reads ``depth_num`` from the reference cam.
-        interval_scale: multiplies the cam's depth interval (CasMVSNet: 1.06 on DTU).
+        num_depth: ``D`` hypotheses in ``depth_values``. ``None`` (default) honours the reference cam's
+            ``depth_num`` (the third value of its depth line), as the official CasMVSNet/DDR-Net
+            ``general_eval.py`` loader does, and falls back to :data:`DEFAULT_NUM_DEPTH` (192) for cams
+            without one. A given value is used as is.
+        interval_scale: multiplies the cam's depth interval. ``None`` (default) picks it per reference
+            cam: 1.0 when the cam gives ``depth_num`` (its interval is then the exact sweep spacing, as
+            in the cams written by :func:`~mvsblocks.data.synthetic.write_synthetic_scenes`,
+            :func:`~mvsblocks.data.io.write_eval_layout` and :func:`~mvsblocks.data.io.import_colmap`),
+            else :data:`DTU_INTERVAL_SCALE` (1.06, CasMVSNet's DTU factor for the two-value DTU cams).
         lights: the DTU light indices (0..6) to sample; ``(3,)`` for validation. Ignored for eval.
         intrinsics_scale: multiplies the first two rows of every cam's ``K`` before anything else;
             ``None`` means 4.0 for ``"dtu_train"`` and 1.0 for ``"eval"``.
@@ -102,10 +115,18 @@ class MVSDataset(Dataset):
       reference view has a ground-truth depth; the mask is the mask image if present, else ``depth > 0``;
     - ``scan`` (str), ``ref_view`` (int), ``view_ids`` (``(V,)`` int64).
 
+    The scene files are validated when the dataset is built, not when an item is read: every view a
+    sample uses needs its image and a valid cam, reference views their ground-truth depth (DTU layout,
+    or an eval scan with a ``depths/`` folder), ``pair.txt`` and list files must parse, and scan names
+    and every path must stay inside ``root`` (:mod:`mvsblocks.data.io.paths`).
+
     Raises:
-        FileNotFoundError: missing pair/cam/image/list files (naming the path).
-        ValueError: bad arguments, too few source views in ``pair.txt``, or a final image size that is
-            not a multiple of ``size_multiple`` (the message suggests ``max_hw`` / ``crop_to_multiple``).
+        FileNotFoundError: missing pair/cam/image/depth/list files (naming the scan, view and path).
+        DataFormatError: (a ``ValueError``) a malformed ``pair.txt``, cam or list file, naming the file
+            and line; images, depths and masks raise it when an item reads them.
+        ValueError: bad arguments, a scan name or path that leaves ``root``, too few source views in
+            ``pair.txt``, or a final image size that is not a multiple of ``size_multiple`` (the
+            message suggests ``max_hw`` / ``crop_to_multiple``).
 
     Example:
         >>> import tempfile
@@ -129,8 +150,8 @@ class MVSDataset(Dataset):
         scans: ScanSpec = None,
         *,
         num_views: int = 5,
-        num_depth: Optional[int] = 192,
-        interval_scale: float = 1.06,
+        num_depth: Optional[int] = None,
+        interval_scale: Optional[float] = None,
         lights: Sequence[int] = tuple(range(DTU_NUM_LIGHTS)),
         intrinsics_scale: Optional[float] = None,
         stage_scales: Sequence[float] = (0.25, 0.5, 1.0),
@@ -145,8 +166,8 @@ class MVSDataset(Dataset):
         check_positive_int(size_multiple, "size_multiple")
         if num_depth is not None:
             check_positive_int(num_depth, "num_depth")
-        if not interval_scale > 0:
-            raise ValueError(f"`interval_scale` must be > 0, got {interval_scale!r}")
+        if interval_scale is not None and not (isinstance(interval_scale, (int, float)) and interval_scale > 0):
+            raise ValueError(f"`interval_scale` must be > 0 (or None: from the cams), got {interval_scale!r}")
         for name, size in (("max_hw", max_hw), ("resize_hw", resize_hw)):
             if size is not None and (len(size) != 2 or min(size) < 1):
                 raise ValueError(f"`{name}` must be (H, W) with positive sizes, got {size!r}")
@@ -160,7 +181,7 @@ class MVSDataset(Dataset):
         self.layout = layout
         self.num_views = num_views
         self.num_depth = num_depth
-        self.interval_scale = float(interval_scale)
+        self.interval_scale = None if interval_scale is None else float(interval_scale)
         self.intrinsics_scale = float(
             intrinsics_scale if intrinsics_scale is not None else (4.0 if layout == "dtu_train" else 1.0)
         )
@@ -173,6 +194,7 @@ class MVSDataset(Dataset):
         self.lights = check_lights(lights) if layout == "dtu_train" else (0,)
         self.scans = resolve_scans(self.root, layout, scans)
         self._samples = tuple(list_samples(self.root, layout, self.scans, num_views, self.lights))
+        check_sample_files(self.root, layout, self._samples)
 
     @property
     def samples(self) -> Tuple[SampleSpec, ...]:
@@ -208,7 +230,7 @@ class MVSDataset(Dataset):
         item: Dict[str, Any] = {
             "imgs": torch.stack(images),
             "proj_matrices": {key: value[0] for key, value in proj.items()},
-            "depth_values": self._depth_values(ref_cam, ref_files),
+            "depth_values": self._depth_values(ref_cam),
             "scan": sample.scan,
             "ref_view": int(sample.ref_view),
             "view_ids": torch.tensor(view_ids, dtype=torch.int64),
@@ -235,11 +257,12 @@ class MVSDataset(Dataset):
         tensor, K = fit_image(torch.from_numpy(image).permute(2, 0, 1), K, fit)
         return tensor, cam, fit, K
 
-    def _depth_values(self, cam: CamFile, files: ViewFiles) -> torch.Tensor:
-        num_depth = self.num_depth if self.num_depth is not None else cam.depth_num
-        if num_depth is None:
-            raise ValueError(f"{files.cam}: no depth_num on the depth line and num_depth=None; pass num_depth")
-        return make_depth_values(cam.depth_min, cam.depth_interval, num_depth, self.interval_scale)
+    def _depth_values(self, cam: CamFile) -> torch.Tensor:
+        num_depth = self.num_depth if self.num_depth is not None else (cam.depth_num or DEFAULT_NUM_DEPTH)
+        scale = self.interval_scale
+        if scale is None:
+            scale = 1.0 if cam.depth_num is not None else DTU_INTERVAL_SCALE
+        return make_depth_values(cam.depth_min, cam.depth_interval, num_depth, scale)
 
     def _ground_truth(self, files: ViewFiles, fit: ImageFit) -> Tuple[Dict[str, torch.Tensor], Dict[str, torch.Tensor]]:
         depth = read_pfm(files.depth)

@@ -6,12 +6,24 @@ all scans, every sample repeated per DTU light) and ``"eval"`` (one ``pair.txt``
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
-from typing import List, NamedTuple, Sequence, Tuple, Union
+from typing import List, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from mvsblocks.data.io import ViewFiles, dtu_pair_file, dtu_view_files, eval_pair_file, eval_view_files, read_pair
+from mvsblocks.data.io import (
+    DataFormatError,
+    ViewFiles,
+    check_name,
+    dtu_pair_file,
+    dtu_view_files,
+    eval_pair_file,
+    eval_view_files,
+    read_cam,
+    read_pair,
+)
+from mvsblocks.data.io.errors import read_text_lines
 
 __all__ = [
     "DTU_NUM_LIGHTS",
@@ -19,6 +31,7 @@ __all__ = [
     "SampleSpec",
     "ScanSpec",
     "check_lights",
+    "check_sample_files",
     "list_samples",
     "resolve_scans",
     "sample_view_files",
@@ -57,41 +70,61 @@ def check_lights(lights: Sequence[int]) -> Tuple[int, ...]:
     return tuple(int(light) for light in lights)
 
 
+def _discover(root: Path, layout: str) -> List[str]:
+    if layout == "dtu_train":
+        found = [p.name[: -len("_train")] for p in (root / "Rectified").glob("*_train") if p.is_dir()]
+    else:  # hidden folders are the writers' temporary scenes
+        found = [p.name for p in root.iterdir() if not p.name.startswith(".") and (p / "pair.txt").is_file()]
+    if not found:
+        raise ValueError(f"no scans found under {root} for layout {layout!r}; pass `scans`")
+    return sorted(check_name(name, f"scan folder under {root}") for name in found)
+
+
+def _read_list_file(path: Path) -> List[str]:
+    if not path.is_file():
+        raise FileNotFoundError(f"scan list file {path} does not exist (pass a list of names for scans)")
+    names: List[str] = []
+    for number, text in read_text_lines(path):
+        name = text.split("#", 1)[0].strip()
+        if not name:
+            continue
+        check_name(name, "scan name", source=(path, number))
+        if name in names:
+            raise DataFormatError(path, f"scan {name!r} is listed twice", line=number)
+        names.append(name)
+    if not names:
+        raise DataFormatError(path, "the scan list names no scans")
+    return names
+
+
 def resolve_scans(root: Path, layout: str, scans: ScanSpec) -> List[str]:
     """The scan names of ``scans``: a list of names, a list file, or ``None`` for every scan under ``root``.
+
+    Every name must be a plain folder name (:func:`~mvsblocks.data.io.check_name`: no separators,
+    ``..``, NUL or leading ``.``), listed once.
 
     Args:
         root: the dataset root.
         layout: ``"dtu_train"`` or ``"eval"``.
-        scans: a list of scan names, or the path of a list file (one name per line; blank lines and
-            ``#`` comments ignored). ``None`` finds every scan (``Rectified/*_train`` for DTU,
-            sub-folders with a ``pair.txt`` for eval), sorted.
+        scans: a list of scan names, or the path of a list file (UTF-8, one name per line; blank lines
+            and ``#`` comments ignored). ``None`` finds every scan (``Rectified/*_train`` for DTU,
+            non-hidden sub-folders with a ``pair.txt`` for eval), sorted.
 
     Raises:
         FileNotFoundError: a missing list file.
-        ValueError: no scans (found, listed or given).
+        DataFormatError: (a ``ValueError``) a malformed list file (bad or repeated names, no names,
+            not UTF-8), naming the file and line.
+        ValueError: no scans found, or a bad or repeated name in the list given.
     """
     if scans is None:
-        if layout == "dtu_train":
-            found = [p.name[: -len("_train")] for p in (root / "Rectified").glob("*_train") if p.is_dir()]
-        else:
-            found = [p.name for p in root.iterdir() if (p / "pair.txt").is_file()]
-        if not found:
-            raise ValueError(f"no scans found under {root} for layout {layout!r}; pass `scans`")
-        return sorted(found)
+        return _discover(root, layout)
     if isinstance(scans, (str, Path)):
-        path = Path(scans)
-        if not path.is_file():
-            raise FileNotFoundError(f"scan list file {path} does not exist (pass a list of names for scans)")
-        with open(path, encoding="utf-8") as handle:
-            names = [line.split("#", 1)[0].strip() for line in handle]
-        names = [name for name in names if name]
-        if not names:
-            raise ValueError(f"scan list file {path} names no scans")
-        return names
-    names = [str(name) for name in scans]
+        return _read_list_file(Path(scans))
+    names = [check_name(os.fspath(name) if isinstance(name, os.PathLike) else name) for name in scans]
     if not names:
         raise ValueError("`scans` is empty")
+    if len(set(names)) != len(names):
+        raise ValueError(f"`scans` lists a scan twice: {names}")
     return names
 
 
@@ -117,6 +150,45 @@ def list_samples(
             src_views = tuple(entry.src_views[: num_views - 1])
             samples.extend(SampleSpec(scan, entry.ref_view, src_views, light) for light in lights)
     return samples
+
+
+def _view_problem(files: ViewFiles, layout: str, is_reference: bool) -> Optional[str]:
+    if not files.image.is_file():
+        return f"no image {files.image}"
+    if not files.cam.is_file():
+        return f"no cam file {files.cam}"
+    if is_reference and layout == "dtu_train" and files.depth is None:
+        return f"no ground-truth depth map in {files.image.parent.parent.parent / 'Depths' / files.image.parent.name}"
+    if is_reference and layout == "eval" and files.depth is None and files.cam.parent.with_name("depths").is_dir():
+        return f"no ground-truth depth in {files.cam.parent.with_name('depths')}, which other views have"
+    return None
+
+
+def check_sample_files(root: Path, layout: str, samples: Sequence[SampleSpec]) -> None:
+    """Check, before any item is read, that every view the samples use has its files and a valid cam.
+
+    Each view needs its image and cam (parsed once); a reference view needs its ground-truth depth in
+    the DTU layout, and in an eval scan that has a ``depths/`` folder.
+
+    Raises:
+        FileNotFoundError: a missing file, naming the scan, the view and the file.
+        DataFormatError: (a ``ValueError``) a malformed cam file, naming the file and line.
+    """
+    checked, parsed = set(), set()
+    for sample in samples:
+        for position, view in enumerate((sample.ref_view, *sample.src_views)):
+            key = (sample.scan, view, sample.light, position == 0)
+            if key in checked:
+                continue
+            checked.add(key)
+            files = sample_view_files(root, layout, sample, view)
+            problem = _view_problem(files, layout, position == 0)
+            if problem is not None:
+                role = "reference view" if position == 0 else f"a source view of reference view {sample.ref_view}"
+                raise FileNotFoundError(f"scan {sample.scan!r}: view {view} ({role} in pair.txt) has {problem}")
+            if files.cam not in parsed:
+                read_cam(files.cam)
+                parsed.add(files.cam)
 
 
 def sample_view_files(root: Path, layout: str, sample: SampleSpec, view: int) -> ViewFiles:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import shutil
 from pathlib import Path
-from typing import Tuple
+from typing import Sequence, Tuple
 
 import numpy as np
 
@@ -32,8 +32,10 @@ from mvsblocks.data.io.colmap_model import (
 )
 from mvsblocks.data.io.colmap_text import read_cameras_text, read_colmap_model, read_images_text, read_points3d_text
 from mvsblocks.data.io.images import read_image, read_image_size, write_image
-from mvsblocks.data.io.layout import prepare_scan_dir
+from mvsblocks.data.io.layout import scan_writer
 from mvsblocks.data.io.pair import ViewPair, write_pair
+from mvsblocks.data.io.paths import check_name, confined_path
+from mvsblocks.data.io.view_selection import view_selection_scores
 
 __all__ = [
     "ColmapCamera",
@@ -51,62 +53,6 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
-
-
-def _gaussian_weight(theta: np.ndarray, theta0: float, sigma_low: float, sigma_high: float) -> np.ndarray:
-    sigma = np.where(theta <= theta0, sigma_low, sigma_high)
-    return np.exp(-((theta - theta0) ** 2) / (2.0 * sigma**2))
-
-
-def view_selection_scores(
-    centres: np.ndarray,
-    points: np.ndarray,
-    visibility: np.ndarray,
-    theta0: float = 5.0,
-    sigma_low: float = 1.0,
-    sigma_high: float = 10.0,
-    chunk: int = 4096,
-) -> np.ndarray:
-    """MVSNet's pairwise view-selection score from shared sparse points.
-
-    ``score(i, j) = Σ_p G(θ_ij(p))`` over the points ``p`` seen by both views, where ``θ_ij(p)`` is the
-    angle (degrees) between the rays from ``p`` to the two camera centres and
-    ``G(θ) = exp(−(θ − θ0)² / (2σ²))`` with ``σ = sigma_low`` for ``θ ≤ θ0`` and ``sigma_high`` above.
-
-    Args:
-        centres: camera centres ``(V, 3)``.
-        points: sparse points ``(P, 3)``.
-        visibility: ``(V, P)`` bool, whether view ``v`` observes point ``p``.
-        theta0, sigma_low, sigma_high: the Gaussian's peak and widths in degrees.
-        chunk: points processed at once (bounds the memory to ``chunk × V``).
-
-    Returns:
-        ``(V, V)`` float64, symmetric, zero on the diagonal.
-
-    Example:
-        >>> C = np.array([[0.0, 0, 0], [np.tan(np.radians(5.0)), 0, 0]])
-        >>> round(float(view_selection_scores(C, np.array([[0.0, 0, 1]]), np.ones((2, 1), bool))[0, 1]), 4)
-        1.0
-    """
-    centres = np.asarray(centres, dtype=np.float64)
-    points = np.asarray(points, dtype=np.float64)
-    visibility = np.asarray(visibility, dtype=bool)
-    num_views = centres.shape[0]
-    if visibility.shape != (num_views, points.shape[0]):
-        raise ValueError(f"`visibility` must have shape (V, P)={(num_views, points.shape[0])}, got {visibility.shape}")
-    scores = np.zeros((num_views, num_views))
-    for ref in range(num_views):
-        seen = np.flatnonzero(visibility[ref])
-        for start in range(0, seen.size, chunk):
-            index = seen[start : start + chunk]
-            rays = centres[None, :, :] - points[index, None, :]  # (n, V, 3)
-            rays /= np.maximum(np.linalg.norm(rays, axis=-1, keepdims=True), 1e-12)
-            cosines = np.einsum("nvc,nc->nv", rays, rays[:, ref])
-            theta = np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0)))
-            weight = _gaussian_weight(theta, theta0, sigma_low, sigma_high) * visibility[:, index].T
-            scores[ref] += weight.sum(axis=0)
-        scores[ref, ref] = 0.0
-    return scores
 
 
 def _depth_range(depths: np.ndarray, percentiles: Tuple[float, float], margin: float, name: str) -> Tuple[float, float]:
@@ -186,10 +132,16 @@ def import_colmap(
     Returns:
         The scene folder.
 
+    Every image name of ``images.txt`` must stay inside ``image_dir`` (no absolute path, ``..`` or
+    symbolic link out of it). The scene is written under a temporary name and renamed into place when
+    complete, so a failure (or ``overwrite=True`` failing midway) leaves any old scene intact.
+
     Raises:
         FileNotFoundError: a missing model file or image (naming the path).
-        ValueError: malformed model files, unknown/distorted camera models, image sizes that do not
-            match their camera, or a view without sparse points in front of it.
+        DataFormatError: (a ``ValueError``) malformed model files (see
+            :mod:`~mvsblocks.data.io.colmap_text`), or an image name that leaves ``image_dir``.
+        ValueError: unknown/distorted camera models, image sizes that do not match their camera, a
+            bad ``scan`` name, or a view without sparse points in front of it.
 
     Example:
         >>> import_colmap("dense/sparse_txt", "dense/images", "mvs_data", scan="garden")  # doctest: +SKIP
@@ -203,6 +155,7 @@ def import_colmap(
         raise ValueError(f"`depth_percentiles` must satisfy 0 <= low <= high <= 100, got {depth_percentiles!r}")
     if margin < 0:
         raise ValueError(f"`margin` must be >= 0, got {margin!r}")
+    check_name(scan)
     model = read_colmap_model(sparse_dir)
     image_dir = Path(image_dir)
     if not image_dir.is_dir():
@@ -210,15 +163,35 @@ def import_colmap(
     images = sorted(model.images.values(), key=lambda im: im.name)
     if not images:
         raise ValueError(f"{Path(sparse_dir) / 'images.txt'} lists no images")
-    cameras, intrinsics, extrinsics = [], [], []
-    for image in images:
-        if image.camera_id not in model.cameras:
-            raise ValueError(f"image {image.name!r} uses camera {image.camera_id}, which cameras.txt does not define")
-        cameras.append(model.cameras[image.camera_id])
-        intrinsics.append(
-            colmap_intrinsics(cameras[-1], ignore_distortion=ignore_distortion, pixel_offset=pixel_offset)
-        )
-        extrinsics.append(image.extrinsic())
+    names_file = Path(sparse_dir) / "images.txt"
+    sources = [confined_path(image_dir, im.name, what=f"image {im.name!r}", source=(names_file, None)) for im in images]
+    cameras = [model.cameras[image.camera_id] for image in images]
+    intrinsics = [colmap_intrinsics(c, ignore_distortion=ignore_distortion, pixel_offset=pixel_offset) for c in cameras]
+    extrinsics = np.stack([image.extrinsic() for image in images])
+    xyz, visibility = _visibility(model, images)
+    centres = -np.einsum("vji,vj->vi", extrinsics[:, :3, :3], extrinsics[:, :3, 3])
+    scores = view_selection_scores(centres, xyz, visibility, theta0, sigma_low, sigma_high)
+    pairs = [_best_sources(scores, view, num_src, images[view].name) for view in range(len(images))]
+    cams = []
+    for view, image in enumerate(images):
+        depths = xyz[visibility[view]] @ extrinsics[view][2, :3] + extrinsics[view][2, 3]
+        d_min, d_max = _depth_range(depths, (lo_pct, hi_pct), margin, image.name)
+        interval = (d_max - d_min) / (num_depth - 1)
+        cams.append(CamFile(extrinsics[view], intrinsics[view], d_min, interval, num_depth, d_max))
+        _check_image_size(sources[view], cameras[view])
+    with scan_writer(out_root, scan, overwrite) as stage:
+        write_pair(stage / "pair.txt", pairs)
+        for view, cam in enumerate(cams):
+            write_cam(stage / "cams" / f"{view:08d}_cam.txt", cam)
+            _copy_image(sources[view], stage / "images" / f"{view:08d}")
+        names = "".join(f"{v:08d} {im.name}\n" for v, im in enumerate(images))
+        (stage / "image_names.txt").write_text(names, encoding="utf-8")
+    logger.info("imported %d COLMAP images into %s/%s", len(images), out_root, scan)
+    return Path(out_root) / scan
+
+
+def _visibility(model: ColmapModel, images: Sequence[ColmapImage]) -> Tuple[np.ndarray, np.ndarray]:
+    """The sparse points ``(P, 3)`` and which view observes which ``(V, P)``."""
     point_ids = sorted(model.points3d)
     column = {pid: i for i, pid in enumerate(point_ids)}
     xyz = np.array([model.points3d[pid].xyz for pid in point_ids]).reshape(-1, 3)
@@ -226,32 +199,11 @@ def import_colmap(
     for view, image in enumerate(images):
         cols = [column[pid] for pid in image.point3d_ids.tolist() if pid in column]
         visibility[view, cols] = True
+    return xyz, visibility
 
-    extrinsics_arr = np.stack(extrinsics)
-    centres = -np.einsum("vji,vj->vi", extrinsics_arr[:, :3, :3], extrinsics_arr[:, :3, 3])
-    scores = view_selection_scores(centres, xyz, visibility, theta0, sigma_low, sigma_high)
-    pairs = []
-    for view in range(len(images)):
-        order = [int(j) for j in np.argsort(-scores[view], kind="stable") if j != view and scores[view, j] > 0]
-        if not order:
-            logger.warning("image %r shares no sparse points with any other view", images[view].name)
-        pairs.append(ViewPair(view, [(j, float(scores[view, j])) for j in order[:num_src]]))
 
-    cams = []
-    for view, image in enumerate(images):
-        depths = xyz[visibility[view]] @ extrinsics[view][2, :3] + extrinsics[view][2, 3]
-        d_min, d_max = _depth_range(depths, (lo_pct, hi_pct), margin, image.name)
-        interval = (d_max - d_min) / (num_depth - 1)
-        cams.append(CamFile(extrinsics[view], intrinsics[view], d_min, interval, num_depth, d_max))
-        _check_image_size(image_dir / image.name, cameras[view])
-
-    scan_dir = prepare_scan_dir(out_root, scan, overwrite)
-    write_pair(scan_dir / "pair.txt", pairs)
-    for view, image in enumerate(images):
-        write_cam(scan_dir / "cams" / f"{view:08d}_cam.txt", cams[view])
-        _copy_image(image_dir / image.name, scan_dir / "images" / f"{view:08d}")
-    (scan_dir / "image_names.txt").write_text(
-        "".join(f"{v:08d} {im.name}\n" for v, im in enumerate(images)), encoding="utf-8"
-    )
-    logger.info("imported %d COLMAP images into %s", len(images), scan_dir)
-    return scan_dir
+def _best_sources(scores: np.ndarray, view: int, num_src: int, name: str) -> ViewPair:
+    order = [int(j) for j in np.argsort(-scores[view], kind="stable") if j != view and scores[view, j] > 0]
+    if not order:
+        logger.warning("image %r shares no sparse points with any other view", name)
+    return ViewPair(view, [(j, float(scores[view, j])) for j in order[:num_src]])

@@ -3,6 +3,13 @@
 COLMAP writes binary models by default; convert with
 ``colmap model_converter --input_path sparse/0 --output_path sparse_txt --output_type TXT``.
 The pixel and pose conventions of what is read are in :mod:`mvsblocks.data.io.colmap_model`.
+
+Every field is checked; a malformed file raises :class:`~mvsblocks.data.io.errors.DataFormatError`
+naming the file and line: ids that are not integers in ``[0, 2**32)`` (3D point ids up to ``2**63``)
+or that repeat, image sizes outside ``[1, 2**20]``, focal lengths that are not positive, poses,
+coordinates or errors that are not finite, a zero quaternion, colours that are not integers in
+``[0, 255]``, image names that would leave the image folder (absolute, ``..``, NUL), a repeated image
+name, and (in :func:`read_colmap_model`) references to cameras, images or points the model lacks.
 """
 
 from __future__ import annotations
@@ -12,7 +19,7 @@ from typing import Dict, List, Sequence, Tuple
 
 import numpy as np
 
-from mvsblocks.data.io._common import PathLike, existing_file, text_lines
+from mvsblocks.data.io._common import PathLike, existing_file
 from mvsblocks.data.io.colmap_model import (
     COLMAP_CAMERA_MODELS,
     UNDISTORT_HINT,
@@ -20,28 +27,52 @@ from mvsblocks.data.io.colmap_model import (
     ColmapImage,
     ColmapModel,
     ColmapPoint3D,
-    qvec_to_rotmat,
 )
+from mvsblocks.data.io.errors import DataFormatError, parse_float, parse_int, read_text_lines
+from mvsblocks.data.io.paths import check_relative
 
 __all__ = ["read_cameras_text", "read_colmap_model", "read_images_text", "read_points3d_text"]
 
+_ID_END = 2**32  # COLMAP's camera and image ids are uint32
+_MAX_SIDE = 1 << 20
+
 
 def _floats(tokens: Sequence[str], number: int, what: str, path: Path) -> np.ndarray:
-    try:
-        return np.array([float(t) for t in tokens], dtype=np.float64)
-    except ValueError:
-        raise ValueError(f"{path}: line {number}: expected numbers for {what}, got {' '.join(tokens)!r}") from None
+    return np.array([parse_float(t, path, number, what) for t in tokens], dtype=np.float64)
 
 
-def _integer(token: str, number: int, what: str, path: Path) -> int:
-    try:
-        return int(token)
-    except ValueError:
-        raise ValueError(f"{path}: line {number}: expected an integer {what}, got {token!r}") from None
+def _ids(tokens: Sequence[str], number: int, what: str, path: Path, low: int = 0) -> np.ndarray:
+    return np.array([parse_int(t, path, number, what, low=low) for t in tokens], dtype=np.int64)
 
 
 def _data_lines(path: PathLike) -> List[Tuple[int, str]]:
-    return [(n, text) for n, text in text_lines(path) if not text.startswith("#")]
+    return [(n, text) for n, text in read_text_lines(path) if not text.startswith("#")]
+
+
+def _unique(table: dict, key, number: int, what: str, path: Path) -> None:
+    if key in table:
+        raise DataFormatError(path, f"{what} {key!r} is listed twice", line=number)
+
+
+def _camera(tokens: List[str], number: int, path: Path) -> ColmapCamera:
+    model = tokens[1].upper()
+    if model not in COLMAP_CAMERA_MODELS:
+        message = f"unsupported camera model {tokens[1][:32]!r} (supported: {', '.join(COLMAP_CAMERA_MODELS)})"
+        raise DataFormatError(path, f"{message}; {UNDISTORT_HINT}", line=number)
+    count = COLMAP_CAMERA_MODELS[model][0]
+    if len(tokens) != 4 + count:
+        raise DataFormatError(path, f"model {model} takes {count} parameters, got {len(tokens) - 4}", line=number)
+    params = _floats(tokens[4:], number, f"the {model} parameters", path)
+    focal = params[:2] if model in ("PINHOLE", "OPENCV") else params[:1]
+    if not np.all(focal > 0):
+        raise DataFormatError(path, f"focal length(s) must be > 0, got {focal.tolist()}", line=number)
+    return ColmapCamera(
+        camera_id=parse_int(tokens[0], path, number, "CAMERA_ID", low=0, high=_ID_END),
+        model=model,
+        width=parse_int(tokens[2], path, number, "WIDTH", low=1, high=_MAX_SIDE + 1),
+        height=parse_int(tokens[3], path, number, "HEIGHT", low=1, high=_MAX_SIDE + 1),
+        params=params,
+    )
 
 
 def read_cameras_text(path: PathLike) -> Dict[int, ColmapCamera]:
@@ -49,32 +80,44 @@ def read_cameras_text(path: PathLike) -> Dict[int, ColmapCamera]:
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        ValueError: an unsupported model or a malformed line, with the path and line number.
+        DataFormatError: (a ``ValueError``) an unsupported model or a malformed line (see the module
+            docstring), with the path and line number.
     """
     path = existing_file(path)
-    cameras = {}
+    cameras: Dict[int, ColmapCamera] = {}
     for number, text in _data_lines(path):
         tokens = text.split()
         if len(tokens) < 4:
-            raise ValueError(f"{path}: line {number}: expected 'CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]', got {text!r}")
-        model = tokens[1].upper()
-        if model not in COLMAP_CAMERA_MODELS:
-            raise ValueError(
-                f"{path}: line {number}: unsupported camera model {tokens[1]!r} "
-                f"(supported: {', '.join(COLMAP_CAMERA_MODELS)}); {UNDISTORT_HINT}"
-            )
-        count = COLMAP_CAMERA_MODELS[model][0]
-        if len(tokens) != 4 + count:
-            raise ValueError(f"{path}: line {number}: model {model} takes {count} parameters, got {len(tokens) - 4}")
-        camera = ColmapCamera(
-            camera_id=_integer(tokens[0], number, "CAMERA_ID", path),
-            model=model,
-            width=_integer(tokens[2], number, "WIDTH", path),
-            height=_integer(tokens[3], number, "HEIGHT", path),
-            params=_floats(tokens[4:], number, f"the {model} parameters", path),
-        )
+            message = f"expected 'CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]', got {text[:80]!r}"
+            raise DataFormatError(path, message, line=number)
+        camera = _camera(tokens, number, path)
+        _unique(cameras, camera.camera_id, number, "CAMERA_ID", path)
         cameras[camera.camera_id] = camera
     return cameras
+
+
+def _image(text: str, points: Tuple[int, str], number: int, path: Path) -> ColmapImage:
+    tokens = text.split(maxsplit=9)
+    if len(tokens) < 10:
+        message = f"expected 'IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME', got {text[:80]!r}"
+        raise DataFormatError(path, message, line=number)
+    points_number, points_text = points
+    point_tokens = points_text.split()
+    if len(point_tokens) % 3:
+        message = f"expected 'X Y POINT3D_ID' triples, got {len(point_tokens)} values"
+        raise DataFormatError(path, message, line=points_number)
+    qvec = _floats(tokens[1:5], number, "the quaternion", path)
+    if not np.linalg.norm(qvec) > 1e-12:
+        raise DataFormatError(path, f"the quaternion must be non-zero, got {qvec.tolist()}", line=number)
+    return ColmapImage(
+        image_id=parse_int(tokens[0], path, number, "IMAGE_ID", low=0, high=_ID_END),
+        qvec=qvec,
+        tvec=_floats(tokens[5:8], number, "the translation", path),
+        camera_id=parse_int(tokens[8], path, number, "CAMERA_ID", low=0, high=_ID_END),
+        name=check_relative(tokens[9], "image NAME", source=(path, number)),
+        xys=_floats([t for i, t in enumerate(point_tokens) if i % 3 != 2], points_number, "X Y", path).reshape(-1, 2),
+        point3d_ids=_ids(point_tokens[2::3], points_number, "POINT3D_ID", path, low=-1),
+    )
 
 
 def read_images_text(path: PathLike) -> Dict[int, ColmapImage]:
@@ -82,43 +125,39 @@ def read_images_text(path: PathLike) -> Dict[int, ColmapImage]:
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        ValueError: a malformed line, with the path and line number.
+        DataFormatError: (a ``ValueError``) a malformed line (see the module docstring), with the
+            path and line number.
     """
     path = existing_file(path)
-    with open(path, encoding="utf-8") as handle:
-        raw = [(i + 1, line.strip()) for i, line in enumerate(handle) if not line.lstrip().startswith("#")]
-    images = {}
+    raw = [(n, text) for n, text in read_text_lines(path, keep_blank=True) if not text.startswith("#")]
+    images: Dict[int, ColmapImage] = {}
+    names: Dict[str, int] = {}
     index = 0
     while index < len(raw):
         number, text = raw[index]
         index += 1
         if not text:
             continue
-        tokens = text.split()
-        if len(tokens) < 10:
-            raise ValueError(
-                f"{path}: line {number}: expected 'IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME', got {text!r}"
-            )
-        points_number, points_text = raw[index] if index < len(raw) else (number + 1, "")
+        points = raw[index] if index < len(raw) else (number + 1, "")
         index += 1
-        point_tokens = points_text.split()
-        if len(point_tokens) % 3:
-            raise ValueError(
-                f"{path}: line {points_number}: expected 'X Y POINT3D_ID' triples, got {len(point_tokens)} values"
-            )
-        points = _floats(point_tokens, points_number, "the 2D points", path).reshape(-1, 3)
-        image = ColmapImage(
-            image_id=_integer(tokens[0], number, "IMAGE_ID", path),
-            qvec=_floats(tokens[1:5], number, "the quaternion", path),
-            tvec=_floats(tokens[5:8], number, "the translation", path),
-            camera_id=_integer(tokens[8], number, "CAMERA_ID", path),
-            name=" ".join(tokens[9:]),
-            xys=points[:, :2],
-            point3d_ids=points[:, 2].astype(np.int64),
-        )
-        qvec_to_rotmat(image.qvec)  # validates the quaternion
+        image = _image(text, points, number, path)
+        _unique(images, image.image_id, number, "IMAGE_ID", path)
+        _unique(names, image.name, number, "image NAME", path)
         images[image.image_id] = image
+        names[image.name] = image.image_id
     return images
+
+
+def _point(tokens: List[str], number: int, path: Path) -> ColmapPoint3D:
+    track = _ids(tokens[8:], number, "track entry (IMAGE_ID POINT2D_IDX)", path)
+    return ColmapPoint3D(
+        point3d_id=parse_int(tokens[0], path, number, "POINT3D_ID", low=0),
+        xyz=_floats(tokens[1:4], number, "XYZ", path),
+        rgb=np.array([parse_int(t, path, number, "colour R G B", low=0, high=256) for t in tokens[4:7]], np.uint8),
+        error=parse_float(tokens[7], path, number, "ERROR"),
+        image_ids=track[0::2],
+        point2d_idxs=track[1::2],
+    )
 
 
 def read_points3d_text(path: PathLike) -> Dict[int, ColmapPoint3D]:
@@ -126,27 +165,37 @@ def read_points3d_text(path: PathLike) -> Dict[int, ColmapPoint3D]:
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        ValueError: a malformed line, with the path and line number.
+        DataFormatError: (a ``ValueError``) a malformed line (see the module docstring), with the
+            path and line number.
     """
     path = existing_file(path)
-    points = {}
+    points: Dict[int, ColmapPoint3D] = {}
     for number, text in _data_lines(path):
         tokens = text.split()
         if len(tokens) < 8 or (len(tokens) - 8) % 2:
-            raise ValueError(
-                f"{path}: line {number}: expected 'POINT3D_ID X Y Z R G B ERROR (IMAGE_ID POINT2D_IDX)*', got {text!r}"
-            )
-        track = np.array([_integer(t, number, "track entry", path) for t in tokens[8:]], dtype=np.int64)
-        point = ColmapPoint3D(
-            point3d_id=_integer(tokens[0], number, "POINT3D_ID", path),
-            xyz=_floats(tokens[1:4], number, "XYZ", path),
-            rgb=_floats(tokens[4:7], number, "RGB", path).astype(np.uint8),
-            error=float(_floats(tokens[7:8], number, "ERROR", path)[0]),
-            image_ids=track[0::2],
-            point2d_idxs=track[1::2],
-        )
+            message = f"expected 'POINT3D_ID X Y Z R G B ERROR (IMAGE_ID POINT2D_IDX)*', got {text[:80]!r}"
+            raise DataFormatError(path, message, line=number)
+        point = _point(tokens, number, path)
+        _unique(points, point.point3d_id, number, "POINT3D_ID", path)
         points[point.point3d_id] = point
     return points
+
+
+def _check_references(model: ColmapModel, files: Dict[str, Path]) -> None:
+    """Every camera, image and point a model file refers to exists in the model."""
+    for image in model.images.values():
+        if image.camera_id not in model.cameras:
+            message = f"image {image.name!r} uses camera {image.camera_id}, which cameras.txt does not define"
+            raise DataFormatError(files["images"], message)
+        missing = set(image.point3d_ids[image.point3d_ids >= 0].tolist()) - model.points3d.keys()
+        if missing:
+            message = f"image {image.name!r} observes POINT3D_ID {min(missing)}, which points3D.txt does not define"
+            raise DataFormatError(files["images"], message)
+    for point in model.points3d.values():
+        missing = set(point.image_ids.tolist()) - model.images.keys()
+        if missing:
+            message = f"point {point.point3d_id} is seen by IMAGE_ID {min(missing)}, which images.txt does not define"
+            raise DataFormatError(files["points3D"], message)
 
 
 def read_colmap_model(sparse_dir: PathLike) -> ColmapModel:
@@ -154,6 +203,8 @@ def read_colmap_model(sparse_dir: PathLike) -> ColmapModel:
 
     Raises:
         FileNotFoundError: a missing file (with a hint when only the binary ``.bin`` model exists).
+        DataFormatError: (a ``ValueError``) a malformed file, or a reference to a camera, image or
+            point that the model does not define.
 
     Example:
         >>> model = read_colmap_model("dense/sparse_txt")  # doctest: +SKIP
@@ -168,8 +219,10 @@ def read_colmap_model(sparse_dir: PathLike) -> ColmapModel:
                 hint = " (only the binary model exists: run `colmap model_converter --output_type TXT`)"
             raise FileNotFoundError(f"{path} does not exist{hint}")
         files[name] = path
-    return ColmapModel(
+    model = ColmapModel(
         read_cameras_text(files["cameras"]),
         read_images_text(files["images"]),
         read_points3d_text(files["points3D"]),
     )
+    _check_references(model, files)
+    return model

@@ -6,15 +6,21 @@ Convention:
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, Tuple
 
 import numpy as np
 
-from mvsblocks.data.io._common import PathLike, existing_file, output_file, to_numpy
+from mvsblocks.data.io._common import PathLike, existing_file, to_numpy
+from mvsblocks.data.io.atomic import atomic_file
+from mvsblocks.data.io.errors import DataFormatError
 
-__all__ = ["read_image", "read_image_size", "read_mask", "write_image", "write_mask"]
+__all__ = ["MAX_IMAGE_PIXELS", "read_image", "read_image_size", "read_mask", "write_image", "write_mask"]
 
-_HIGH_BIT_MODES = ("I;16", "I;16L", "I;16B", "I;16N", "I")
+_HIGH_BIT_MODES = ("I;16", "I;16L", "I;16B", "I;16N", "I", "F")
+#: The most pixels an image may have; larger headers are refused before decoding (Pillow's own
+#: decompression-bomb limit is left as the user set it; this one applies to the files read here).
+MAX_IMAGE_PIXELS = 1 << 26
 
 
 def _pillow() -> Any:
@@ -28,38 +34,80 @@ def _pillow() -> Any:
     return Image
 
 
-def _open(path: PathLike) -> Any:
+def _open(path: PathLike, decode: bool = True) -> Any:
+    """The decoded first frame of an image file (or its ``(W, H)`` size), refusing bombs before decoding."""
     image_module = _pillow()
     path = existing_file(path)
     try:
-        with image_module.open(path) as image:
-            image.load()
-            return image.copy()
-    except (OSError, SyntaxError) as error:
-        raise ValueError(f"{path}: not a readable image ({error})") from error
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", image_module.DecompressionBombWarning)
+            with image_module.open(path) as image:
+                _check_pixels(image.size, path)
+                if not decode:
+                    return image.size
+                image.verify()  # chunk checksums and truncation (PNG), before decoding
+            with image_module.open(path) as image:
+                image.load()
+                return image.copy()
+    except DataFormatError:
+        raise
+    except (image_module.DecompressionBombError, image_module.DecompressionBombWarning) as error:
+        raise DataFormatError(path, f"refused as a decompression bomb ({error})") from error
+    except Exception as error:  # any decoder failure of an untrusted file is a malformed file
+        raise DataFormatError(path, f"not a readable image ({type(error).__name__}: {error})") from error
 
 
-def _grey01(image: Any) -> np.ndarray:
-    """``(H, W)`` float32 in [0, 1] from any Pillow image (16-bit and float modes included)."""
+def _check_pixels(size: Tuple[int, int], path: PathLike) -> None:
+    width, height = size
+    if width < 1 or height < 1 or width * height > MAX_IMAGE_PIXELS:
+        message = f"image size {width}x{height} is outside [1, MAX_IMAGE_PIXELS={MAX_IMAGE_PIXELS}] pixels"
+        raise DataFormatError(path, message + " (refused as a decompression bomb or a corrupt header)")
+
+
+def _grey01(image: Any, path: PathLike) -> np.ndarray:
+    """``(H, W)`` float32 in [0, 1] from a 16-bit, 32-bit integer or float Pillow image."""
+    if image.mode.startswith("I;16"):
+        return np.asarray(image).astype(np.float32) / 65535.0
+    values = np.asarray(image)
+    span = f"[{values.min()}, {values.max()}]"
+    if image.mode == "I" and (values.min() < 0 or values.max() > 65535):
+        raise DataFormatError(path, f"32-bit integer image values must lie in [0, 65535] (16-bit data), got {span}")
+    if image.mode == "I":
+        return values.astype(np.float32) / 65535.0
+    if not (np.isfinite(values).all() and values.min() >= 0.0 and values.max() <= 1.0):
+        raise DataFormatError(path, f"float image values must be finite and in [0, 1], got {span}")
+    return values.astype(np.float32)
+
+
+def _channels01(image: Any, path: PathLike, mode: str) -> np.ndarray:
+    """``(H, W)`` grey (``mode="L"``) or ``(H, W, 3)`` RGB (``"RGB"``) float32 in [0, 1]."""
     if image.mode in _HIGH_BIT_MODES:
-        return np.asarray(image, dtype=np.float32) / 65535.0
-    if image.mode == "F":
-        return np.asarray(image, dtype=np.float32)
-    return np.asarray(image.convert("L"), dtype=np.float32) / 255.0
+        grey = _grey01(image, path)
+        return grey if mode == "L" else np.repeat(grey[..., None], 3, axis=2)
+    try:
+        converted = image.convert(mode)
+    except ValueError as error:
+        raise DataFormatError(path, f"cannot convert a {image.mode!r} image to {mode} ({error})") from error
+    return np.asarray(converted, dtype=np.float32) / 255.0
 
 
 def read_image(path: PathLike) -> np.ndarray:
     """Read a PNG/JPEG (any Pillow format) as RGB.
 
     Args:
-        path: the image file. Grey, palette, RGBA (alpha dropped) and 16-bit grey are converted to RGB.
+        path: the image file. Every Pillow mode is converted to RGB: 8-bit grey, palette, RGBA and
+            grey+alpha (alpha dropped), CMYK, ... divided by 255; 16-bit grey (``I;16*``, and ``I``
+            holding 16-bit data) divided by 65535; float (``F``, e.g. a float TIFF) as stored, which
+            must lie in [0, 1]. (Pillow decodes 16-bit RGB PNGs to 8 bits per channel.)
 
     Returns:
         ``(H, W, 3)`` float32 in ``[0, 1]``.
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        ValueError: the file is not an image Pillow can read.
+        DataFormatError: (a ``ValueError``) the file is not an image Pillow can read (truncated,
+            corrupt), it has more than :data:`MAX_IMAGE_PIXELS` pixels, or its values cannot be mapped
+            to [0, 1] (``I`` values outside [0, 65535], ``F`` values outside [0, 1] or not finite).
         ImportError: Pillow is not installed (the message gives the pip command).
 
     Example:
@@ -69,10 +117,7 @@ def read_image(path: PathLike) -> np.ndarray:
         >>> read_image(f).shape
         (2, 3, 3)
     """
-    image = _open(path)
-    if image.mode in _HIGH_BIT_MODES or image.mode == "F":
-        return np.repeat(_grey01(image)[..., None], 3, axis=2)
-    return np.asarray(image.convert("RGB"), dtype=np.float32) / 255.0
+    return _channels01(_open(path), path, "RGB")
 
 
 def read_mask(path: PathLike, threshold: float = 10.0 / 255.0) -> np.ndarray:
@@ -92,7 +137,7 @@ def read_mask(path: PathLike, threshold: float = 10.0 / 255.0) -> np.ndarray:
         >>> int(read_mask(f).sum())
         3
     """
-    return _grey01(_open(path)) > threshold
+    return _channels01(_open(path), path, "L") > threshold
 
 
 def read_image_size(path: PathLike) -> Tuple[int, int]:
@@ -100,7 +145,8 @@ def read_image_size(path: PathLike) -> Tuple[int, int]:
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        ValueError: the file is not an image Pillow can read.
+        DataFormatError: (a ``ValueError``) the file is not an image Pillow can read, or it has more
+            than :data:`MAX_IMAGE_PIXELS` pixels.
         ImportError: Pillow is not installed (the message gives the pip command).
 
     Example:
@@ -110,13 +156,7 @@ def read_image_size(path: PathLike) -> Tuple[int, int]:
         >>> read_image_size(f)
         (2, 3)
     """
-    image_module = _pillow()
-    path = existing_file(path)
-    try:
-        with image_module.open(path) as image:
-            width, height = image.size
-    except (OSError, SyntaxError) as error:
-        raise ValueError(f"{path}: not a readable image ({error})") from error
+    width, height = _open(path, decode=False)
     return height, width
 
 
@@ -163,10 +203,10 @@ def write_image(path: PathLike, array: Any, *, overwrite: bool = False, quality:
     suffix = str(path).lower().rsplit(".", 1)[-1] if "." in str(path) else ""
     if "." + suffix not in image_module.registered_extensions():
         raise ValueError(f"{path}: unknown image suffix; use .png or .jpg")
-    path = output_file(path, overwrite)
     image = image_module.fromarray(data)
     options = {"quality": int(quality)} if suffix in ("jpg", "jpeg") else {}
-    image.save(path, **options)
+    with atomic_file(path, overwrite) as temporary:
+        image.save(temporary, format=image_module.registered_extensions()["." + suffix], **options)
 
 
 def write_mask(path: PathLike, mask: Any, *, overwrite: bool = False) -> None:

@@ -20,26 +20,30 @@ DTU training layout (cams describe 1/4-resolution images, ``vid`` is 0-based, ``
 from __future__ import annotations
 
 import logging
-import shutil
+from contextlib import AbstractContextManager
 from pathlib import Path
-from typing import Any, List, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
 from mvsblocks.data.io._common import PathLike, to_numpy
+from mvsblocks.data.io.atomic import staged_dir
 from mvsblocks.data.io.cams import CamFile, write_cam
 from mvsblocks.data.io.images import write_image, write_mask
-from mvsblocks.data.io.pair import ViewPair, write_pair
+from mvsblocks.data.io.pair import write_pair
+from mvsblocks.data.io.paths import check_name, confined_path
 from mvsblocks.data.io.pfm import write_pfm
+from mvsblocks.data.io.view_selection import camera_angle_pairs
 
 __all__ = [
+    "SCAN_ENTRIES",
     "ViewFiles",
     "camera_angle_pairs",
     "dtu_pair_file",
     "dtu_view_files",
     "eval_pair_file",
     "eval_view_files",
-    "prepare_scan_dir",
+    "scan_writer",
     "write_eval_layout",
 ]
 
@@ -47,7 +51,8 @@ logger = logging.getLogger(__name__)
 
 _IMAGE_SUFFIXES = (".jpg", ".png")
 # What write_eval_layout (and the COLMAP importer) own inside a scan folder.
-_MANAGED = ("images", "cams", "depths", "masks", "pair.txt", "image_names.txt")
+#: What write_eval_layout (and the COLMAP importer) own inside a scan folder; other entries are kept.
+SCAN_ENTRIES = ("images", "cams", "depths", "masks", "pair.txt", "image_names.txt")
 
 
 class ViewFiles(NamedTuple):
@@ -63,8 +68,13 @@ def _optional(path: Path) -> Optional[Path]:
     return path if path.is_file() else None
 
 
-def _find_image(folder: Path, stem: str, what: str) -> Path:
-    candidates = [folder / f"{stem}{suffix}" for suffix in _IMAGE_SUFFIXES]
+def _view_stem(view: int) -> str:
+    if isinstance(view, bool) or int(view) != view or view < 0:
+        raise ValueError(f"`view` must be a non-negative integer, got {view!r}")
+    return f"{int(view):08d}"
+
+
+def _find_image(candidates: Sequence[Path], what: str) -> Path:
     for candidate in candidates:
         if candidate.is_file():
             return candidate
@@ -72,111 +82,81 @@ def _find_image(folder: Path, stem: str, what: str) -> Path:
 
 
 def eval_pair_file(root: PathLike, scan: str) -> Path:
-    """``{root}/{scan}/pair.txt``."""
-    return Path(root) / scan / "pair.txt"
+    """``{root}/{scan}/pair.txt`` (``scan`` must be a plain name; the path must stay inside ``root``)."""
+    return confined_path(root, check_name(scan), "pair.txt", what=f"pair file of scan {scan!r}")
 
 
 def eval_view_files(root: PathLike, scan: str, view: int) -> ViewFiles:
     """The files of ``view`` in the evaluation layout (image ``.jpg`` preferred over ``.png``).
 
+    Every path is confined to ``root`` (:func:`~mvsblocks.data.io.paths.confined_path`).
+
     Raises:
         FileNotFoundError: no image, naming the paths tried.
+        ValueError: a scan name that is not a plain folder name, or a file that resolves (through a
+            symbolic link) outside ``root``.
 
     Example:
         >>> eval_view_files("/data", "scan1", 3).cam.as_posix()  # doctest: +SKIP
         '/data/scan1/cams/00000003_cam.txt'
     """
-    scan_dir = Path(root) / scan
+    stem, what = _view_stem(view), f"view {view} of scan {scan!r}"
+    check_name(scan)
+
+    def inside(*parts: str) -> Path:
+        return confined_path(root, scan, *parts, what=what)
+
     return ViewFiles(
-        image=_find_image(scan_dir / "images", f"{view:08d}", f"view {view} of scan {scan!r}"),
-        cam=scan_dir / "cams" / f"{view:08d}_cam.txt",
-        depth=_optional(scan_dir / "depths" / f"{view:08d}.pfm"),
-        mask=_optional(scan_dir / "masks" / f"{view:08d}.png"),
+        image=_find_image([inside("images", f"{stem}{suffix}") for suffix in _IMAGE_SUFFIXES], what),
+        cam=inside("cams", f"{stem}_cam.txt"),
+        depth=_optional(inside("depths", f"{stem}.pfm")),
+        mask=_optional(inside("masks", f"{stem}.png")),
     )
 
 
 def dtu_pair_file(root: PathLike) -> Path:
     """``{root}/Cameras/pair.txt`` (shared by all DTU scans)."""
-    return Path(root) / "Cameras" / "pair.txt"
+    return confined_path(root, "Cameras", "pair.txt", what="DTU pair file")
 
 
 def dtu_view_files(root: PathLike, scan: str, view: int, light: int) -> ViewFiles:
     """The files of 0-based ``view`` under lighting ``light`` in the DTU training layout.
 
     The camera is ``Cameras/train/{view:08d}_cam.txt`` if it exists, else ``Cameras/{view:08d}_cam.txt``.
+    Every path is confined to ``root``, as in :func:`eval_view_files`.
     """
-    root = Path(root)
-    cam = root / "Cameras" / "train" / f"{view:08d}_cam.txt"
-    if not cam.is_file() and (root / "Cameras" / f"{view:08d}_cam.txt").is_file():
-        cam = root / "Cameras" / f"{view:08d}_cam.txt"
-    depth_dir = root / "Depths" / f"{scan}_train"
+    stem, what = _view_stem(view), f"view {view} of DTU scan {scan!r}"
+    check_name(scan)
+
+    def inside(*parts: str) -> Path:
+        return confined_path(root, *parts, what=what)
+
+    cam = inside("Cameras", "train", f"{stem}_cam.txt")
+    if not cam.is_file() and inside("Cameras", f"{stem}_cam.txt").is_file():
+        cam = inside("Cameras", f"{stem}_cam.txt")
+    depth_dir = f"{scan}_train"
     return ViewFiles(
-        image=root / "Rectified" / f"{scan}_train" / f"rect_{view + 1:03d}_{light}_r5000.png",
+        image=inside("Rectified", f"{scan}_train", f"rect_{int(view) + 1:03d}_{int(light)}_r5000.png"),
         cam=cam,
-        depth=_optional(depth_dir / f"depth_map_{view:04d}.pfm"),
-        mask=_optional(depth_dir / f"depth_visual_{view:04d}.png"),
+        depth=_optional(inside("Depths", depth_dir, f"depth_map_{int(view):04d}.pfm")),
+        mask=_optional(inside("Depths", depth_dir, f"depth_visual_{int(view):04d}.png")),
     )
 
 
-def _camera_centres(extrinsics: np.ndarray) -> np.ndarray:
-    """World-space camera centres ``(V, 3)`` of world→camera ``(V, 4, 4)``: ``C = -R^T t``."""
-    rot = extrinsics[:, :3, :3]
-    return -np.einsum("vji,vj->vi", rot, extrinsics[:, :3, 3])
+def scan_writer(root: PathLike, scan: str, overwrite: bool) -> AbstractContextManager:
+    """A staging folder for the scene ``{root}/{scan}``, published atomically when the block ends.
 
+    See :func:`~mvsblocks.data.io.atomic.staged_dir`.
 
-def camera_angle_pairs(extrinsics: Any, scene_depth: Any) -> List[ViewPair]:
-    """Default view selection: all other views, sorted by the angle between the camera centres.
+    Only :data:`SCAN_ENTRIES` are replaced (with ``overwrite``); a failure while writing leaves the old
+    scene as it was. ``scan`` must be a plain folder name and ``{root}/{scan}`` must stay in ``root``.
 
-    For reference ``r`` the angle is measured at the scene point ``X_r`` on ``r``'s optical axis at
-    ``scene_depth[r]``: ``θ = ∠(C_r − X_r, C_s − X_r)``. Sources are sorted by increasing ``θ``
-    (nearest viewpoint first) and scored ``cos θ``.
-
-    Args:
-        extrinsics: world→camera ``(V, 4, 4)``.
-        scene_depth: ``(V,)`` (or a scalar) typical scene depth of each view, e.g. the middle of its range.
-
-    Returns:
-        One :class:`ViewPair` per view with the ``V − 1`` other views.
-
-    Example:
-        >>> E = np.stack([np.eye(4)] * 3); E[1, 0, 3] = -1.0; E[2, 0, 3] = -3.0
-        >>> camera_angle_pairs(E, 10.0)[0].src_views
-        [1, 2]
+    Raises:
+        ValueError: a bad scan name or a scan folder that resolves outside ``root``.
+        FileExistsError: the scene exists and ``overwrite`` is False.
     """
-    extrinsics = to_numpy(extrinsics).astype(np.float64)
-    if extrinsics.ndim != 3 or extrinsics.shape[1:] != (4, 4):
-        raise ValueError(f"`extrinsics` must have shape (V, 4, 4), got {extrinsics.shape}")
-    num_views = extrinsics.shape[0]
-    depth = np.broadcast_to(to_numpy(scene_depth).astype(np.float64), (num_views,))
-    centres = _camera_centres(extrinsics)
-    axes = extrinsics[:, 2, :3]  # the optical axis in world coordinates: the third row of R
-    pairs = []
-    for ref in range(num_views):
-        point = centres[ref] + depth[ref] * axes[ref]
-        rays = centres - point
-        rays /= np.maximum(np.linalg.norm(rays, axis=1, keepdims=True), 1e-12)
-        cosines = np.clip(rays @ rays[ref], -1.0, 1.0)
-        order = [int(v) for v in np.argsort(-cosines, kind="stable") if v != ref]
-        pairs.append(ViewPair(ref, [(v, float(cosines[v])) for v in order]))
-    return pairs
-
-
-def prepare_scan_dir(root: PathLike, scan: str, overwrite: bool) -> Path:
-    """Create ``{root}/{scan}``; refuse (or, with ``overwrite``, remove) existing layout entries."""
-    if not scan or Path(scan).name != scan:
-        raise ValueError(f"`scan` must be a plain folder name, got {scan!r}")
-    scan_dir = Path(root) / scan
-    existing = [scan_dir / name for name in _MANAGED if (scan_dir / name).exists()]
-    if existing and not overwrite:
-        raise FileExistsError(f"{existing[0]} already exists; pass overwrite=True to replace the scan {scan!r}")
-    for path in existing:
-        logger.info("overwrite=True: removing %s", path)
-        if path.is_dir():
-            shutil.rmtree(path)
-        else:
-            path.unlink()
-    scan_dir.mkdir(parents=True, exist_ok=True)
-    return scan_dir
+    scan_dir = confined_path(root, check_name(scan), what="scan folder")
+    return staged_dir(scan_dir, SCAN_ENTRIES, overwrite)
 
 
 def _images_hwc(images: Any) -> np.ndarray:
@@ -200,6 +180,18 @@ def _check_stack(array: Any, name: str, shape: Tuple[int, ...], pattern: str) ->
     if data.shape != shape:
         raise ValueError(f"`{name}` must have shape {pattern}={shape}, got {data.shape}")
     return data
+
+
+def _write_views(stage: Path, pairs, frames, image_ext: str, cams, depths, masks) -> None:
+    write_pair(stage / "pair.txt", pairs)
+    for view, cam in enumerate(cams):
+        name = f"{view:08d}"
+        write_image(stage / "images" / f"{name}{image_ext}", frames[view])
+        write_cam(stage / "cams" / f"{name}_cam.txt", cam)
+        if depths is not None:
+            write_pfm(stage / "depths" / f"{name}.pfm", depths[view].astype(np.float32))
+        if masks is not None:
+            write_mask(stage / "masks" / f"{name}.png", masks[view] > 0.5)
 
 
 def write_eval_layout(
@@ -269,29 +261,16 @@ def write_eval_layout(
         depths = _check_stack(depths, "depths", (num_views, height, width), "(V, H, W)")
     if masks is not None:
         masks = _check_stack(masks, "masks", (num_views, height, width), "(V, H, W)")
+    maxima = [None] * num_views if d_max is None else [float(d) for d in d_max]
+    cams = [CamFile(E[v], K[v], float(d_min[v]), float(d_int[v]), int(depth_num), maxima[v]) for v in range(num_views)]
     if pairs is None:
         middle = d_min + 0.5 * d_int * (int(depth_num) - 1) if d_max is None else 0.5 * (d_min + d_max)
         pairs = camera_angle_pairs(E, middle)
     elif len(pairs) != num_views:
         raise ValueError(f"`pairs` must have one entry per view (V={num_views}), got {len(pairs)}")
 
-    scan_dir = prepare_scan_dir(root, scan, overwrite)
-    write_pair(scan_dir / "pair.txt", pairs)
-    for view in range(num_views):
-        name = f"{view:08d}"
-        write_image(scan_dir / "images" / f"{name}{image_ext}", frames[view])
-        cam = CamFile(
-            E[view],
-            K[view],
-            float(d_min[view]),
-            float(d_int[view]),
-            int(depth_num),
-            None if d_max is None else float(d_max[view]),
-        )
-        write_cam(scan_dir / "cams" / f"{name}_cam.txt", cam)
-        if depths is not None:
-            write_pfm(scan_dir / "depths" / f"{name}.pfm", depths[view].astype(np.float32))
-        if masks is not None:
-            write_mask(scan_dir / "masks" / f"{name}.png", masks[view] > 0.5)
+    with scan_writer(root, scan, overwrite) as stage:
+        _write_views(stage, pairs, frames, image_ext, cams, depths, masks)
+    scan_dir = Path(root) / scan
     logger.info("wrote %d views to %s", num_views, scan_dir)
     return scan_dir

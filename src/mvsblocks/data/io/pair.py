@@ -7,16 +7,23 @@ Format (blank lines and extra spaces are tolerated)::
     num_src src_id score src_id score ...
     ... (N blocks of two lines)
 
-All ids must lie in ``[0, N)``; every reference id appears once.
+All ids are integers in ``[0, N)``; every reference id appears once; no view is its own source and
+no source appears twice in one block; scores are finite numbers.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Iterable, List, NamedTuple, Sequence, Tuple
 
-from mvsblocks.data.io._common import PathLike, format_float, output_file, text_lines
+from mvsblocks.data.io._common import PathLike, format_float
+from mvsblocks.data.io.atomic import atomic_file
+from mvsblocks.data.io.errors import DataFormatError, parse_float, parse_int, read_text_lines
 
-__all__ = ["ViewPair", "read_pair", "write_pair"]
+__all__ = ["MAX_VIEWS", "ViewPair", "read_pair", "write_pair"]
+
+#: The largest view count a ``pair.txt`` may declare.
+MAX_VIEWS = 1_000_000
 
 
 class ViewPair(NamedTuple):
@@ -36,21 +43,13 @@ class ViewPair(NamedTuple):
         return [view for view, _ in self.sources]
 
 
-def _int(token: str, number: int, what: str, path: PathLike) -> int:
-    try:
-        value = float(token)
-    except ValueError:
-        value = float("nan")
-    if value != value or value != int(value):
-        raise ValueError(f"{path}: line {number}: expected an integer {what}, got {token!r}")
-    return int(value)
-
-
-def _view_id(token: str, number: int, what: str, num_views: int, path: PathLike) -> int:
-    view = _int(token, number, what, path)
-    if not 0 <= view < num_views:
-        raise ValueError(f"{path}: line {number}: {what} {view} is out of range [0, {num_views})")
-    return view
+def _count_line(lines: List[Tuple[int, str]], path: PathLike) -> int:
+    if not lines:
+        raise DataFormatError(path, "empty pair file, expected the number of views on the first line")
+    number, text = lines[0]
+    if len(text.split()) != 1:
+        raise DataFormatError(path, f"expected the number of views alone, got {text[:80]!r}", line=number)
+    return parse_int(text, path, number, "number of views", low=0, high=MAX_VIEWS + 1)
 
 
 def read_pair(path: PathLike) -> List[ViewPair]:
@@ -64,8 +63,10 @@ def read_pair(path: PathLike) -> List[ViewPair]:
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        ValueError: a malformed line, an id outside ``[0, N)``, a repeated reference or a wrong count,
-            with the file path and line number.
+        DataFormatError: (a ``ValueError``) a malformed line, an id that is not an integer or lies
+            outside ``[0, N)``, a repeated reference, a view paired with itself or twice with the same
+            reference, a score that is not a finite number, counts that do not match, or text that is
+            not UTF-8, with the file path and line number.
 
     Example:
         >>> import tempfile, os
@@ -74,46 +75,40 @@ def read_pair(path: PathLike) -> List[ViewPair]:
         >>> read_pair(f)[0].src_views
         [1]
     """
-    lines = text_lines(path)
-    if not lines:
-        raise ValueError(f"{path}: empty pair file, expected the number of views on the first line")
-    number, text = lines[0]
-    if len(text.split()) != 1:
-        raise ValueError(f"{path}: line {number}: expected the number of views alone, got {text!r}")
-    num_views = _int(text, number, "number of views", path)
+    lines = read_text_lines(path)
+    num_views = _count_line(lines, path)
     body = lines[1:]
     if len(body) % 2:
-        raise ValueError(f"{path}: line {body[-1][0]}: reference line without its source line")
+        raise DataFormatError(path, "reference line without its source line", line=body[-1][0])
+    if len(body) // 2 != num_views:
+        raise DataFormatError(path, f"line 1 declares {num_views} views but the file lists {len(body) // 2}")
     pairs: List[ViewPair] = []
     seen = set()
     for (ref_number, ref_text), (src_number, src_text) in zip(body[::2], body[1::2]):
         if len(ref_text.split()) != 1:
-            raise ValueError(f"{path}: line {ref_number}: expected one reference view id, got {ref_text!r}")
-        ref = _view_id(ref_text, ref_number, "reference view id", num_views, path)
+            raise DataFormatError(path, f"expected one reference view id, got {ref_text[:80]!r}", line=ref_number)
+        ref = parse_int(ref_text, path, ref_number, "reference view id", low=0, high=num_views)
         if ref in seen:
-            raise ValueError(f"{path}: line {ref_number}: reference view {ref} listed twice")
+            raise DataFormatError(path, f"reference view {ref} listed twice", line=ref_number)
         seen.add(ref)
-        pairs.append(ViewPair(ref, _sources(src_text, src_number, num_views, path)))
-    if len(pairs) != num_views:
-        raise ValueError(f"{path}: line 1 declares {num_views} views but the file lists {len(pairs)}")
+        pairs.append(ViewPair(ref, _sources(src_text, src_number, ref, num_views, path)))
     return pairs
 
 
-def _sources(text: str, number: int, num_views: int, path: PathLike) -> List[Tuple[int, float]]:
+def _sources(text: str, number: int, ref: int, num_views: int, path: PathLike) -> List[Tuple[int, float]]:
     tokens = text.split()
-    count = _int(tokens[0], number, "number of source views", path)
-    if count < 0 or len(tokens) != 1 + 2 * count:
-        raise ValueError(
-            f"{path}: line {number}: expected 'num_src' followed by {max(count, 0)} (id, score) pairs, got {text!r}"
+    count = parse_int(tokens[0], path, number, "number of source views", low=0)
+    if len(tokens) != 1 + 2 * count:
+        raise DataFormatError(
+            path, f"expected 'num_src' followed by {count} (id, score) pairs, got {text[:80]!r}", line=number
         )
-    sources = []
+    sources: List[Tuple[int, float]] = []
     for view_tok, score_tok in zip(tokens[1::2], tokens[2::2]):
-        view = _view_id(view_tok, number, "source view id", num_views, path)
-        try:
-            score = float(score_tok)
-        except ValueError:
-            raise ValueError(f"{path}: line {number}: expected a float score, got {score_tok!r}") from None
-        sources.append((view, score))
+        view = parse_int(view_tok, path, number, "source view id", low=0, high=num_views)
+        if view == ref or view in (v for v, _ in sources):
+            what = "paired with itself" if view == ref else "listed twice"
+            raise DataFormatError(path, f"source view {view} of reference {ref} is {what}", line=number)
+        sources.append((view, parse_float(score_tok, path, number, "score")))
     return sources
 
 
@@ -130,7 +125,8 @@ def write_pair(
         overwrite: replace an existing file.
 
     Raises:
-        ValueError: an id outside ``[0, N)`` or a repeated reference, naming the view.
+        ValueError: an id outside ``[0, N)``, a repeated reference, a view paired with itself or twice,
+            or a score that is not finite, naming the view.
         FileExistsError: ``path`` exists and ``overwrite`` is False.
 
     Example:
@@ -151,6 +147,12 @@ def write_pair(
         if ref in seen:
             raise ValueError(f"`pairs`: reference view {ref} listed twice")
         seen.add(ref)
+        views = [int(v) for v, _ in sources]
+        if ref in views or len(set(views)) != len(views):
+            raise ValueError(f"`pairs`: the sources of view {ref} must be distinct views other than {ref}, got {views}")
+        if not all(math.isfinite(float(score)) for _, score in sources):
+            raise ValueError(f"`pairs`: the scores of view {ref} must be finite")
         rows.append(str(int(ref)))
         rows.append(" ".join([str(len(sources))] + [f"{int(v)} {format_float(s)}" for v, s in sources]))
-    output_file(path, overwrite).write_text("\n".join(rows) + "\n", encoding="utf-8")
+    with atomic_file(path, overwrite) as temporary:
+        temporary.write_text("\n".join(rows) + "\n", encoding="utf-8")

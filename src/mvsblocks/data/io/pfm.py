@@ -14,11 +14,17 @@ from typing import List, Tuple
 
 import numpy as np
 
-from mvsblocks.data.io._common import PathLike, existing_file, output_file, to_numpy
+from mvsblocks.data.io._common import PathLike, existing_file, to_numpy
+from mvsblocks.data.io.atomic import atomic_file
+from mvsblocks.data.io.errors import DataFormatError
 
-__all__ = ["read_pfm", "write_pfm"]
+__all__ = ["MAX_PFM_SIDE", "read_pfm", "write_pfm"]
 
 logger = logging.getLogger(__name__)
+
+#: The largest width or height a PFM header may declare; the pixel data must also be in the file,
+#: so nothing is allocated for a header that promises more than the file holds.
+MAX_PFM_SIDE = 1 << 20
 
 _WHITESPACE = b" \t\r\n\v\f"
 
@@ -39,24 +45,24 @@ def _header_tokens(buf: bytes, path: Path) -> Tuple[List[Tuple[bytes, int]], int
             else:
                 pos += 1
         if pos >= len(buf):
-            raise ValueError(f"{path}: truncated PFM header, expected 'PF|Pf width height scale'")
+            raise DataFormatError(path, "truncated PFM header, expected 'PF|Pf width height scale'")
         start = pos
         while pos < len(buf) and buf[pos] not in _WHITESPACE:
             pos += 1
         tokens.append((buf[start:pos], buf.count(b"\n", 0, start) + 1))
         if len(tokens) == 1 and tokens[0][0] not in (b"PF", b"Pf"):
-            raise ValueError(
-                f"{path}: line {tokens[0][1]}: expected PFM magic 'PF' (colour) or 'Pf' (grey), "
-                f"got {tokens[0][0][:16]!r}"
-            )
+            message = f"expected PFM magic 'PF' (colour) or 'Pf' (grey), got {tokens[0][0][:16]!r}"
+            raise DataFormatError(path, message, line=tokens[0][1])
     return tokens, pos
 
 
 def _parse_number(token: bytes, line: int, path: Path, what: str, kind: type) -> float:
+    if len(token) > 64 or b"_" in token:  # no number of a sane header is this long (and int() of it would be slow)
+        raise DataFormatError(path, f"expected {what}, got {token[:16]!r}...", line=line)
     try:
         return kind(token.decode("ascii"))
     except (UnicodeDecodeError, ValueError):
-        raise ValueError(f"{path}: line {line}: expected {what}, got {token[:16]!r}") from None
+        raise DataFormatError(path, f"expected {what}, got {token[:16]!r}", line=line) from None
 
 
 def read_pfm(path: PathLike) -> np.ndarray:
@@ -71,7 +77,9 @@ def read_pfm(path: PathLike) -> np.ndarray:
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        ValueError: malformed header (with the line number) or too little pixel data.
+        DataFormatError: (a ``ValueError``) a malformed header (with the line number): wrong magic,
+            a size that is not a positive integer up to :data:`MAX_PFM_SIDE`, a zero or non-finite
+            scale; or less pixel data than the header declares (checked before anything is allocated).
 
     Example:
         >>> import tempfile, os
@@ -87,10 +95,11 @@ def read_pfm(path: PathLike) -> np.ndarray:
     width = int(_parse_number(w_tok, w_line, path, "an integer width", int))
     height = int(_parse_number(h_tok, h_line, path, "an integer height", int))
     scale = float(_parse_number(s_tok, s_line, path, "a float scale (negative = little endian)", float))
-    if width <= 0 or height <= 0:
-        raise ValueError(f"{path}: line {w_line}: width and height must be positive, got {width}x{height}")
+    if not (0 < width <= MAX_PFM_SIDE and 0 < height <= MAX_PFM_SIDE):
+        message = f"width and height must be in [1, {MAX_PFM_SIDE}], got {width}x{height}"
+        raise DataFormatError(path, message, line=w_line)
     if scale == 0.0 or not np.isfinite(scale):
-        raise ValueError(f"{path}: line {s_line}: scale must be a non-zero finite number, got {scale}")
+        raise DataFormatError(path, f"scale must be a non-zero finite number, got {scale}", line=s_line)
     channels = 3 if magic == b"PF" else 1
     expected = width * height * channels * 4
     offset = _data_offset(buf, pos, expected, path)
@@ -111,7 +120,7 @@ def _data_offset(buf: bytes, pos: int, expected: int, path: Path) -> int:
     offset = candidates[0]
     available = len(buf) - offset
     if available < expected:
-        raise ValueError(f"{path}: expected {expected} bytes of pixel data after the header, found {available}")
+        raise DataFormatError(path, f"expected {expected} bytes of pixel data after the header, found {available}")
     logger.warning("%s: %d trailing bytes after the PFM pixel data ignored", path, available - expected)
     return offset
 
@@ -144,9 +153,9 @@ def write_pfm(path: PathLike, array, *, little_endian: bool = True, overwrite: b
         raise ValueError(f"`array` must have shape (H, W), (H, W, 1) or (H, W, 3), got {data.shape}")
     if not np.issubdtype(data.dtype, np.number) or np.iscomplexobj(data):
         raise ValueError(f"`array` must hold real numbers, got dtype {data.dtype}")
-    path = output_file(path, overwrite)
     height, width = data.shape[:2]
     magic = "PF" if data.ndim == 3 else "Pf"
     header = f"{magic}\n{width} {height}\n{-1.0 if little_endian else 1.0}\n".encode("ascii")
     body = np.ascontiguousarray(data[::-1], dtype="<f4" if little_endian else ">f4").tobytes()
-    path.write_bytes(header + body)
+    with atomic_file(path, overwrite) as temporary:
+        temporary.write_bytes(header + body)

@@ -1,0 +1,136 @@
+"""overwrite=True writes the new output completely before replacing the old: a failure loses nothing."""
+
+import os
+
+import numpy as np
+import pytest
+
+import mvsblocks.data.io.atomic as atomic_module
+import mvsblocks.data.io.colmap as colmap_module
+import mvsblocks.data.io.layout as layout_module
+from mvsblocks.data.io import atomic_file, import_colmap, staged_dir, write_eval_layout, write_image, write_pfm
+
+
+def _snapshot(folder):
+    """``{relative path: bytes}`` of every file under ``folder``."""
+    return {
+        os.path.relpath(os.path.join(base, name), folder): open(os.path.join(base, name), "rb").read()
+        for base, _, names in os.walk(folder)
+        for name in names
+    }
+
+
+def _scene(value, num_views=3):
+    images = np.full((num_views, 32, 32, 3), value)
+    K = np.stack([np.array([[30.0, 0, 15.5], [0, 30, 15.5], [0, 0, 1]])] * num_views)
+    E = np.stack([np.eye(4)] * num_views)
+    E[:, 0, 3] = -np.arange(num_views)
+    depths = np.full((num_views, 32, 32), 5.0 + value, np.float32)
+    return (images, K, E, 5.0, 0.1, 16), {"depths": depths, "masks": depths > 0}
+
+
+def _fail_on_call(monkeypatch, module, name, call):
+    original, calls = getattr(module, name), []
+
+    def failing(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == call:
+            raise OSError(28, "No space left on device (injected)")
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, failing)
+
+
+def _no_litter(root):
+    return [p.name for p in root.iterdir() if p.name.startswith(".")]
+
+
+@pytest.mark.parametrize(("writer", "call"), [("write_pfm", 2), ("write_mask", 2), ("write_image", 1)])
+def test_failure_mid_write_keeps_the_old_scene(tmp_path, monkeypatch, writer, call):
+    args, gt = _scene(0.25)
+    write_eval_layout(tmp_path, "scan1", *args, **gt)
+    (tmp_path / "scan1" / "notes.txt").write_text("mine")
+    before = _snapshot(tmp_path / "scan1")
+    _fail_on_call(monkeypatch, layout_module, writer, call)
+    new_args, new_gt = _scene(0.75, num_views=2)
+    with pytest.raises(OSError, match="injected"):
+        write_eval_layout(tmp_path, "scan1", *new_args, **new_gt, overwrite=True)
+    assert _snapshot(tmp_path / "scan1") == before
+    assert _no_litter(tmp_path) == []
+    monkeypatch.undo()
+    write_eval_layout(tmp_path, "scan1", *new_args, **new_gt, overwrite=True)
+    after = _snapshot(tmp_path / "scan1")
+    assert sorted(k for k in after if k.startswith("cams")) == ["cams/00000000_cam.txt", "cams/00000001_cam.txt"]
+    assert after["notes.txt"] == b"mine"  # entries the writer does not own are kept
+    assert _no_litter(tmp_path) == []
+
+
+@pytest.mark.parametrize("call", [1, 3, 6, 8])
+def test_failure_during_the_swap_restores_the_old_scene(tmp_path, monkeypatch, call):
+    args, gt = _scene(0.25)
+    write_eval_layout(tmp_path, "scan1", *args, **gt)
+    before = _snapshot(tmp_path / "scan1")
+    _fail_on_call(monkeypatch, atomic_module.os, "rename", call)
+    with pytest.raises(OSError, match="injected"):
+        write_eval_layout(tmp_path, "scan1", *_scene(0.75)[0], overwrite=True)
+    monkeypatch.undo()
+    assert _snapshot(tmp_path / "scan1") == before
+    assert _no_litter(tmp_path) == []
+
+
+def test_failure_writing_a_new_scene_leaves_nothing(tmp_path, monkeypatch):
+    _fail_on_call(monkeypatch, layout_module, "write_cam", 2)
+    args, _ = _scene(0.5)
+    with pytest.raises(OSError, match="injected"):
+        write_eval_layout(tmp_path, "scan1", *args)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_atomic_file_keeps_the_old_file_on_failure(tmp_path):
+    write_pfm(tmp_path / "d.pfm", np.ones((2, 2)))
+    before = (tmp_path / "d.pfm").read_bytes()
+    with pytest.raises(RuntimeError, match="mid-write"), atomic_file(tmp_path / "d.pfm", overwrite=True) as tmp:
+        tmp.write_bytes(b"Pf\n2 2\n-1\n\0\0")
+        raise RuntimeError("mid-write")
+    assert (tmp_path / "d.pfm").read_bytes() == before and os.listdir(tmp_path) == ["d.pfm"]
+
+
+def test_image_writer_failure_keeps_the_old_image(tmp_path, monkeypatch):
+    write_image(tmp_path / "a.png", np.zeros((4, 4, 3)))
+    before = (tmp_path / "a.png").read_bytes()
+    pil = pytest.importorskip("PIL.Image")
+
+    def failing_save(self, fp, *args, **kwargs):
+        with open(fp, "wb") as handle:
+            handle.write(b"\x89PNG half")
+        raise OSError(28, "No space left on device (injected)")
+
+    monkeypatch.setattr(pil.Image, "save", failing_save)
+    with pytest.raises(OSError, match="injected"):
+        write_image(tmp_path / "a.png", np.ones((4, 4, 3)), overwrite=True)
+    assert (tmp_path / "a.png").read_bytes() == before and os.listdir(tmp_path) == ["a.png"]
+
+
+def test_staged_dir_refuses_existing_entries_before_writing(tmp_path):
+    (tmp_path / "scene").mkdir()
+    (tmp_path / "scene" / "pair.txt").write_text("old")
+    with pytest.raises(FileExistsError, match="overwrite=True"), staged_dir(tmp_path / "scene", ["pair.txt"], False):
+        pytest.fail("the block must not run")
+    assert _no_litter(tmp_path) == []
+
+
+def test_import_colmap_failure_keeps_the_old_scene(tmp_path, monkeypatch):
+    sparse, images = tmp_path / "sparse", tmp_path / "images"
+    sparse.mkdir()
+    (sparse / "cameras.txt").write_text("1 PINHOLE 32 32 30 30 16 16\n")
+    (sparse / "images.txt").write_text("1 1 0 0 0 0 0 0 1 a.png\n16 16 1\n2 1 0 0 0 -1 0 0 1 b.png\n16 16 1\n")
+    (sparse / "points3D.txt").write_text("1 0 0 5 1 2 3 0.5 1 0 2 0\n")
+    for name in ("a.png", "b.png"):
+        write_image(images / name, np.zeros((32, 32, 3)))
+    out = tmp_path / "out"
+    import_colmap(sparse, images, out)
+    before = _snapshot(out / "scan1")
+    _fail_on_call(monkeypatch, colmap_module, "_copy_image", 2)
+    with pytest.raises(OSError, match="injected"):
+        import_colmap(sparse, images, out, num_depth=32, overwrite=True)
+    assert _snapshot(out / "scan1") == before and _no_litter(out) == []
