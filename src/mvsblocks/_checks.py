@@ -14,23 +14,27 @@ dtype checks always run.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from kornia.core.check import KORNIA_CHECK_SHAPE
 
 __all__ = [
+    "Rule",
     "check_choice",
     "check_dim_size",
     "check_finite",
     "check_floating",
     "check_increasing",
     "check_invertible",
+    "check_nonempty",
     "check_positive",
     "check_positive_int",
+    "check_rules",
     "check_shape",
     "check_tensor",
     "format_shape",
+    "singular",
 ]
 
 
@@ -103,19 +107,71 @@ def check_increasing(x: torch.Tensor, name: str, dim: int = -1) -> None:
         raise ValueError(f"`{name}` must be strictly increasing along dim {dim}")
 
 
+def singular(matrix: torch.Tensor) -> torch.Tensor:
+    """Bool ``(...)``: True where the square matrix ``matrix (..., N, N)`` is singular or not finite.
+
+    Decided in float64 from the inverse's residual ``|inv(M) @ M - I| < 1e-6``, so scaled cameras (focal
+    lengths of thousands of pixels, translations of hundreds of millimetres) are not rejected.
+    """
+    matrix64 = matrix.detach().double()
+    inverse, info = torch.linalg.inv_ex(matrix64)
+    eye = torch.eye(matrix.shape[-1], dtype=torch.float64, device=matrix.device)
+    residual = (inverse @ matrix64 - eye).abs().amax(dim=(-2, -1))
+    return (info != 0) | ~torch.isfinite(inverse).all(dim=(-2, -1)) | ~(residual < 1e-6)
+
+
 def check_invertible(matrix: torch.Tensor, name: str) -> torch.Tensor:
     """Return the inverse of the square matrices ``matrix (..., N, N)``; raise if any is singular."""
     if _tracing():
         return torch.linalg.inv(matrix)
-    matrix64 = matrix.double()
-    inverse, info = torch.linalg.inv_ex(matrix64)
-    eye = torch.eye(matrix.shape[-1], dtype=torch.float64, device=matrix.device)
-    residual = (inverse @ matrix64 - eye).abs().amax(dim=(-2, -1))
-    bad = (info != 0) | ~torch.isfinite(inverse).all(dim=(-2, -1)) | ~(residual < 1e-6)
+    bad = singular(matrix)
     if bool(bad.any()):
         index = tuple(int(i) for i in bad.nonzero()[0])
         raise ValueError(f"`{name}` must be invertible, but the matrix at index {index} is singular")
-    return inverse.to(matrix.dtype)
+    return torch.linalg.inv(matrix.double()).to(matrix.dtype)
+
+
+class Rule(NamedTuple):
+    """One value rule for :func:`check_rules`.
+
+    Attributes:
+        bad: bool tensor, True where the rule fails (e.g. ``(B, V)`` for one flag per camera).
+        message: the error, naming the argument and what it must be.
+    """
+
+    bad: torch.Tensor
+    message: str
+
+
+def check_rules(rules: Sequence[Rule]) -> None:
+    """Check many value rules with a single device synchronisation; raise ``ValueError`` for the first failure.
+
+    The message ends with the index of the first offending entry (in the layout of ``rule.bad``).
+    Skipped under ``torch.compile``.
+
+    Example:
+        >>> K = torch.eye(3).repeat(1, 2, 1, 1); K[0, 1, 0, 0] = -1.0
+        >>> check_rules([Rule(~(K[..., 0, 0] > 0), "`K` must have fx > 0")])
+        Traceback (most recent call last):
+        ...
+        ValueError: `K` must have fx > 0 (first at index (0, 1))
+    """
+    if _tracing() or not rules:
+        return
+    device = rules[0].bad.device
+    failed = torch.stack([rule.bad.any().to(device) for rule in rules]).tolist()
+    for rule, fails in zip(rules, failed):
+        if fails:
+            where = rule.bad.nonzero()
+            index = tuple(int(i) for i in where[0]) if where.numel() else ()
+            raise ValueError(f"{rule.message} (first at index {index})")
+
+
+def check_nonempty(x: torch.Tensor, name: str, letters: Sequence[str]) -> None:
+    """Raise ``ValueError`` if a dimension of ``x`` is 0, naming it by its shape letter (``B=0``)."""
+    for letter, size in zip(letters, x.shape):
+        if size == 0:
+            raise ValueError(f"`{name}` is empty: {letter}=0 in shape {format_shape(letters)}={tuple(x.shape)}")
 
 
 def check_choice(value: Any, name: str, choices: Iterable[Any]) -> None:

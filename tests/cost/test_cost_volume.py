@@ -111,7 +111,7 @@ def test_module_form():
         ({"features": torch.ones(1, 3, 4, 8, 16, dtype=torch.int32)}, TypeError, "`features` must be a floating"),
         ({"hypotheses": torch.tensor([[1.0, float("inf")]])}, ValueError, "`hypotheses` must be finite"),
         ({"hypotheses": torch.tensor([[0.0, 1.0]])}, ValueError, "`hypotheses` must be strictly positive"),
-        ({"proj": torch.zeros(1, 3, 4, 4)}, ValueError, r"`proj\[:, 0\]` must be invertible"),
+        ({"proj": torch.zeros(1, 3, 4, 4)}, ValueError, r"`proj` must be invertible.*index \(0, 0\)"),
         ({"aggregation": "median"}, ValueError, "`aggregation` must be one of"),
         ({"aggregation": "groupwise_correlation", "groups": 3}, ValueError, "`groups`=3 must divide"),
     ],

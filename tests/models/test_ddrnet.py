@@ -116,7 +116,15 @@ def test_baseline_samplers_have_no_rem(sampler):
 
 
 def test_two_stage_config():
-    net = DDRNet(DDRNetConfig(num_hypotheses=(32, 8), interval_ratios=(2.0, 1.0), regularizer_channels=(8, 8)))
+    config = DDRNetConfig(
+        num_hypotheses=(32, 8),
+        interval_ratios=(2.0, 1.0),
+        regularizer_channels=(8, 8),
+        depth_loss_weights=(1.0, 2.0),
+        refined_loss_weights=(3.0,),
+        groups=(8, 4),
+    )
+    net = DDRNet(config)
     imgs, cams, dv = toy_inputs(H=32, W=48)
     with torch.no_grad():
         out = net.eval()(imgs, cams, dv)

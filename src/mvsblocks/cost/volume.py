@@ -13,18 +13,11 @@ from typing import NamedTuple, Optional
 
 import torch
 
-from mvsblocks._checks import (
-    check_choice,
-    check_dim_size,
-    check_floating,
-    check_invertible,
-    check_positive,
-    check_positive_int,
-    check_shape,
-)
+from mvsblocks._checks import check_choice, check_positive_int, check_rules
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation
 from mvsblocks.geometry.homography import warp_source_view
 from mvsblocks.geometry.homography_grid import homogeneous_pixels, relative_projection
+from mvsblocks.geometry.validation import validate_sweep_inputs
 
 __all__ = ["AGGREGATIONS", "PreparedCostVolume", "cost_volume", "prepare_cost_volume", "validate_cost_inputs"]
 
@@ -51,21 +44,16 @@ def validate_cost_inputs(
 ) -> None:
     """Raise a clear error for inputs :func:`cost_volume` cannot take.
 
-    Shapes, dtypes and settings are always checked; ``check_values`` also checks that the hypotheses
-    are positive and the reference projections invertible (these read values, i.e. synchronise).
+    Shapes, dtypes, sizes and settings are always checked, with the warp's rules
+    (:func:`mvsblocks.geometry.validate_sweep_inputs`); ``check_values`` also checks that the hypotheses
+    are finite and positive and every view's projection finite and invertible with the last row
+    ``[0, 0, 0, 1]`` (one device synchronisation).
     """
-    check_shape(features, "features", ["B", "V", "C", "H", "W"])
-    check_shape(proj, "proj", ["B", "V", "4", "4"])
-    check_shape(hypotheses, "hypotheses", ["B", "D"], ["B", "D", "H", "W"])
-    check_floating(features, "features")
-    check_floating(proj, "proj")
-    check_floating(hypotheses, "hypotheses")
-    B, V = features.shape[:2]
-    if V < 2:
-        raise ValueError(f"`features` must hold V >= 2 views (reference + sources), got V={V}")
-    check_dim_size(proj, "proj", 0, B, "B", "features")
-    check_dim_size(proj, "proj", 1, V, "V", "features")
-    check_dim_size(hypotheses, "hypotheses", 0, B, "B", "features")
+    rules = validate_sweep_inputs(
+        ("features", features), {"proj": proj}, ("hypotheses", hypotheses), views=True, check_values=check_values
+    )
+    if features.shape[1] < 2:
+        raise ValueError(f"`features` must hold V >= 2 views (reference + sources), got V={features.shape[1]}")
     if hypotheses.dim() == 4 and tuple(hypotheses.shape[-2:]) != tuple(features.shape[-2:]):
         raise ValueError(
             f"`hypotheses` (B, D, H, W)={tuple(hypotheses.shape)} must match the feature size "
@@ -76,9 +64,7 @@ def validate_cost_inputs(
         check_positive_int(groups, "groups")
         if features.shape[2] % groups:
             raise ValueError(f"`groups`={groups} must divide the channel count C={features.shape[2]}")
-    if check_values:
-        check_positive(hypotheses.detach(), "hypotheses")
-        check_invertible(proj[:, 0].detach(), "proj[:, 0]")
+    check_rules(rules)
 
 
 class PreparedCostVolume(NamedTuple):
@@ -205,8 +191,9 @@ def cost_volume(
         groups: ``G`` for group-wise correlation; must divide ``C``.
         depth_chunk: hypotheses per chunk in inference (default: automatic, about 1/8 of ``D``).
         align_corners: see :func:`mvsblocks.geometry.homography_warp`.
-        check_values: also check that the hypotheses are positive and ``proj[:, 0]`` invertible
-            (shapes are always checked); callers that validated them once may skip it.
+        check_values: also check the values of the hypotheses and of every view's projection (see
+            :func:`validate_cost_inputs`; shapes are always checked); callers that validated them once
+            may skip it.
 
     Returns:
         ``(B, C, D, H, W)`` for variance, ``(B, G, D, H, W)`` for group-wise correlation (float32

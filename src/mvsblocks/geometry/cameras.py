@@ -9,6 +9,8 @@ Convention:
       ``P @ [X, Y, Z, 1] = [u z, v z, z, 1]``.
     - CasMVSNet layout: ``proj_matrices (B, V, 2, 4, 4)``; ``[..., 0, :, :]`` is the extrinsic and
       ``[..., 1, :3, :3]`` is ``K`` at that stage's resolution.
+    - Valid cameras (checked by every public function here, see :mod:`mvsblocks.geometry.validation`):
+      finite, ``fx, fy > 0``, ``K``'s last row ``[0, 0, 1]``, ``E``'s last row ``[0, 0, 0, 1]``, invertible.
 """
 
 from __future__ import annotations
@@ -19,13 +21,15 @@ from typing import Union
 
 import torch
 
-from mvsblocks._checks import check_choice, check_floating, check_shape
+from mvsblocks._checks import check_choice, check_floating, check_nonempty, check_rules, check_shape
+from mvsblocks.geometry.validation import check_layout_shape, extrinsics_rules, intrinsics_rules
 
 __all__ = [
     "Cameras",
     "cameras_from_casmvsnet",
     "cameras_to_casmvsnet",
     "casmvsnet_projection_matrices",
+    "check_casmvsnet_layout",
     "pad_intrinsics",
     "projection_matrices",
     "relative_pose",
@@ -45,11 +49,18 @@ def pad_intrinsics(intrinsics: torch.Tensor) -> torch.Tensor:
     return padded
 
 
-def projection_matrices(intrinsics: torch.Tensor, extrinsics: torch.Tensor) -> torch.Tensor:
+def _check_cameras(intrinsics: torch.Tensor, extrinsics: torch.Tensor, names: tuple[str, str]) -> None:
+    check_rules(intrinsics_rules(intrinsics, names[0]) + extrinsics_rules(extrinsics, names[1]))
+
+
+def projection_matrices(
+    intrinsics: torch.Tensor, extrinsics: torch.Tensor, *, check_values: bool = True
+) -> torch.Tensor:
     """4×4 projection matrices ``P = pad(K) @ E`` for ``K (..., 3, 3)`` and world→camera ``E (..., 4, 4)``.
 
     Only the top three rows of ``E`` are used, exactly like CasMVSNet's ``K @ E[:3, :4]``; the bottom
-    row of the result is copied from ``E``.
+    row of the result is copied from ``E``. ``check_values`` validates both (one device sync; callers
+    that validated them once may skip it).
 
     Example:
         >>> K = torch.tensor([[100.0, 0, 32], [0, 100, 24], [0, 0, 1]])
@@ -57,8 +68,10 @@ def projection_matrices(intrinsics: torch.Tensor, extrinsics: torch.Tensor) -> t
         >>> P[:3, :3].equal(K)
         True
     """
-    check_shape(intrinsics, "intrinsics", ["*", "3", "3"])
-    check_shape(extrinsics, "extrinsics", ["*", "4", "4"])
+    check_layout_shape(intrinsics, "intrinsics", ["*", "3", "3"])
+    check_layout_shape(extrinsics, "extrinsics", ["*", "4", "4"])
+    if check_values:
+        _check_cameras(intrinsics, extrinsics, ("intrinsics", "extrinsics"))
     proj = extrinsics.clone()
     proj[..., :3, :4] = intrinsics @ extrinsics[..., :3, :4]
     return proj
@@ -81,7 +94,7 @@ def scale_intrinsics(intrinsics: torch.Tensor, scale: Scale, mode: str = "stride
     check_shape(intrinsics, "intrinsics", ["*", "3", "3"])
     check_choice(mode, "mode", ("stride", "resize"))
     sx, sy = (float(scale), float(scale)) if isinstance(scale, (int, float)) else map(float, scale)
-    if sx <= 0 or sy <= 0:
+    if not (0 < sx < float("inf") and 0 < sy < float("inf")):
         raise ValueError(f"`scale` must be positive, got {scale!r}")
     scaled = intrinsics.clone()
     scaled[..., 0, :] = intrinsics[..., 0, :] * sx
@@ -92,18 +105,25 @@ def scale_intrinsics(intrinsics: torch.Tensor, scale: Scale, mode: str = "stride
     return scaled
 
 
-def relative_pose(ref_extrinsics: torch.Tensor, src_extrinsics: torch.Tensor) -> torch.Tensor:
+def relative_pose(
+    ref_extrinsics: torch.Tensor, src_extrinsics: torch.Tensor, *, check_values: bool = True
+) -> torch.Tensor:
     """The rigid transform ``src_T_ref = E_src @ inv(E_ref)`` that maps reference-camera points to the source.
 
     Args:
-        ref_extrinsics: world→reference ``(..., 4, 4)``.
+        ref_extrinsics: world→reference ``(..., 4, 4)``, rigid (``inv(R) = Rᵀ``).
         src_extrinsics: world→source ``(..., 4, 4)``.
+        check_values: check both extrinsics (finite, invertible, last row ``[0, 0, 0, 1]``).
 
     Returns:
         ``src_T_ref (..., 4, 4)``.
     """
-    check_shape(ref_extrinsics, "ref_extrinsics", ["*", "4", "4"])
-    check_shape(src_extrinsics, "src_extrinsics", ["*", "4", "4"])
+    check_layout_shape(ref_extrinsics, "ref_extrinsics", ["*", "4", "4"])
+    check_layout_shape(src_extrinsics, "src_extrinsics", ["*", "4", "4"])
+    if check_values:
+        check_rules(
+            extrinsics_rules(ref_extrinsics, "ref_extrinsics") + extrinsics_rules(src_extrinsics, "src_extrinsics")
+        )
     rot = ref_extrinsics[..., :3, :3]
     trans = ref_extrinsics[..., :3, 3:]
     ref_inv = torch.zeros_like(ref_extrinsics)
@@ -113,10 +133,28 @@ def relative_pose(ref_extrinsics: torch.Tensor, src_extrinsics: torch.Tensor) ->
     return src_extrinsics @ ref_inv
 
 
-def casmvsnet_projection_matrices(proj_matrices: torch.Tensor) -> torch.Tensor:
-    """Combine the CasMVSNet layout ``(B, V, 2, 4, 4)`` into 4×4 projection matrices ``(B, V, 4, 4)``."""
-    check_shape(proj_matrices, "proj_matrices", ["B", "V", "2", "4", "4"])
-    return projection_matrices(proj_matrices[:, :, 1, :3, :3], proj_matrices[:, :, 0])
+def check_casmvsnet_layout(proj_matrices: torch.Tensor, name: str = "proj_matrices", check_values: bool = True) -> None:
+    """Raise unless ``proj_matrices`` is a valid CasMVSNet stage ``(B, V, 2, 4, 4)`` (shape, dtype, cameras)."""
+    check_layout_shape(proj_matrices, name, ["B", "V", "2", "4", "4"])
+    check_floating(proj_matrices, name)
+    check_nonempty(proj_matrices, name, ["B", "V"])
+    if check_values:
+        names = (f"{name}[..., 1, :3, :3] (intrinsics)", f"{name}[..., 0, :, :] (extrinsics)")
+        _check_cameras(proj_matrices[:, :, 1, :3, :3], proj_matrices[:, :, 0], names)
+
+
+def casmvsnet_projection_matrices(proj_matrices: torch.Tensor, *, check_values: bool = True) -> torch.Tensor:
+    """Combine the CasMVSNet layout ``(B, V, 2, 4, 4)`` into 4×4 projection matrices ``(B, V, 4, 4)``.
+
+    ``check_values`` validates the cameras in the layout (see :func:`check_casmvsnet_layout`).
+
+    Example:
+        >>> layout = torch.eye(4).repeat(1, 2, 2, 1, 1)
+        >>> casmvsnet_projection_matrices(layout).shape
+        torch.Size([1, 2, 4, 4])
+    """
+    check_casmvsnet_layout(proj_matrices, check_values=check_values)
+    return projection_matrices(proj_matrices[:, :, 1, :3, :3], proj_matrices[:, :, 0], check_values=False)
 
 
 @dataclass(frozen=True)
@@ -126,6 +164,11 @@ class Cameras:
     Args:
         intrinsics: ``K (B, V, 3, 3)`` at the resolution the cameras describe.
         extrinsics: world→camera ``(B, V, 4, 4)``, OpenCV axes.
+
+    Raises:
+        ValueError: wrong shapes, ``B`` or ``V`` of 0, or invalid values (non-finite, ``fx`` or ``fy``
+            not positive, a wrong last row, a singular matrix; one device sync per construction).
+        TypeError: non-floating tensors.
 
     Convention:
         See :mod:`mvsblocks.geometry.cameras`: pixel centres at integer coordinates, depth is camera z.
@@ -144,8 +187,12 @@ class Cameras:
     extrinsics: torch.Tensor
 
     def __post_init__(self) -> None:
-        check_shape(self.intrinsics, "intrinsics", ["B", "V", "3", "3"])
-        check_shape(self.extrinsics, "extrinsics", ["B", "V", "4", "4"])
+        self._check_shapes()
+        _check_cameras(self.intrinsics, self.extrinsics, ("intrinsics", "extrinsics"))
+
+    def _check_shapes(self) -> None:
+        check_layout_shape(self.intrinsics, "intrinsics", ["B", "V", "3", "3"])
+        check_layout_shape(self.extrinsics, "extrinsics", ["B", "V", "4", "4"])
         check_floating(self.intrinsics, "intrinsics")
         check_floating(self.extrinsics, "extrinsics")
         if self.intrinsics.shape[:2] != self.extrinsics.shape[:2]:
@@ -153,6 +200,19 @@ class Cameras:
                 f"`intrinsics` (B, V)={tuple(self.intrinsics.shape[:2])} and `extrinsics` "
                 f"(B, V)={tuple(self.extrinsics.shape[:2])} must agree"
             )
+        check_nonempty(self.intrinsics, "intrinsics", ["B", "V"])
+
+    @classmethod
+    def unchecked(cls, intrinsics: torch.Tensor, extrinsics: torch.Tensor) -> Cameras:
+        """Cameras whose values the caller has validated (shapes and dtypes are still checked).
+
+        For hot paths that validated the tensors once, e.g. with :func:`check_casmvsnet_layout`.
+        """
+        cameras = object.__new__(cls)
+        object.__setattr__(cameras, "intrinsics", intrinsics)
+        object.__setattr__(cameras, "extrinsics", extrinsics)
+        cameras._check_shapes()
+        return cameras
 
     @property
     def batch_size(self) -> int:
@@ -165,20 +225,20 @@ class Cameras:
         return self.intrinsics.shape[1]
 
     def to(self, *args, **kwargs) -> Cameras:
-        """Move or cast both tensors, like :meth:`torch.Tensor.to`."""
+        """Move or cast both tensors, like :meth:`torch.Tensor.to` (the result is validated again)."""
         return Cameras(self.intrinsics.to(*args, **kwargs), self.extrinsics.to(*args, **kwargs))
 
     def scaled(self, scale: Scale, mode: str = "stride") -> Cameras:
         """Cameras for a pyramid level; see :func:`scale_intrinsics`."""
-        return Cameras(scale_intrinsics(self.intrinsics, scale, mode), self.extrinsics)
+        return Cameras.unchecked(scale_intrinsics(self.intrinsics, scale, mode), self.extrinsics)
 
     def projection_matrices(self) -> torch.Tensor:
         """``(B, V, 4, 4)`` projection matrices; see :func:`projection_matrices`."""
-        return projection_matrices(self.intrinsics, self.extrinsics)
+        return projection_matrices(self.intrinsics, self.extrinsics, check_values=False)
 
     def relative_poses(self) -> torch.Tensor:
         """``src_T_ref (B, V, 4, 4)`` for every view (identity at view 0)."""
-        return relative_pose(self.extrinsics[:, :1], self.extrinsics)
+        return relative_pose(self.extrinsics[:, :1], self.extrinsics, check_values=False)
 
     def centers(self) -> torch.Tensor:
         """Camera centres in world coordinates, ``(B, V, 3)``."""
@@ -189,13 +249,13 @@ class Cameras:
     def select_views(self, index: Sequence[int]) -> Cameras:
         """Cameras for a subset/reordering of views (the first index becomes the reference)."""
         idx = torch.as_tensor(list(index), device=self.intrinsics.device, dtype=torch.long)
-        return Cameras(self.intrinsics[:, idx], self.extrinsics[:, idx])
+        return Cameras.unchecked(self.intrinsics[:, idx], self.extrinsics[:, idx])
 
 
 def cameras_from_casmvsnet(proj_matrices: torch.Tensor) -> Cameras:
-    """Build :class:`Cameras` from one stage of the CasMVSNet layout ``(B, V, 2, 4, 4)``."""
-    check_shape(proj_matrices, "proj_matrices", ["B", "V", "2", "4", "4"])
-    return Cameras(proj_matrices[:, :, 1, :3, :3].contiguous(), proj_matrices[:, :, 0].contiguous())
+    """Build :class:`Cameras` from one stage of the CasMVSNet layout ``(B, V, 2, 4, 4)`` (validated)."""
+    check_casmvsnet_layout(proj_matrices)
+    return Cameras.unchecked(proj_matrices[:, :, 1, :3, :3].contiguous(), proj_matrices[:, :, 0].contiguous())
 
 
 def cameras_to_casmvsnet(
@@ -221,7 +281,11 @@ def cameras_to_casmvsnet(
 
 def stage_cameras_from_casmvsnet(proj_matrices: Mapping[str, torch.Tensor]) -> list[Cameras]:
     """:class:`Cameras` per stage from a CasMVSNet ``proj_matrices`` dict, ordered stage1, stage2, ..."""
-    keys = sorted((k for k in proj_matrices if k.startswith("stage")), key=lambda k: int(k[5:]))
+    if not isinstance(proj_matrices, Mapping):
+        raise TypeError(
+            f"`proj_matrices` must be a dict {{'stage1': (B, V, 2, 4, 4), ...}}, got {type(proj_matrices).__name__}"
+        )
+    keys = sorted((k for k in proj_matrices if k.startswith("stage") and k[5:].isdigit()), key=lambda k: int(k[5:]))
     if not keys:
         raise ValueError("`proj_matrices` must have keys 'stage1', 'stage2', ...; got " + repr(list(proj_matrices)))
     return [cameras_from_casmvsnet(proj_matrices[k]) for k in keys]

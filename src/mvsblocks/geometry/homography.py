@@ -24,8 +24,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mvsblocks._checks import check_dim_size, check_floating, check_invertible, check_positive, check_shape
+from mvsblocks._checks import check_rules
 from mvsblocks.geometry.homography_grid import homography_grid, inside_mask, relative_projection, sampling_dtype
+from mvsblocks.geometry.validation import validate_sweep_inputs
 
 __all__ = [
     "DifferentiableHomography",
@@ -109,20 +110,14 @@ def warp_source_view(
 def _validate_warp_inputs(
     src_features: torch.Tensor, src_proj: torch.Tensor, ref_proj: torch.Tensor, depth_hypotheses: torch.Tensor
 ) -> None:
-    check_shape(src_features, "src_features", ["B", "C", "H", "W"])
-    check_shape(src_proj, "src_proj", ["B", "4", "4"])
-    check_shape(ref_proj, "ref_proj", ["B", "4", "4"])
-    check_shape(depth_hypotheses, "depth_hypotheses", ["B", "D"], ["B", "D", "H", "W"])
-    for name, tensor in (("src_features", src_features), ("src_proj", src_proj), ("ref_proj", ref_proj)):
-        check_floating(tensor, name)
-    check_floating(depth_hypotheses, "depth_hypotheses")
-    B = src_features.shape[0]
-    for name, tensor in (("src_proj", src_proj), ("ref_proj", ref_proj), ("depth_hypotheses", depth_hypotheses)):
-        check_dim_size(tensor, name, 0, B, "B", "src_features")
-    if src_features.shape[-1] < 2 or src_features.shape[-2] < 2:
-        raise ValueError(f"`src_features` must be at least 2x2 pixels, got {tuple(src_features.shape)}")
-    check_positive(depth_hypotheses.detach(), "depth_hypotheses")
-    check_invertible(ref_proj.detach(), "ref_proj")
+    """The checks every public warp runs: :func:`mvsblocks.geometry.validate_sweep_inputs`, one sync."""
+    rules = validate_sweep_inputs(
+        ("src_features", src_features),
+        {"src_proj": src_proj, "ref_proj": ref_proj},
+        ("depth_hypotheses", depth_hypotheses),
+        views=False,
+    )
+    check_rules(rules)
 
 
 def _ref_size(src_features: torch.Tensor, depth_hypotheses: torch.Tensor) -> tuple[int, int]:

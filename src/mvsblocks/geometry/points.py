@@ -11,10 +11,21 @@ import torch
 from kornia.geometry import create_meshgrid
 from kornia.geometry.linalg import transform_points
 
-from mvsblocks._checks import check_shape
+from mvsblocks._checks import check_dim_size, check_floating, check_rules, check_shape
 from mvsblocks.geometry.cameras import relative_pose
+from mvsblocks.geometry.validation import check_layout_shape, extrinsics_rules, intrinsics_rules
 
 __all__ = ["depth_to_points", "project_points"]
+
+
+def _check_camera(data: torch.Tensor, name: str, intrinsics: torch.Tensor, extrinsics: torch.Tensor) -> None:
+    check_layout_shape(intrinsics, "intrinsics", ["B", "3", "3"])
+    check_layout_shape(extrinsics, "extrinsics", ["B", "4", "4"])
+    for arg, tensor in ((name, data), ("intrinsics", intrinsics), ("extrinsics", extrinsics)):
+        check_floating(tensor, arg)
+    check_dim_size(intrinsics, "intrinsics", 0, data.shape[0], "B", name)
+    check_dim_size(extrinsics, "extrinsics", 0, data.shape[0], "B", name)
+    check_rules(intrinsics_rules(intrinsics) + extrinsics_rules(extrinsics))
 
 
 def depth_to_points(depth: torch.Tensor, intrinsics: torch.Tensor, extrinsics: torch.Tensor) -> torch.Tensor:
@@ -34,14 +45,14 @@ def depth_to_points(depth: torch.Tensor, intrinsics: torch.Tensor, extrinsics: t
         tensor([0., 0., 2.])
     """
     check_shape(depth, "depth", ["B", "H", "W"])
-    check_shape(intrinsics, "intrinsics", ["B", "3", "3"])
-    check_shape(extrinsics, "extrinsics", ["B", "4", "4"])
+    _check_camera(depth, "depth", intrinsics, extrinsics)
     B, H, W = depth.shape
     pixels = create_meshgrid(H, W, False, depth.device, depth.dtype).expand(B, H, W, 2)
     homogeneous = torch.cat([pixels, torch.ones_like(pixels[..., :1])], dim=-1)
     rays = torch.einsum("bij,bhwj->bhwi", torch.linalg.inv(intrinsics), homogeneous)
     cam_points = rays * depth[..., None]
-    world_T_cam = relative_pose(extrinsics, torch.eye(4, dtype=depth.dtype, device=depth.device).expand(B, 4, 4))
+    eye = torch.eye(4, dtype=depth.dtype, device=depth.device).expand(B, 4, 4)
+    world_T_cam = relative_pose(extrinsics, eye, check_values=False)
     return transform_points(world_T_cam, cam_points.reshape(B, H * W, 3)).reshape(B, H, W, 3)
 
 
@@ -59,8 +70,7 @@ def project_points(
         ``(uv (B, N, 2), z (B, N))``: pixel coordinates (NaN-free; 0 where ``z <= 0``) and camera depth.
     """
     check_shape(points, "points", ["B", "N", "3"])
-    check_shape(intrinsics, "intrinsics", ["B", "3", "3"])
-    check_shape(extrinsics, "extrinsics", ["B", "4", "4"])
+    _check_camera(points, "points", intrinsics, extrinsics)
     cam = transform_points(extrinsics, points)
     z = cam[..., 2]
     pix = torch.einsum("bij,bnj->bni", intrinsics, cam)

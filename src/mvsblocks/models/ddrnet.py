@@ -16,8 +16,10 @@ from typing import Any, Optional, Union
 import torch
 from torch import nn
 
-from mvsblocks._checks import check_dim_size, check_floating, check_shape
-from mvsblocks.geometry.cameras import Cameras, casmvsnet_projection_matrices
+from mvsblocks._checks import Rule, check_dim_size, check_floating, check_nonempty, check_rules, check_shape
+from mvsblocks.geometry.cameras import Cameras, check_casmvsnet_layout
+from mvsblocks.geometry.homography_grid import sampling_dtype
+from mvsblocks.geometry.validation import depth_values_rules, extrinsics_rules, intrinsics_rules
 from mvsblocks.interfaces import FeatureNet
 from mvsblocks.losses.clamp_refined import clamp_refined_depth
 from mvsblocks.losses.multistage import MultiStageDepthLoss
@@ -33,6 +35,7 @@ from mvsblocks.models.checkpoint import load_state_dict_strict
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.models.official_keys import library_to_official_keys, official_to_library_keys
 from mvsblocks.models.outputs import DDRNetOutput, StageOutput
+from mvsblocks.nn.dtypes import parameter_dtype
 from mvsblocks.nn.kernels import set_fast_inference
 from mvsblocks.nn.onednn import MIN_ELEMENTS
 from mvsblocks.ranges.sampler_base import PreviousStage
@@ -116,45 +119,64 @@ class DDRNet(nn.Module):
         self._register_load_state_dict_pre_hook(_accept_official_keys, with_module=True)
 
     # ------------------------------------------------------------------ inputs
-    def _validate(self, imgs: torch.Tensor, depth_values: torch.Tensor) -> None:
+    def _validate(self, imgs: torch.Tensor, depth_values: torch.Tensor) -> list[Rule]:
         check_shape(imgs, "imgs", ["B", "V", "3", "H", "W"])
         check_floating(imgs, "imgs")
+        check_nonempty(imgs, "imgs", ["B", "V", "3", "H", "W"])
         if imgs.shape[1] < 2:
             raise ValueError(f"`imgs` must hold V >= 2 views, got V={imgs.shape[1]}")
         multiple = self.config.size_multiple
         H, W = imgs.shape[-2:]
         if H % multiple or W % multiple:
             raise ValueError(
-                f"`imgs` height and width must be multiples of {multiple} for {self.config.num_stages} "
+                f"`imgs` height and width must be positive multiples of {multiple} for {self.config.num_stages} "
                 f"stages, got (H, W)=({H}, {W}); crop or pad the images (and shift the intrinsics) first"
             )
+        dtype = parameter_dtype(self)
+        if dtype is not None and imgs.dtype != dtype:
+            raise TypeError(
+                f"`imgs` is {imgs.dtype} but the model's parameters are {dtype}: cast one to the other "
+                f"(`model.to({imgs.dtype})` or `imgs.to({dtype})`), or keep float32 and use torch.autocast"
+            )
         check_shape(depth_values, "depth_values", ["B", "D"])
+        check_floating(depth_values, "depth_values")
         check_dim_size(depth_values, "depth_values", 0, imgs.shape[0], "B", "imgs")
+        if depth_values.shape[1] < 2:
+            raise ValueError(f"`depth_values` must hold D0 >= 2 planes, got shape {tuple(depth_values.shape)}")
+        return depth_values_rules(depth_values)
 
-    def _stage_projections(self, cameras: CameraInput, imgs: torch.Tensor) -> list[torch.Tensor]:
-        B, V = imgs.shape[:2]
+    def _stage_projections(self, cameras: CameraInput, imgs: torch.Tensor) -> tuple[list[torch.Tensor], list[Rule]]:
+        """Per-stage ``(B, V, 4, 4)`` projections (unchecked) and the value rules of the cameras."""
         if isinstance(cameras, Cameras):
-            stage_proj = [cameras.scaled(s).projection_matrices() for s in self.config.stage_scales]
+            stage_cams = [cameras.scaled(s) for s in self.config.stage_scales]
+            rules = intrinsics_rules(cameras.intrinsics, "cameras.intrinsics")
+            rules += extrinsics_rules(cameras.extrinsics, "cameras.extrinsics")
             source = "cameras"
         elif isinstance(cameras, Mapping):
-            missing = [f"stage{k + 1}" for k in range(self.config.num_stages) if f"stage{k + 1}" not in cameras]
+            keys = [f"stage{k + 1}" for k in range(self.config.num_stages)]
+            missing = [key for key in keys if key not in cameras]
             if missing:
-                raise ValueError(
-                    f"`proj_matrices` lacks {missing}; expected keys 'stage1'..'stage{self.config.num_stages}'"
-                )
-            stage_proj = [
-                casmvsnet_projection_matrices(cameras[f"stage{k + 1}"]) for k in range(self.config.num_stages)
-            ]
+                raise ValueError(f"`proj_matrices` lacks {missing}; expected keys {keys} of (B, V, 2, 4, 4)")
+            for key in keys:
+                check_casmvsnet_layout(cameras[key], f"proj_matrices['{key}']", check_values=False)
+            stage_cams = [Cameras.unchecked(cameras[key][:, :, 1, :3, :3], cameras[key][:, :, 0]) for key in keys]
+            rules = []
+            for key, cams in zip(keys, stage_cams):
+                rules += intrinsics_rules(cams.intrinsics, f"proj_matrices['{key}'][..., 1, :3, :3] (intrinsics)")
+                rules += extrinsics_rules(cams.extrinsics, f"proj_matrices['{key}'][..., 0, :, :] (extrinsics)")
             source = "proj_matrices"
         else:
-            raise TypeError(f"cameras must be Cameras or a CasMVSNet proj_matrices dict, got {type(cameras).__name__}")
-        for proj in stage_proj:
-            if tuple(proj.shape[:2]) != (B, V):
+            raise TypeError(
+                "`cameras` must be Cameras or a CasMVSNet proj_matrices dict {'stage1': (B, V, 2, 4, 4), ...}, "
+                f"got {type(cameras).__name__}"
+            )
+        for cams in stage_cams:
+            if (cams.batch_size, cams.num_views) != tuple(imgs.shape[:2]):
                 raise ValueError(
-                    f"`{source}` has (B, V)={tuple(proj.shape[:2])} but `imgs` has (B, V)=({B}, {V}); "
-                    "every image needs one camera"
+                    f"`{source}` has (B, V)={(cams.batch_size, cams.num_views)} but `imgs` has "
+                    f"(B, V)={tuple(imgs.shape[:2])}; every image needs one camera"
                 )
-        return [p.to(imgs.dtype) for p in stage_proj]
+        return [c.projection_matrices() for c in stage_cams], rules
 
     def _features(self, imgs: torch.Tensor) -> list[torch.Tensor]:
         """Per-stage features ``(B, V, C_k, H_k, W_k)``, one FPN pass per view (BN statistics per view)."""
@@ -183,9 +205,13 @@ class DDRNet(nn.Module):
         Returns:
             :class:`DDRNetOutput` with one :class:`StageOutput` per stage.
         """
-        self._validate(imgs, depth_values)
-        stage_proj = self._stage_projections(cameras, imgs)
-        scene = SceneRange.from_depth_values(depth_values.to(imgs.dtype), self.config.first_item_only)
+        rules = self._validate(imgs, depth_values)
+        stage_proj, camera_rules = self._stage_projections(cameras, imgs)
+        check_rules(camera_rules + rules)  # every value check of the call, one device sync
+        geometry = sampling_dtype(imgs.dtype)  # float64 for float64 models, else float32
+        stage_proj = [p.to(geometry) for p in stage_proj]
+        dv = depth_values.to(geometry)
+        scene = SceneRange.from_depth_values(dv, self.config.first_item_only, check_values=False)
         features = self._features(imgs)
         outputs: list[StageOutput] = []
         prev: Optional[PreviousStage] = None

@@ -2,6 +2,18 @@
 
 ``out["stage1"]["depth"]``, ``out["depth"]`` (the last stage's), ``out.stages[0].depth`` and the
 official key names (``"prob_volume"``, ``"depth_values"``, ``"uncertaintyMap"``) all work.
+
+Optional fields (``uncertainty``, ``lo``, ``hi``, ``refined_depth``) that a stage does not produce read
+as ``None`` whichever way they are read, like the official outputs: ``out["stage3"]["uncertainty"]``,
+``out.stages[-1].uncertainty`` and ``.get("uncertainty")`` are all ``None`` (``.get(key, default)`` gives
+``default``). ``key in stage``, ``keys()``, ``items()`` and iteration list only the fields that hold a
+tensor, so iterating never yields ``None``. Unknown names raise :class:`KeyError`.
+
+Example:
+    >>> t = torch.zeros(1, 2, 2)
+    >>> stage = StageOutput(t, t, t[:, None], t[:, None])
+    >>> stage["uncertainty"] is None, stage.get("uncertaintyMap", "n/a"), "uncertainty" in stage
+    (True, 'n/a', False)
 """
 
 from __future__ import annotations
@@ -33,10 +45,12 @@ class _ReadsLikeADict:
         raise NotImplementedError
 
     def get(self, key: str, default: Any = None) -> Any:
+        """The value of ``key``, or ``default`` when the key is unknown or the field is ``None``."""
         try:
-            return self[key]
+            value = self[key]
         except KeyError:
             return default
+        return default if value is None else value
 
     def __contains__(self, key: object) -> bool:
         return isinstance(key, str) and self.get(key) is not None
@@ -75,14 +89,12 @@ class StageOutput(_ReadsLikeADict):
     #: the model decided whether this stage has a refined depth; losses must not recompute it from lo/hi
     refined_is_explicit: ClassVar[bool] = True
 
-    def __getitem__(self, key: str) -> torch.Tensor:
-        name = _ALIASES.get(key, key)
+    def __getitem__(self, key: str) -> Optional[torch.Tensor]:
+        """The field ``key`` (official aliases accepted); ``None`` for an optional field not produced."""
+        name = _ALIASES.get(key, key) if isinstance(key, str) else key
         if name not in self._field_names():
             raise KeyError(key)
-        value = getattr(self, name)
-        if value is None:
-            raise KeyError(f"{key!r} is not available for this stage")
-        return value
+        return getattr(self, name)
 
     def keys(self) -> list[str]:
         return [name for name in self._field_names() if getattr(self, name) is not None]
@@ -124,6 +136,8 @@ class DDRNetOutput(_ReadsLikeADict):
         return [s.refined_depth for s in self.stages if s.refined_depth is not None]
 
     def __getitem__(self, key: str) -> Any:
+        if not isinstance(key, str):
+            raise KeyError(key)
         if key.startswith("stage") and key[5:].isdigit():
             index = int(key[5:]) - 1
             if not 0 <= index < len(self.stages):

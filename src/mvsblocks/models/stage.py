@@ -23,6 +23,7 @@ from torch import nn
 from mvsblocks.cost.module import CostVolume
 from mvsblocks.interfaces import StreamableRegularizer
 from mvsblocks.models.outputs import StageOutput
+from mvsblocks.nn.dtypes import cast_to_module, parameter_dtype
 from mvsblocks.nn.onednn import MIN_ELEMENTS
 from mvsblocks.ranges.sampler_base import DepthRangeSampler, PreviousStage
 from mvsblocks.ranges.scene import SceneRange
@@ -112,7 +113,7 @@ class DepthStage(nn.Module):
         logits = self._regularised_cost(features, proj, hypotheses.detach()).squeeze(1)
         regressed = self.soft_argmin(logits, hypotheses)
         probability = regressed.probability
-        uncertainty = self.rem(probability.detach()) if self.rem is not None else None
+        uncertainty = self.rem(cast_to_module(probability.detach(), self.rem)) if self.rem is not None else None
         output = StageOutput(regressed.depth, regressed.confidence, probability, hypotheses.detach(), uncertainty)
         return StageResult(output, prev_bounds)
 
@@ -128,7 +129,11 @@ class DepthStage(nn.Module):
             return False
         B, _, C, H, W = features.shape
         elements = B * self.cost_volume.out_channels(C) * hypotheses.shape[1] * H * W
-        return elements >= MIN_ELEMENTS and self.cost_volume.can_stream_into(self.regularizer.first_block())
+        # the streamed volume is built in the cost volume's dtype (>= float32): the block must share it
+        same_dtype = parameter_dtype(self.regularizer) == torch.promote_types(features.dtype, torch.float32)
+        return (
+            elements >= MIN_ELEMENTS and same_dtype and self.cost_volume.can_stream_into(self.regularizer.first_block())
+        )
 
     def _regularised_cost(self, features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:
         """Logits ``(B, 1, D, H, W)``; in inference the cost volume may stream through the first block."""
@@ -136,7 +141,8 @@ class DepthStage(nn.Module):
             regularizer: StreamableRegularizer = self.regularizer  # type: ignore[assignment]
             first = self.cost_volume.stream_first_block(features, proj, hypotheses, regularizer.first_block())
             return regularizer.decode(first)
-        return self.regularizer(self.cost_volume(features, proj, hypotheses))
+        # half-precision features give a float32 volume; a half-precision regulariser takes it in its dtype
+        return self.regularizer(cast_to_module(self.cost_volume(features, proj, hypotheses), self.regularizer))
 
     def extra_repr(self) -> str:
         return f"lean_inference={self.lean_inference}"

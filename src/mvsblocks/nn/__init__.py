@@ -1,5 +1,6 @@
 """Network blocks: ConvNormAct layers, the FPN feature net and the 3D U-Net regulariser."""
 
+from mvsblocks.nn.dtypes import cast_to_module, parameter_dtype
 from mvsblocks.nn.fpn import FeaturePyramid
 from mvsblocks.nn.kernels import set_fast_inference
 from mvsblocks.nn.layers import (
@@ -21,5 +22,7 @@ __all__ = [
     "CostRegularizer3d",
     "FeaturePyramid",
     "LayerFactory",
+    "cast_to_module",
+    "parameter_dtype",
     "set_fast_inference",
 ]
