@@ -1,5 +1,6 @@
 """The ``mvsblocks`` command at toy sizes."""
 
+import argparse
 import re
 import subprocess
 import sys
@@ -7,7 +8,7 @@ import sys
 import pytest
 import torch
 
-from mvsblocks.cli import main
+from mvsblocks.cli import _build_parser, main
 from mvsblocks.data import MVSDataset
 
 
@@ -61,3 +62,75 @@ def test_train_help_and_a_missing_run_folder(capsys):
     assert "--workers" in text and "--refined-loss-weights [R ...]" in text and "--no-rem-plain-last" in text
     assert main(["train", "--device", "cpu"]) == 2  # neither --out nor --resume
     assert "pass --out DIR" in capsys.readouterr().err
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> dict:
+    (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return action.choices
+
+
+def test_every_flag_of_every_subcommand_has_help_and_shows_its_default():
+    parser = _build_parser()
+    commands = _subparsers(parser)
+    assert set(commands) == {"demo", "generate", "train"}
+    for name, sub in [("mvsblocks", parser), *commands.items()]:
+        for action in sub._actions:
+            if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
+                continue
+            assert action.help and action.help.strip(), (name, action.option_strings or action.dest)
+            if action.option_strings:  # positionals are required: no default to show
+                assert "(default: " in action.help, (name, action.option_strings)
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected", "python_name"),
+    [
+        (["train", "--max-steps", "0"], "--max-steps must be an integer >= 1, got 0", "max_steps"),
+        (["train", "--height", "100"], "--height must be a multiple of 32, e.g. 96 or 128; got 100", None),
+        (["train", "--resize", "64", "0"], "--resize W must be a multiple of 32", None),
+        (["train", "--lr", "nan"], "--lr must be a finite number > 0, got nan", None),
+        (["train", "--val-fraction", "0"], "--val-fraction must be a finite number in (0, 1)", "val_fraction"),
+        (["train", "--interval-scale", "-1"], "--interval-scale", "interval_scale"),
+        (["train", "--workers", "-1"], "--workers must be an integer >= 0", "num_workers"),
+        (["train", "--num-depth", "1"], "--num-depth must be an integer >= 2", "num_depth"),
+        (["generate", "OUT", "--scenes", "0"], "--scenes must be an integer >= 1, got 0", "num_scenes"),
+        (["generate", "OUT", "--height", "100"], "--height must be a multiple of 32, e.g. 96 or 128", None),
+        (["generate", "OUT", "--width", "20"], "--width must be a multiple of 32, e.g. 32; got 20", None),
+        (["generate", "OUT", "--planes", "1"], "--planes must be an integer >= 2", "num_depth"),
+        (["demo", "--views", "1"], "--views must be an integer >= 2, got 1", "num_views"),
+        (["demo", "--height", "0"], "--height must be a multiple of 32", None),
+    ],
+)
+def test_bad_options_are_refused_naming_the_flag_before_anything_is_written(
+    tmp_path, capsys, argv, expected, python_name
+):
+    out = tmp_path / "out"
+    argv = [str(out) if a == "OUT" else a for a in argv]
+    if argv[0] == "train":
+        argv += ["--out", str(out), "--device", "cpu"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert expected in err
+    if python_name:
+        assert python_name not in err
+    assert not out.exists()
+
+
+def test_generate_names_force_when_scenes_exist(tmp_path, capsys):
+    args = ["generate", str(tmp_path / "scenes"), "--views", "2", "--height", "32", "--width", "32", "--planes", "8"]
+    assert main(args) == 0
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "--force" in err and "overwrite" not in err
+
+
+@pytest.mark.parametrize("image_format", ["jpg", "png"])
+def test_generate_writes_the_image_format_asked_for(tmp_path, image_format):
+    out = tmp_path / "scenes"
+    args = ["generate", str(out), "--views", "2", "--height", "32", "--width", "64", "--planes", "16"]
+    assert main([*args, "--image-format", image_format]) == 0
+    images = sorted(p.suffix for p in (out / "scan1" / "images").iterdir())
+    assert images == [f".{image_format}"] * 2
+    item = MVSDataset(out, layout="eval", num_views=2, num_depth=16)[0]
+    assert item["imgs"].shape == (2, 3, 32, 64) and torch.isfinite(item["imgs"]).all()

@@ -26,6 +26,7 @@ from mvsblocks.training import (
     train,
 )
 from mvsblocks.training.checkpoint import atomic_save, model_config_from_dict
+from tests._train_toy import TOY_CONFIG
 
 # 32x64 images, 2 views, (16, 8, 8) hypotheses: about 0.2 s per step on one CPU thread
 TOY = [
@@ -33,18 +34,6 @@ TOY = [
     "--height", "32", "--width", "64", "--views", "2", "--num-depth", "32",
     "--train-size", "4", "--val-size", "2", "--batch-size", "2", "--epochs", "2",
 ]  # fmt: skip
-TOY_CONFIG = TrainConfig(
-    device="cpu",
-    model=DDRNetConfig(num_hypotheses=(16, 8, 8)),
-    height=32,
-    width=64,
-    views=2,
-    num_depth=32,
-    train_size=4,
-    val_size=2,
-    batch_size=2,
-    epochs=2,
-)
 
 
 pytestmark = pytest.mark.usefixtures("one_thread")

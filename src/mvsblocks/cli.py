@@ -1,15 +1,22 @@
 """The ``mvsblocks`` command: ``demo``, ``generate``, ``train``.
 
-Run ``mvsblocks --help`` or ``python -m mvsblocks --help``.
+Run ``mvsblocks --help`` or ``python -m mvsblocks --help``. Every option is a settings field
+(:mod:`mvsblocks.cli_options`, :class:`~mvsblocks.training.TrainConfig`), checked where the options are
+made, before anything is written; errors are reported with the flags' names
+(:func:`mvsblocks.settings.flag_message`) and exit status 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import sys
 from collections.abc import Sequence
 from typing import Optional
+
+from mvsblocks import settings
+from mvsblocks.cli_options import DemoOptions, GenerateOptions, options_from_args
 
 __all__ = ["main"]
 
@@ -27,19 +34,16 @@ def _demo(args: argparse.Namespace) -> int:
 
     from mvsblocks.data.synthetic import Difficulty, make_sample
 
-    torch.manual_seed(args.seed)
+    options = options_from_args(DemoOptions, args)
+    torch.manual_seed(options.seed)
     results: list = []
     sample = None
     for step in _progress(range(3), desc="demo", unit="step"):
         if step == 0:
+            size = {"num_views": options.num_views, "height": options.height, "width": options.width}
+            difficulty = Difficulty(num_objects=4)
             sample = make_sample(
-                args.seed,
-                num_views=args.views,
-                height=args.height,
-                width=args.width,
-                num_depth=args.planes,
-                difficulty=Difficulty(num_objects=4),
-                with_points=False,
+                options.seed, **size, num_depth=options.num_depth, difficulty=difficulty, with_points=False
             )
         elif step == 1:
             results.append(_plane_sweep_report(sample))
@@ -47,8 +51,8 @@ def _demo(args: argparse.Namespace) -> int:
             results.extend(_pretrained_report(sample))
     interval = float(sample.depth_values[1] - sample.depth_values[0])
     print(
-        f"analytic scene: seed {args.seed}, {args.views} views of {args.height}x{args.width}, "
-        f"{args.planes} planes from {float(sample.depth_values[0]):.1f} mm, interval {interval:.2f} mm"
+        f"analytic scene: seed {options.seed}, {options.num_views} views of {options.height}x{options.width}, "
+        f"{options.num_depth} planes from {float(sample.depth_values[0]):.1f} mm, interval {interval:.2f} mm"
     )
     for name, e, _ in results:
         within = ", ".join(f"{100 * w:5.1f}% <= {t:.1f} mm" for w, t in zip(e.within, e.thresholds))
@@ -56,9 +60,9 @@ def _demo(args: argparse.Namespace) -> int:
             f"{name:28s} MAE {e.mae:7.2f} mm  median {e.median:6.2f} mm  RMSE {e.rmse:7.2f} mm  [{within}]"
             f"  over {e.count} px"
         )
-    if args.save:
-        _save_figure(args.save, sample, {name: depth for name, _, depth in results}, force=args.force)
-        print(f"figure written to {args.save}")
+    if options.save:
+        _save_figure(options.save, sample, {name: depth for name, _, depth in results}, force=options.force)
+        print(f"figure written to {options.save}")
     return 0
 
 
@@ -138,52 +142,37 @@ def _pretrained_report(sample):
 def _generate(args: argparse.Namespace) -> int:
     from mvsblocks.data.synthetic import write_synthetic_scenes
 
-    paths = write_synthetic_scenes(
-        args.out,
-        args.scenes,
-        seed=args.seed,
-        num_views=args.views,
-        height=args.height,
-        width=args.width,
-        num_depth=args.planes,
-        overwrite=args.force,
-        progress=_progress,
-    )
-    print(f"wrote {len(paths)} scene(s) in the evaluation layout under {args.out}")
+    options = options_from_args(GenerateOptions, args)
+    paths = write_synthetic_scenes(args.root, **dataclasses.asdict(options), progress=_progress)
+    print(f"wrote {len(paths)} scene(s) in the evaluation layout under {args.root}")
     return 0
 
 
+def _subcommand(sub, name: str, help: str, func, flags: dict) -> argparse.ArgumentParser:
+    parser = sub.add_parser(name, help=help, description=help)
+    parser.set_defaults(func=func, flags=flags)
+    return parser
+
+
 def _build_parser() -> argparse.ArgumentParser:
+    from mvsblocks.training import TrainConfig, add_train_arguments
+
     parser = argparse.ArgumentParser(prog="mvsblocks", description="Multi-view stereo building blocks (DDR-Net).")
-    parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress details (default: off)")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    demo = sub.add_parser("demo", help="plane sweep (and the shipped DDRNet) on an analytic scene; prints errors")
-    demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--views", type=int, default=5)
-    demo.add_argument("--height", type=int, default=256)
-    demo.add_argument("--width", type=int, default=320)
-    demo.add_argument("--planes", type=int, default=96)
-    demo.add_argument("--save", metavar="PNG", help="also write a figure of the depth maps and their errors")
-    demo.add_argument("--force", action="store_true", help="overwrite an existing figure")
-    demo.set_defaults(func=_demo)
+    text = "plane sweep (and the shipped DDRNet) on an analytic scene; prints errors"
+    demo = _subcommand(sub, "demo", text, _demo, settings.flag_names(DemoOptions))
+    settings.add_arguments(demo, DemoOptions)
 
-    gen = sub.add_parser("generate", help="write synthetic scenes in the evaluation layout (images, cams, pair.txt)")
-    gen.add_argument("out", help="output folder")
-    gen.add_argument("--scenes", type=int, default=1)
-    gen.add_argument("--seed", type=int, default=0)
-    gen.add_argument("--views", type=int, default=5)
-    gen.add_argument("--height", type=int, default=256)
-    gen.add_argument("--width", type=int, default=320)
-    gen.add_argument("--planes", type=int, default=192)
-    gen.add_argument("--force", action="store_true", help="overwrite existing scene folders")
-    gen.set_defaults(func=_generate)
+    text = "write synthetic scenes in the evaluation layout (images, cams, depths, masks, pair.txt)"
+    gen = _subcommand(sub, "generate", text, _generate, {**settings.flag_names(GenerateOptions), "root": "OUT"})
+    gen.add_argument("root", metavar="OUT", help="output folder (created if missing)")
+    settings.add_arguments(gen, GenerateOptions)
 
-    from mvsblocks.training import add_train_arguments
-
-    train = sub.add_parser("train", help="train DDRNet (or the fixed/variance baselines)")
+    text = "train DDRNet (or the fixed/variance baselines)"
+    train = _subcommand(sub, "train", text, _train, {**settings.flag_names(TrainConfig), "config": "--config"})
     add_train_arguments(train)
-    train.set_defaults(func=_train)
     return parser
 
 
@@ -207,8 +196,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     try:
         return int(args.func(args) or 0)
-    except (FileExistsError, FileNotFoundError, ValueError, ImportError) as error:
-        print(f"mvsblocks {args.command}: error: {error}", file=sys.stderr)
+    except (FileExistsError, FileNotFoundError, ValueError, ImportError, FloatingPointError) as error:
+        # FloatingPointError: mvsblocks.training.NonFiniteError (a non-finite loss, gradient or weight)
+        print(f"mvsblocks {args.command}: error: {settings.flag_message(str(error), args.flags)}", file=sys.stderr)
         return 2
 
 

@@ -8,6 +8,7 @@ A setting lives in one place, a dataclass field. Its help text and choices sit i
 - :func:`add_arguments`: argparse options (``a_b`` → ``--a-b``, choices, ``nargs`` for tuples,
   ``--x/--no-x`` for booleans), absent from the namespace unless given;
 - :func:`options_table`: the Markdown table of the options for the docs;
+- :func:`flag_message`: an error message naming ```field``` names rewritten with their flags;
 - :func:`documented`: appends the ``Attributes:`` section of a class docstring from the help texts.
 
 Example:
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import re
 import types
 import typing
 from collections.abc import Iterable, Mapping, Sequence
@@ -40,6 +42,8 @@ __all__ = [
     "field_choices",
     "field_flag",
     "field_help",
+    "flag_message",
+    "flag_names",
     "from_plain",
     "options_table",
     "setting",
@@ -98,6 +102,34 @@ def field_choices(field: dataclasses.Field) -> Optional[tuple[Any, ...]]:
 def field_flag(field: dataclasses.Field) -> str:
     """The command-line flag of a field: ``--a-b`` for ``a_b`` unless :func:`setting` named another."""
     return field.metadata.get(_FLAG) or "--" + field.name.replace("_", "-")
+
+
+def flag_names(*classes: type) -> dict[str, str]:
+    """``{field name: flag}`` of the command-line fields of ``classes`` and of their nested dataclasses."""
+    names: dict[str, str] = {}
+    for cls in classes:
+        for field in dataclasses.fields(cls):
+            inner, _ = _unwrap_optional(_hints(cls)[field.name])
+            nested = flag_names(inner) if dataclasses.is_dataclass(inner) else {field.name: field_flag(field)}
+            names.update({k: v for k, v in nested.items() if k not in names and field.metadata.get(_CLI, True)})
+    return names
+
+
+def flag_message(message: str, flags: Mapping[str, str]) -> str:
+    """``message`` with the field names of ``flags`` (```max_steps```, ```resize[1]```, ``force=True``) as flags.
+
+    Example:
+        >>> flag_message("`max_steps` must be >= 1; pass overwrite=True; `imgs`", {"max_steps": "--max-steps",
+        ...              "overwrite": "--force"})
+        '--max-steps must be >= 1; pass --force; `imgs`'
+    """
+
+    def swap(match: re.Match) -> str:
+        name = match.group(1) or match.group(3)
+        return flags[name] + (match.group(2) or "") if name in flags else match.group(0)
+
+    text = re.sub(r"`([A-Za-z_]\w*)((?:\[\d+\])*)`|\b([A-Za-z_]\w*)=True\b", swap, message)
+    return re.sub(r"(--[\w-]+) \(\1\)", r"\1", text)  # "pass --force (force=True)": once is enough
 
 
 def _hints(cls: type) -> dict[str, Any]:

@@ -16,12 +16,12 @@ command's one entry.
 
 Modules: :mod:`~.config` (the options), :mod:`~.options` (flags, files, resume precedence),
 :mod:`~.loop` (the loop), :mod:`~.data`, :mod:`~.checkpoint`, :mod:`~.run_folder`, :mod:`~.distributed`,
-:mod:`~.validation`.
+:mod:`~.validation`, :mod:`~.guard` (non-finite steps), :mod:`~.checksum` (checkpoint checksums).
 """
 
 from mvsblocks.training.checkpoint import model_config_from_dict, read_training_checkpoint
 from mvsblocks.training.config import PAPER_MILESTONE_FRACTIONS, TrainConfig, lr_milestones
-from mvsblocks.training.loop import Progress, TrainResult, train
+from mvsblocks.training.loop import NonFiniteError, Progress, TrainResult, train
 from mvsblocks.training.options import (
     add_train_arguments,
     config_from_args,
@@ -34,6 +34,7 @@ from mvsblocks.training.run_folder import METRICS_FILE
 __all__ = [
     "METRICS_FILE",
     "PAPER_MILESTONE_FRACTIONS",
+    "NonFiniteError",
     "Progress",
     "TrainConfig",
     "TrainResult",

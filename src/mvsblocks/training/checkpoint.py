@@ -12,7 +12,13 @@ A checkpoint is a dict of plain Python types and tensors only, so ``torch.load(w
      "config": dict,          # DDRNetConfig fields, settings.to_plain(model.config) (tuples as lists)
      "train_config": dict,    # settings.to_plain(TrainConfig), nested {"model": {...}, ...} (older: flat)
      "rng": {"torch": ByteTensor, "cuda": [ByteTensor], "numpy": {...}, "python": [...]},
-     "format": "mvsblocks.train/1"}
+     "epoch_totals": {"loss_sum": float, "loss_count": int, "skipped_steps": int},  # the epoch so far
+     "skipped_steps": int,    # non-finite steps skipped in total (skip_nonfinite)
+     "format": "mvsblocks.train/1",
+     "sha256": str}           # the content's digest (mvsblocks.checksum), verified when read
+
+Older checkpoints lack the last three entries; they still load (a warning says they cannot be verified).
+A payload with non-finite weights is never built, so never written.
 """
 
 from __future__ import annotations
@@ -29,8 +35,10 @@ from typing import IO, Any, Optional, Union
 import numpy as np
 import torch
 
+from mvsblocks.checksum import verify_checksum, with_checksum
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.settings import from_plain, to_plain
+from mvsblocks.training.guard import NonFiniteError, nonfinite_names
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -46,10 +54,13 @@ __all__ = [
     "position_key",
     "read_training_checkpoint",
     "set_rng_state",
+    "stale_temporaries",
 ]
 
 CHECKPOINT_FORMAT = "mvsblocks.train/1"
 _NAME = re.compile(r"^model_(\d{6})(?:_step(\d{8}))?\.ckpt$")
+#: the temporary files of :func:`atomic_save` / :func:`atomic_write_text` for the trainer's own files
+_TEMPORARY = re.compile(r"^\.(model_\d{6}(?:_step\d{8})?\.ckpt|config\.json|metrics\.jsonl)\.\d+\.[0-9a-f]{8}\.tmp$")
 
 
 def checkpoint_name(epoch: int, complete: bool, step: int) -> str:
@@ -96,22 +107,43 @@ def checkpoint_payload(
     scheduler: Any,
     train_config: Any,
     position: tuple[int, bool, int, int],
+    extra: Optional[Mapping[str, Any]] = None,
 ) -> dict[str, Any]:
-    """What a trainer checkpoint holds, at ``position = (epoch, epoch_complete, batch_in_epoch, step)``."""
+    """What a trainer checkpoint holds, at ``position = (epoch, epoch_complete, batch_in_epoch, step)``.
+
+    ``extra`` entries are added; the ``sha256`` checksum covers everything.
+
+    Raises:
+        NonFiniteError: a weight or buffer of ``model`` is not finite (such a state is never saved).
+    """
     epoch, complete, batch, step = position
-    return {
+    state = model.state_dict()
+    bad = nonfinite_names(state.items())
+    if bad:
+        raise NonFiniteError(f"refusing to save a checkpoint at step {step}: non-finite weights {bad[:10]}")
+    payload = {
         "format": CHECKPOINT_FORMAT,
         "epoch": epoch,
         "epoch_complete": complete,
         "batch_in_epoch": batch,
         "step": step,
-        "model": model.state_dict(),
+        "model": state,
         "optimizer": optimizer.state_dict(),
         "scheduler": scheduler.state_dict(),
         "config": to_plain(model.config),
         "train_config": to_plain(train_config),
         "rng": get_rng_state(),
+        **(extra or {}),
     }
+    return with_checksum(payload)
+
+
+def stale_temporaries(folder: Union[str, os.PathLike]) -> list[Path]:
+    """Temporary files a killed save of the trainer left in ``folder`` (``.model_*.ckpt.PID.HEX.tmp``, ...)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if _TEMPORARY.match(p.name) and p.is_file() and not p.is_symlink())
 
 
 @contextlib.contextmanager
@@ -210,14 +242,16 @@ def set_rng_state(state: Mapping[str, Any]) -> None:
 def read_training_checkpoint(
     path: Union[str, os.PathLike], map_location: Any = "cpu", mmap: bool = False
 ) -> dict[str, Any]:
-    """Read a checkpoint written by the trainer (``weights_only=True``) and check it can be resumed.
+    """Read a checkpoint written by the trainer (``weights_only=True``), verify it and check it can be resumed.
 
     ``path`` may be a run folder: its latest checkpoint is read. ``mmap=True`` maps the tensors instead
-    of reading them (cheap when only the options are needed).
+    of reading them. The ``sha256`` checksum is verified (a checkpoint without one, from an older
+    version, loads with a ``UserWarning``).
 
     Raises:
         FileNotFoundError: no such file (or no checkpoint in the folder).
-        ValueError: not a resumable trainer checkpoint (missing entries are named).
+        ValueError: not a resumable trainer checkpoint (missing entries are named), or a corrupted one
+            (its content does not match its checksum); the message names the file.
     """
     path = Path(path)
     if path.is_dir():
@@ -235,6 +269,7 @@ def read_training_checkpoint(
             f"{path} cannot be resumed: it lacks {missing} (an official or weights-only checkpoint? "
             "load it with mvsblocks.models.load_official_checkpoint instead)"
         )
+    verify_checksum(payload, str(path))
     payload = dict(payload)
     payload["path"] = str(path)
     return payload

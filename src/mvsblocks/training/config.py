@@ -25,8 +25,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Optional
 
-from mvsblocks._checks import check_choice
+from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.models.config import DDRNetConfig
+from mvsblocks.option_checks import check_number, check_size_multiple
 from mvsblocks.ranges.registry import SAMPLERS
 from mvsblocks.settings import coerce_fields, documented, field_choices, setting, to_plain
 
@@ -51,6 +52,11 @@ MODEL_KEYS = frozenset(f.name for f in dataclasses.fields(DDRNetConfig))
 
 #: Flat model options for which older trainers took ``None`` to mean "the default" (dropped when read).
 LEGACY_NULLABLE = frozenset({"depth_loss_weights", "refined_loss_weights"})
+
+
+#: The least value of each integer option (views: a reference and a source view; num_depth: an interval).
+_MINIMA = {"epochs": 1, "batch_size": 1, "train_size": 1, "val_size": 0, "views": 2, "num_depth": 2}
+_MINIMA |= {"val_every": 0, "num_workers": 0}
 
 
 def lr_milestones(epochs: int, fractions: Sequence[float] = PAPER_MILESTONE_FRACTIONS) -> tuple[int, ...]:
@@ -81,11 +87,14 @@ def model_from_options(values: Mapping[str, Any], base: Optional[DDRNetConfig] =
     """
     given = {k: v for k, v in values.items() if not (k in LEGACY_NULLABLE and v is None)}
     changes = coerce_fields(DDRNetConfig, given, "model options")
+    base = base if base is not None else DDRNetConfig()
     sampler = changes.get("sampler")
     if sampler in SAMPLERS and "refined_loss_weights" not in changes:
+        # DDR-Net's β for the stages that pass a range on (N - 1 of them), none for the baselines
+        stages = len(changes.get("num_hypotheses", base.num_hypotheses))
         needs_beta = SAMPLERS[sampler].needs_uncertainty
-        changes["refined_loss_weights"] = DDRNetConfig().refined_loss_weights if needs_beta else ()
-    return (base if base is not None else DDRNetConfig()).replace(**changes)
+        changes["refined_loss_weights"] = DDRNetConfig().refined_loss_weights[: stages - 1] if needs_beta else ()
+    return base.replace(**changes)
 
 
 def _fold_flat_model_fields(kwargs: dict[str, Any], base: Optional[DDRNetConfig], stacklevel: int) -> None:
@@ -165,6 +174,9 @@ class TrainConfig:
     num_workers: int = setting(0, "DataLoader workers.", flag="--workers")
     device: Optional[str] = setting(None, "Training device (unset: CUDA when available).", choices=("cpu", "cuda"))
     sync_bn: bool = setting(False, "Convert BatchNorm to SyncBatchNorm (distributed CUDA runs).")
+    skip_nonfinite: bool = setting(
+        False, "Skip (count and log) a step whose loss or gradients are not finite instead of stopping the run."
+    )
 
     def __post_init__(self) -> None:
         if not isinstance(self.model, DDRNetConfig):
@@ -179,22 +191,23 @@ class TrainConfig:
         self._check_ranges()
 
     def _check_ranges(self) -> None:
-        for name in ("epochs", "batch_size", "num_depth"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"`{name}` must be >= 1, got {getattr(self, name)}")
-        if self.views < 2:
-            raise ValueError(f"`views` must be >= 2 (a reference and a source view), got {self.views}")
-        for name in ("train_size", "val_size", "val_every", "num_workers"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"`{name}` must be >= 0, got {getattr(self, name)}")
-        if self.max_steps is not None and self.max_steps < 1:
-            raise ValueError(f"`max_steps` must be >= 1 (or None for no cap), got {self.max_steps}")
-        if not self.lr > 0:
-            raise ValueError(f"`lr` must be > 0, got {self.lr}")
-        if not 0 < self.val_fraction < 1:
-            raise ValueError(f"`val_fraction` must lie in (0, 1), got {self.val_fraction}")
-        if self.resize is not None and (len(self.resize) != 2 or min(self.resize) < 1):
-            raise ValueError(f"`resize` must be (H, W) with positive sizes, got {self.resize}")
+        for name, minimum in _MINIMA.items():
+            check_positive_int(getattr(self, name), name, minimum)
+        if self.max_steps is not None:
+            check_positive_int(self.max_steps, "max_steps", 1)
+        check_number(self.lr, "lr", low=0)
+        check_number(self.val_fraction, "val_fraction", low=0, high=1)
+        check_number(self.interval_scale, "interval_scale", low=0)
+        if not self.data:
+            raise ValueError("`data` must be `synthetic` or a dataset folder, got an empty string")
+        multiple = self.model.size_multiple
+        check_size_multiple(self.height, "height", multiple)
+        check_size_multiple(self.width, "width", multiple)
+        if self.resize is not None:
+            if len(self.resize) != 2:
+                raise ValueError(f"`resize` must be two sizes, H W, got {self.resize}")
+            for part, size in zip((" H", " W"), self.resize):
+                check_size_multiple(size, "resize", multiple, part)
 
     def __getattr__(self, name: str) -> Any:
         # only reached when normal lookup fails: deprecated flat reads of the model's fields

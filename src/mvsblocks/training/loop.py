@@ -2,7 +2,10 @@
 
 :func:`~mvsblocks.training.state.build_state` does everything before the first step (in the RNG order
 that keeps a resumed run bitwise the uninterrupted one); :class:`_Run` trains the remaining epochs, each
-one ``train epoch → validate when due → checkpoint``.
+one ``train epoch → validate when due → checkpoint``. A step whose loss, gradients or buffers are not
+finite (:class:`~mvsblocks.training.guard.StepGuard`, agreed over the ranks) is undone; it is then skipped
+and counted (``skip_nonfinite``) or it stops the run with a :class:`NonFiniteError` naming the step, after
+the last good state is saved as a mid-epoch checkpoint.
 """
 
 from __future__ import annotations
@@ -10,9 +13,8 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, NoReturn, Optional
 
 import torch
 from torch import nn
@@ -21,41 +23,15 @@ from mvsblocks.training import checkpoint as ckpt
 from mvsblocks.training.config import TrainConfig
 from mvsblocks.training.data import train_loader, val_loader
 from mvsblocks.training.distributed import all_reduce_sum, barrier, broadcast_buffers, setup, teardown
+from mvsblocks.training.guard import NonFiniteError, StepGuard
+from mvsblocks.training.result import Progress, TrainResult
 from mvsblocks.training.run_folder import METRICS_FILE, append_metrics
 from mvsblocks.training.state import TrainState, build_state
 from mvsblocks.training.validation import check_ground_truth, move_batch, validate
 
-__all__ = ["METRICS_FILE", "Progress", "TrainResult", "train"]
+__all__ = ["METRICS_FILE", "NonFiniteError", "Progress", "TrainResult", "train"]
 
 logger = logging.getLogger("mvsblocks.train")
-
-#: ``progress(iterable, **tqdm_kwargs)``, e.g. ``tqdm``
-Progress = Callable[..., Any]
-
-
-@dataclass(frozen=True)
-class TrainResult:
-    """What :func:`train` did (as seen by this process).
-
-    Attributes:
-        run_dir: the run folder, or ``None`` when nothing was written.
-        epoch: 0-based index of the last epoch trained in (``-1`` if none ran).
-        epoch_complete: whether that epoch ran to its end (False when ``max_steps`` stopped it).
-        step: optimiser steps done in total (including those before a resume).
-        losses: this process's training loss at every step of this invocation.
-        metrics: the validation records of this invocation (the lines of ``metrics.jsonl``).
-        checkpoint: the last checkpoint written (rank 0), or ``None``.
-        model: the trained model (unwrapped from DistributedDataParallel), in train mode on its device.
-    """
-
-    run_dir: Optional[Path]
-    epoch: int
-    epoch_complete: bool
-    step: int
-    losses: tuple[float, ...]
-    metrics: tuple[dict[str, Any], ...]
-    checkpoint: Optional[Path]
-    model: nn.Module
 
 
 def train(config: TrainConfig, progress: Optional[Progress] = None) -> TrainResult:
@@ -72,7 +48,10 @@ def train(config: TrainConfig, progress: Optional[Progress] = None) -> TrainResu
     Raises:
         FileExistsError: a non-empty run folder or an existing checkpoint without ``force``.
         FileNotFoundError: missing data folder or resume checkpoint.
-        ValueError: inconsistent options (e.g. a resumed checkpoint of another model configuration).
+        ValueError: inconsistent options (e.g. a resumed checkpoint of another model configuration), or a
+            corrupted checkpoint to resume.
+        NonFiniteError: a non-finite loss or gradient (without ``skip_nonfinite``) or weight; the message
+            names the step and the checkpoint that holds the last good state.
     """
     ctx = setup(config.device)
     try:
@@ -104,11 +83,14 @@ class _Run:
 
     def __init__(self, state: TrainState, progress: Optional[Progress]) -> None:
         self.state, self.config, self.ctx, self.progress = state, state.config, state.ctx, progress
-        self.epoch, self.complete, self.stopped = -1, True, False
+        self.guard = StepGuard(state.model, state.ctx)
+        self.epoch, self.done, self.complete, self.stopped = -1, 0, True, False
         self.losses: list[float] = []
         self.records: list[dict[str, Any]] = []
         self.last_checkpoint: Optional[Path] = None
         self.checked_gradients = False
+        self.loss_sum, self.loss_count, self.epoch_skipped = 0.0, 0, 0
+        self.totals: dict[str, Any] = {}
 
     def run(self) -> TrainResult:
         """Train the remaining epochs; return what was done."""
@@ -116,7 +98,7 @@ class _Run:
         s = self.state
         return TrainResult(
             s.run_dir, self.epoch, self.complete, s.step, tuple(self.losses), tuple(self.records),
-            self.last_checkpoint, s.model,
+            self.last_checkpoint, s.model, s.skipped,
         )  # fmt: skip
 
     # ---------------------------------------------------------------------------------------- epochs
@@ -130,55 +112,98 @@ class _Run:
             logger.info("nothing to train: the run is at epoch %d of %d, step %d", start, config.epochs, state.step)
         for epoch in range(start, start if self.stopped else config.epochs):
             self.epoch = epoch
-            done, record = self._train_epoch(epoch)
+            record = self._train_epoch(epoch)
             self._validate(epoch, record)
-            self._save_checkpoint(epoch, done)
+            self._save_checkpoint()
             barrier(self.ctx)
             if self.stopped:
                 break
 
-    def _train_epoch(self, epoch: int) -> tuple[int, dict[str, Any]]:
-        """One epoch (the rest of it, when resumed inside it); returns its steps done and its record."""
+    def _train_epoch(self, epoch: int) -> dict[str, Any]:
+        """One epoch (the rest of it, when resumed inside it); returns its record."""
         config, state = self.config, self.state
         started = time.perf_counter()
-        done = state.skip if epoch == state.start_epoch else 0
-        loader = train_loader(state.train_set, state.sampler, config, self.ctx, epoch, done)
+        carried = state.carried if epoch == state.start_epoch else {}
+        self.done = state.skip if epoch == state.start_epoch else 0
+        self.loss_sum, self.loss_count = carried.get("loss_sum", 0.0), carried.get("loss_count", 0)
+        self.epoch_skipped = carried.get("skipped_steps", 0)
+        loader = train_loader(state.train_set, state.sampler, config, self.ctx, epoch, self.done)
         batches: Any = loader
         if self.ctx.is_main and self.progress is not None:
-            desc, total = f"epoch {epoch + 1}/{config.epochs}", state.per_epoch - done
+            desc, total = f"epoch {epoch + 1}/{config.epochs}", state.per_epoch - self.done
             batches = _wrap(self.progress, loader, desc=desc, total=total)
         state.network.train()
-        loss_sum, loss_count = 0.0, 0
         for batch in batches:
-            value = self._train_step(batch)
-            done += 1
-            loss_sum, loss_count = loss_sum + value, loss_count + 1
-            _set_postfix(batches, loss=f"{loss_sum / loss_count:.4g}")
+            try:
+                value = self._train_step(batch)
+            except NonFiniteError as error:
+                self._stop(error)
+            self.done += 1
+            if value is not None:
+                self.loss_sum, self.loss_count = self.loss_sum + value, self.loss_count + 1
+                _set_postfix(batches, loss=f"{self.loss_sum / self.loss_count:.4g}")
             if config.max_steps is not None and state.step >= config.max_steps:
                 self.stopped = True
                 break
-        self.complete = done >= state.per_epoch
+        self.complete = self.done >= state.per_epoch
         epoch_lr = state.optimizer.param_groups[0]["lr"]
         if self.complete:
             state.scheduler.step()
-        return done, self._epoch_record(epoch, epoch_lr, loss_sum, loss_count, started)
+        return self._epoch_record(epoch, epoch_lr, started)
 
-    def _train_step(self, batch: Mapping[str, Any]) -> float:
-        """One optimiser step; returns the loss."""
+    def _train_step(self, batch: Mapping[str, Any]) -> Optional[float]:
+        """One optimiser step; returns the loss (``None``: a non-finite step, skipped)."""
         check_ground_truth(batch)
         batch = move_batch(batch, self.ctx.device)
-        out = self.state.network(batch["imgs"], batch["proj_matrices"], batch["depth_values"])
-        loss, _ = self.state.loss_fn(out, batch["depth"], batch["mask"])
-        self.state.optimizer.zero_grad(set_to_none=True)
+        state = self.state
+        self.guard.snapshot()
+        out = state.network(batch["imgs"], batch["proj_matrices"], batch["depth_values"])
+        loss, _ = state.loss_fn(out, batch["depth"], batch["mask"])
+        state.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if not self.checked_gradients:
             self.checked_gradients = True
             self._check_gradients()
-        self.state.optimizer.step()
-        self.state.step += 1
+        problem = self.guard.step_problem(loss)
+        if problem is not None:
+            self.guard.undo()
+            return self._skip(problem)
+        state.optimizer.step()
+        state.step += 1
+        problem = self.guard.weights_problem()
+        if problem is not None:
+            raise NonFiniteError(f"non-finite {problem} after the optimiser step {self._where(-1)}")
         value = float(loss.detach())
         self.losses.append(value)
         return value
+
+    def _where(self, offset: int = 0) -> str:
+        """Where the run stands: the step about to be taken (``offset=-1``: the one just taken)."""
+        return (
+            f"at step {self.state.step + 1 + offset} (epoch {self.epoch + 1}/{self.config.epochs}, "
+            f"batch {self.done + 1} of {self.state.per_epoch})"
+        )
+
+    def _skip(self, problem: str) -> None:
+        """Count and log a skipped step, or raise (recoverable: the step was undone) without skip_nonfinite."""
+        if not self.config.skip_nonfinite:
+            raise NonFiniteError(f"non-finite {problem} {self._where()}", recoverable=True)
+        self.state.skipped += 1
+        self.epoch_skipped += 1
+        if self.ctx.is_main:
+            logger.warning("non-finite %s %s: step skipped (%d so far)", problem, self._where(), self.state.skipped)
+
+    def _stop(self, error: NonFiniteError) -> NoReturn:
+        """Save the last good state (when the step was undone and the weights are finite), then raise."""
+        self.complete = False
+        self.totals = self._totals()
+        note = f"; the last checkpoint is {self.last_checkpoint}" if self.last_checkpoint else ""
+        if error.recoverable and self.state.run_dir is not None and self.guard.weights_problem() is None:
+            path = self._save_checkpoint(keep_existing=True)
+            barrier(self.ctx)
+            note = f"; the last good state is {path}: resume it with --skip-nonfinite (skip_nonfinite=True) to skip"
+            note += " such steps, or fix the data"
+        raise NonFiniteError(f"training stopped: {error}{note}", error.recoverable) from None
 
     def _check_gradients(self) -> None:
         missing = _missing_gradients(self.state.model)
@@ -188,15 +213,22 @@ class _Run:
                 raise RuntimeError(message + " (DistributedDataParallel needs every parameter in the loss)")
             logger.warning(message)
 
-    def _epoch_record(self, epoch: int, lr: float, loss_sum: float, count: int, started: float) -> dict[str, Any]:
-        totals = all_reduce_sum(torch.tensor([loss_sum, float(count)], dtype=torch.float64), self.ctx)
-        train_loss = float(totals[0] / totals[1]) if totals[1] > 0 else None
+    def _totals(self) -> dict[str, Any]:
+        """The epoch's loss sum and count over every rank, and its skipped steps."""
+        totals = all_reduce_sum(torch.tensor([self.loss_sum, float(self.loss_count)], dtype=torch.float64), self.ctx)
+        return {"loss_sum": float(totals[0]), "loss_count": int(totals[1]), "skipped_steps": self.epoch_skipped}
+
+    def _epoch_record(self, epoch: int, lr: float, started: float) -> dict[str, Any]:
+        self.totals = self._totals()
+        count = self.totals["loss_count"]
+        train_loss = self.totals["loss_sum"] / count if count > 0 else None
         record: dict[str, Any] = {
             "epoch": epoch,
             "step": self.state.step,
             "epoch_complete": self.complete,
             "lr": lr,
             "train_loss": train_loss,
+            "skipped_steps": self.epoch_skipped,
             "time_s": round(time.perf_counter() - started, 3),
         }
         if self.ctx.is_main:
@@ -231,12 +263,16 @@ class _Run:
         if state.run_dir is not None:
             append_metrics(state.run_dir, record)
 
-    def _save_checkpoint(self, epoch: int, done: int) -> None:
-        """Rank 0 writes the checkpoint of this position (atomically)."""
+    def _save_checkpoint(self, keep_existing: bool = False) -> Optional[Path]:
+        """Rank 0 writes the checkpoint of this position (atomically); returns its path (every rank)."""
         state = self.state
-        if not self.ctx.is_main or state.run_dir is None:
-            return
-        position = (epoch, self.complete, done, state.step)
-        payload = ckpt.checkpoint_payload(state.model, state.optimizer, state.scheduler, self.config, position)
-        path = state.run_dir / ckpt.checkpoint_name(epoch, self.complete, state.step)
+        if state.run_dir is None:
+            return None
+        path = state.run_dir / ckpt.checkpoint_name(self.epoch, self.complete, state.step)
+        if not self.ctx.is_main or (keep_existing and path.is_file() and not self.config.force):
+            return path
+        position = (self.epoch, self.complete, self.done, state.step)
+        extra = {"epoch_totals": self.totals, "skipped_steps": state.skipped}
+        payload = ckpt.checkpoint_payload(state.model, state.optimizer, state.scheduler, self.config, position, extra)
         self.last_checkpoint = ckpt.atomic_save(payload, path, force=self.config.force)
+        return path

@@ -127,7 +127,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         "--config",
         default=argparse.SUPPRESS,
         metavar="FILE",
-        help='JSON file of options, nested ({"model": {...}, "epochs": 4}, as in a run\'s config.json) or flat',
+        help='JSON file of options, nested ({"model": {...}, "epochs": 4}, as in a run\'s config.json) or flat '
+        "(default: none)",
     )
     for title, names in _GROUPS.items():
         settings.add_arguments(parser.add_argument_group(title), TrainConfig, skip=_OWN_KEYS - set(names))

@@ -3,12 +3,20 @@
 A fresh run refuses a non-empty folder, and a resumed run refuses to overwrite checkpoints newer than the
 one it resumed, unless ``force``. ``config.json`` is the run's :class:`TrainConfig` as
 ``settings.to_plain`` writes it (nested), a file ``--config`` accepts as is; ``metrics.jsonl`` gets one
-line per validation.
+line per validation, always valid JSON: a non-finite number is written as ``null`` and its key listed
+under ``"nonfinite"``. A resumed run first drops the lines after the position it resumed (they belong to
+the abandoned continuation) and the temporary files a killed save left behind.
+
+Example:
+    >>> finite_record({"epoch": 0, "val_loss": float("nan"), "mae": 1.5})
+    {'epoch': 0, 'val_loss': None, 'mae': 1.5, 'nonfinite': ['val_loss']}
 """
 
 from __future__ import annotations
 
 import json
+import logging
+import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -18,7 +26,17 @@ from mvsblocks.settings import to_plain
 from mvsblocks.training import checkpoint as ckpt
 from mvsblocks.training.config import TrainConfig
 
-__all__ = ["CONFIG_FILE", "METRICS_FILE", "append_metrics", "check_run_folder", "prepare_run_folder"]
+__all__ = [
+    "CONFIG_FILE",
+    "METRICS_FILE",
+    "append_metrics",
+    "check_run_folder",
+    "finite_record",
+    "prepare_run_folder",
+    "truncate_metrics",
+]
+
+logger = logging.getLogger("mvsblocks.train")
 
 METRICS_FILE = "metrics.jsonl"
 CONFIG_FILE = "config.json"
@@ -43,17 +61,70 @@ def check_run_folder(config: TrainConfig, run_dir: Optional[Path], resume: Optio
         )
 
 
-def prepare_run_folder(config: TrainConfig, run_dir: Path) -> None:
-    """Create ``run_dir``; a fresh run (not resumed) writes ``config.json`` and starts ``metrics.jsonl`` anew."""
+def prepare_run_folder(config: TrainConfig, run_dir: Path, resumed_at: Optional[tuple[int, int]] = None) -> None:
+    """Create ``run_dir`` and remove the trainer's stale temporary files.
+
+    A fresh run writes ``config.json`` and starts ``metrics.jsonl`` anew; a resumed one (at the position
+    key ``resumed_at``, see :func:`~mvsblocks.training.checkpoint.position_key`) keeps the metrics up to it.
+    """
     run_dir.mkdir(parents=True, exist_ok=True)
+    for stale in ckpt.stale_temporaries(run_dir):
+        logger.warning("removing %s, left by an interrupted save", stale)
+        stale.unlink(missing_ok=True)
     if config.resume is None:
         ckpt.atomic_write_text(json.dumps(to_plain(config), indent=2) + "\n", run_dir / CONFIG_FILE)
         (run_dir / METRICS_FILE).unlink(missing_ok=True)
+    elif resumed_at is not None:
+        truncate_metrics(run_dir, resumed_at)
+
+
+def finite_record(record: Mapping[str, Any]) -> dict[str, Any]:
+    """``record`` with non-finite floats as ``None`` and their keys under ``"nonfinite"`` (when any)."""
+    out = {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in record.items()}
+    bad = [k for k, v in record.items() if isinstance(v, float) and not math.isfinite(v)]
+    if bad:
+        out["nonfinite"] = bad
+    return out
 
 
 def append_metrics(run_dir: Path, record: Mapping[str, Any]) -> None:
-    """Append one JSON line to ``run_dir / metrics.jsonl`` (flushed and fsynced)."""
+    """Append one JSON line (:func:`finite_record`) to ``run_dir / metrics.jsonl`` (flushed and fsynced)."""
+    line = finite_record(record)
+    if "nonfinite" in line:
+        logger.warning("epoch %s: %s not finite, written as null", record.get("epoch"), line["nonfinite"])
     with open(run_dir / METRICS_FILE, "a", encoding="utf-8") as handle:
-        handle.write(json.dumps(record, allow_nan=False) + "\n")
+        handle.write(json.dumps(line, allow_nan=False) + "\n")
         handle.flush()
         os.fsync(handle.fileno())
+
+
+def _record_key(record: Any) -> Optional[tuple[int, int]]:
+    try:
+        return ckpt.position_key(int(record["epoch"]), bool(record.get("epoch_complete", True)), int(record["step"]))
+    except (TypeError, KeyError, ValueError):
+        return None
+
+
+def truncate_metrics(run_dir: Path, resumed_at: tuple[int, int]) -> int:
+    """Drop the lines of ``metrics.jsonl`` after the position key ``resumed_at`` (and unreadable ones).
+
+    Returns:
+        How many lines were dropped (the file is rewritten atomically only when some were).
+    """
+    path = run_dir / METRICS_FILE
+    if not path.is_file():
+        return 0
+    kept: list[str] = []
+    lines = path.read_text(encoding="utf-8").splitlines()
+    for line in lines:
+        try:
+            key = _record_key(json.loads(line))
+        except json.JSONDecodeError:
+            key = None  # e.g. a line cut short by a crash
+        if key is not None and key <= resumed_at:
+            kept.append(line)
+    dropped = len(lines) - len(kept)
+    if dropped:
+        logger.info("%s: dropping %d line(s) after the resumed position", path, dropped)
+        ckpt.atomic_write_text("".join(line + "\n" for line in kept), path)
+    return dropped

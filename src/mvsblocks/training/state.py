@@ -44,7 +44,10 @@ class TrainState:
         loss_fn, optimizer, scheduler: the loss, Adam and the milestone schedule.
         train_set, val_set, sampler: the data; ``per_epoch`` optimiser steps make one epoch.
         start_epoch, skip: the epoch to start in and the steps of it already done (resumed inside it).
-        step: optimiser steps done in total.
+        step: optimiser steps done in total; ``skipped``: non-finite steps skipped in total.
+        resumed_at: the position key of the resumed checkpoint (``None``: a fresh run).
+        carried: the totals of the resumed epoch so far (``{"loss_sum", "loss_count", "skipped_steps"}``;
+            the loss on rank 0 only, as the totals are summed over the ranks), empty if none.
     """
 
     config: TrainConfig
@@ -62,6 +65,9 @@ class TrainState:
     start_epoch: int
     skip: int
     step: int
+    skipped: int = 0
+    resumed_at: Optional[tuple[int, int]] = None
+    carried: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 def build_state(config: TrainConfig, ctx: DistContext) -> TrainState:
@@ -73,6 +79,7 @@ def build_state(config: TrainConfig, ctx: DistContext) -> TrainState:
     resume, run_dir = _open_run_folder(config, ctx)
     model, loss_fn, optimizer, scheduler = _build_model(config, ctx, resume)
     position = _restore(config, ctx, (model, optimizer, scheduler), resume) if resume is not None else (0, 0, 0)
+    progress = _resumed_progress(resume, ctx) if resume is not None else (0, None, {})
     del resume  # the checkpoint's tensors are no longer needed
     network: nn.Module = model
     if ctx.distributed:
@@ -84,7 +91,7 @@ def build_state(config: TrainConfig, ctx: DistContext) -> TrainState:
     start_epoch, skip, step = position
     state = TrainState(
         config, ctx, run_dir, model, loss_fn, optimizer, scheduler, network,
-        train_set, val_set, sampler, per_epoch, start_epoch, skip, step,
+        train_set, val_set, sampler, per_epoch, start_epoch, skip, step, *progress,
     )  # fmt: skip
     _write_run_files(state)
     return state
@@ -163,12 +170,27 @@ def _restore(
     return start_epoch, skip, step
 
 
+def _resumed_progress(resume: Mapping[str, Any], ctx: DistContext) -> tuple[int, tuple[int, int], dict[str, Any]]:
+    """``(skipped, resumed_at, carried)`` of a resumed checkpoint (see :class:`TrainState`)."""
+    complete = bool(resume.get("epoch_complete", True))
+    carried: dict[str, Any] = {}
+    totals = resume.get("epoch_totals")
+    if not complete and isinstance(totals, Mapping):
+        carried = {"skipped_steps": int(totals.get("skipped_steps", 0))}
+        if ctx.is_main:
+            carried.update(loss_sum=float(totals["loss_sum"]), loss_count=int(totals["loss_count"]))
+    elif not complete and ctx.is_main:
+        logger.warning("%s holds no epoch totals (older): the epoch's train loss covers the rest only", resume["path"])
+    resumed_at = ckpt.position_key(int(resume["epoch"]), complete, int(resume["step"]))
+    return int(resume.get("skipped_steps", 0)), resumed_at, carried
+
+
 def _write_run_files(state: TrainState) -> None:
     config, ctx = state.config, state.ctx
     if not ctx.is_main:
         return
     if state.run_dir is not None:
-        prepare_run_folder(config, state.run_dir)
+        prepare_run_folder(config, state.run_dir, state.resumed_at)
     logger.info(
         "training %s sampler on %d item(s) (%d step(s)/epoch, %d process(es)), epochs %d, LR milestones %s",
         config.model.sampler,

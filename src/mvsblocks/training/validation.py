@@ -57,14 +57,14 @@ def validate(
     """Evaluate ``model`` (the unwrapped module, put in eval mode here and back after) over ``batches``.
 
     Returns:
-        ``{"val_loss", "mae", "within_1", "within_2", "within_4", "count", "stage1_coverage",
+        ``{"val_loss", "mae", "within_1", "within_2", "within_4", "count", "nonfinite", "finite_mae", "stage1_coverage",
         "stage1_range_length", "stage2_coverage", "stage2_range_length", ...}`` (the range entries for every
         stage that has a next range).
     """
     was_training = model.training
     model.eval()
     num_stages = len(model.config.num_hypotheses)
-    sums = torch.zeros(_range_base(num_stages - 1), dtype=torch.float64)
+    sums = torch.zeros(_range_base(num_stages - 1) + 2, dtype=torch.float64)
     try:
         for batch in batches:
             check_ground_truth(batch)
@@ -80,7 +80,8 @@ def validate(
 def _range_base(k: int) -> int:
     """The index in the sums of range stage ``k``'s (covered, length, count); the length of the sums at N-1.
 
-    The sums are: loss, items, |err|, count, one per threshold, then 3 per range stage.
+    The sums are: loss, items, |err|, count, one per threshold, then 3 per range stage, then the non-finite
+    predictions and the |err| of the finite ones.
     """
     return 4 + len(THRESHOLDS) + 3 * k
 
@@ -100,6 +101,9 @@ def _accumulate(sums: torch.Tensor, loss: float, out: Any, batch: Mapping[str, A
         sums[3] += errors.count
         for i, within in enumerate(errors.within):
             sums[4 + i] += round(within * errors.count)
+        tail = _range_base(num_stages - 1)
+        sums[tail] += errors.nonfinite
+        sums[tail + 1] += errors.finite_mae * (errors.count - errors.nonfinite)
     for k in range(num_stages - 1):
         stage = out.stages[k]
         if stage.lo is None or stage.hi is None:
@@ -122,6 +126,10 @@ def _metrics(sums: torch.Tensor, num_stages: int) -> dict[str, Any]:
     for i, t in enumerate(THRESHOLDS):
         metrics[f"within_{t}"] = float(sums[4 + i]) / count if count else None
     metrics["count"] = int(count)
+    tail = _range_base(num_stages - 1)
+    nonfinite = float(sums[tail])
+    metrics["nonfinite"] = int(nonfinite)  # non-finite predictions at valid pixels: they make `mae` inf
+    metrics["finite_mae"] = float(sums[tail + 1]) / (count - nonfinite) if count > nonfinite else None
     for k in range(num_stages - 1):
         base = _range_base(k)
         range_count = float(sums[base + 2])

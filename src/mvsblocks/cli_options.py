@@ -1,0 +1,94 @@
+"""The options of ``mvsblocks demo`` and ``mvsblocks generate``, as frozen settings dataclasses.
+
+Like :class:`~mvsblocks.training.TrainConfig` for ``mvsblocks train``, each field is a
+:func:`mvsblocks.settings.setting`: its flag, help text and default come from the declaration, and
+``__post_init__`` checks the values, so a bad option is refused before anything is computed or written.
+Fields carry the names of the library parameters they feed (``num_views`` → ``--views``), so an error
+raised deeper down, which names the parameter, is translated to the flag by
+:func:`mvsblocks.settings.flag_message`.
+
+Example:
+    >>> GenerateOptions(num_scenes=2).image_format
+    'png'
+    >>> GenerateOptions(height=100)
+    Traceback (most recent call last):
+    ...
+    ValueError: `height` must be a multiple of 32, e.g. 96 or 128; got 100
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Optional, TypeVar
+
+from mvsblocks._checks import check_choice, check_positive_int
+from mvsblocks.models.config import DDRNetConfig
+from mvsblocks.option_checks import check_size_multiple
+from mvsblocks.settings import documented, field_choices, setting
+
+__all__ = ["DemoOptions", "GenerateOptions", "options_from_args"]
+
+T = TypeVar("T")
+
+
+def _check_scene(options: Any) -> None:
+    """The rig and sweep sizes shared by both commands: sizes the shipped network can take."""
+    check_positive_int(options.num_views, "num_views", 2)
+    check_positive_int(options.num_depth, "num_depth", 2)
+    multiple = DDRNetConfig().size_multiple
+    check_size_multiple(options.height, "height", multiple)
+    check_size_multiple(options.width, "width", multiple)
+    for field in dataclasses.fields(options):
+        choices = field_choices(field)
+        if choices is not None:
+            check_choice(getattr(options, field.name), field.name, choices)
+
+
+@documented
+@dataclass(frozen=True)
+class DemoOptions:
+    """Options of ``mvsblocks demo``: one analytic scene, the plane sweep (and the shipped DDRNet) on it."""
+
+    seed: int = setting(0, "Seed of the analytic scene.")
+    num_views: int = setting(5, "V, the reference plus the source views.", flag="--views", metavar="V")
+    height: int = setting(256, "Image height (a multiple of 32).", metavar="H")
+    width: int = setting(320, "Image width (a multiple of 32).", metavar="W")
+    num_depth: int = setting(96, "D0, the planes of the sweep.", flag="--planes", metavar="D0")
+    save: Optional[str] = setting(None, "Also write a figure of the depth maps and their errors.", metavar="PNG")
+    force: bool = setting(False, "Overwrite an existing figure.")
+
+    def __post_init__(self) -> None:
+        _check_scene(self)
+        if self.save is not None and not self.save:
+            raise ValueError("`save` must name a PNG file, got an empty string")
+
+
+@documented
+@dataclass(frozen=True)
+class GenerateOptions:
+    """Options of ``mvsblocks generate`` (the keyword arguments of ``write_synthetic_scenes``)."""
+
+    num_scenes: int = setting(1, "Scenes to write (scan1, scan2, ...).", flag="--scenes", metavar="N")
+    seed: int = setting(0, "Dataset seed (scene i is item i of SyntheticMVSDataset with this seed).")
+    num_views: int = setting(5, "V, views per scene (each with GT depth and mask).", flag="--views", metavar="V")
+    height: int = setting(256, "Image height (a multiple of 32).", metavar="H")
+    width: int = setting(320, "Image width (a multiple of 32).", metavar="W")
+    num_depth: int = setting(192, "D0, the planes of each view's depth range.", flag="--planes", metavar="D0")
+    image_format: str = setting("png", "File format of the images.", choices=("png", "jpg"))
+    overwrite: bool = setting(False, "Overwrite existing scene folders.", flag="--force")
+
+    def __post_init__(self) -> None:
+        check_positive_int(self.num_scenes, "num_scenes", 1)
+        _check_scene(self)
+
+
+def options_from_args(cls: type[T], args: argparse.Namespace) -> T:
+    """``cls`` built from the parsed flags of :func:`mvsblocks.settings.add_arguments` (absent: the default).
+
+    Raises:
+        ValueError: a value ``cls`` rejects (the message names the field; see ``settings.flag_message``).
+    """
+    given = {f.name: getattr(args, f.name) for f in dataclasses.fields(cls) if hasattr(args, f.name)}  # type: ignore[arg-type]
+    return cls(**given)

@@ -1,0 +1,78 @@
+"""Checks of plain option values (numbers, image sizes), raising errors that name the option.
+
+The settings dataclasses (:class:`~mvsblocks.training.TrainConfig`, the command's options) call these in
+``__post_init__``, so a bad value is refused where the configuration is made, before anything is read
+or written. Option names appear in backticks, which :func:`mvsblocks.settings.flag_message` turns into
+the command-line flags (```height``` → ``--height``).
+
+Example:
+    >>> check_number(0.5, "val_fraction", low=0, high=1)
+    >>> check_number(float("nan"), "lr", low=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: `lr` must be a finite number > 0, got nan
+    >>> check_size_multiple(100, "height", 32)
+    Traceback (most recent call last):
+    ...
+    ValueError: `height` must be a multiple of 32, e.g. 96 or 128; got 100
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Optional
+
+__all__ = ["check_number", "check_size_multiple"]
+
+
+def _interval(low: Optional[float], high: Optional[float], low_closed: bool, high_closed: bool) -> str:
+    if low is not None and high is not None:
+        return f"in {'[' if low_closed else '('}{low:g}, {high:g}{']' if high_closed else ')'}"
+    if low is not None:
+        return f"{'>=' if low_closed else '>'} {low:g}"
+    if high is not None:
+        return f"{'<=' if high_closed else '<'} {high:g}"
+    return ""
+
+
+def check_number(
+    value: Any,
+    name: str,
+    *,
+    low: Optional[float] = None,
+    high: Optional[float] = None,
+    low_closed: bool = False,
+    high_closed: bool = False,
+) -> None:
+    """Raise ``ValueError`` unless ``value`` is a finite real number (not a bool) inside the interval.
+
+    Args:
+        value: the option's value.
+        name: the option's name (field name), quoted in the message.
+        low, high: the bounds (``None``: unbounded); open unless ``low_closed`` / ``high_closed``.
+    """
+    inside = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if inside and low is not None:
+        inside = value >= low if low_closed else value > low
+    if inside and high is not None:
+        inside = value <= high if high_closed else value < high
+    if not inside:
+        where = _interval(low, high, low_closed, high_closed)
+        raise ValueError(f"`{name}` must be a finite number{' ' + where if where else ''}, got {value!r}")
+
+
+def check_size_multiple(value: Any, name: str, multiple: int, part: str = "") -> None:
+    """Raise ``ValueError`` unless ``value`` is a positive integer multiple of ``multiple``; suggest the nearest.
+
+    Args:
+        value: an image height or width.
+        name: the option's name, quoted in the message; ``part`` follows it (e.g. ``" H"``).
+        multiple: what the network needs (:attr:`mvsblocks.models.DDRNetConfig.size_multiple`).
+    """
+    if isinstance(value, int) and not isinstance(value, bool) and value >= multiple and value % multiple == 0:
+        return
+    below = value // multiple * multiple if isinstance(value, (int, float)) and math.isfinite(value) else 0
+    nearest = [s for s in (int(below), int(below) + multiple) if s >= multiple] or [multiple, 2 * multiple]
+    raise ValueError(
+        f"`{name}`{part} must be a multiple of {multiple}, e.g. {' or '.join(map(str, nearest))}; got {value!r}"
+    )
