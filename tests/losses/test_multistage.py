@@ -1,19 +1,14 @@
-from pathlib import Path
-
 import pytest
 import torch
 import torch.nn.functional as F
 
 from mvsblocks import MultiStageDepthLoss, cas_mvsnet_loss, ddr_loss
-
-GOLDEN = Path(__file__).resolve().parents[3] / "shared" / "reference" / "golden_official.pt"
+from tests.data.reference import golden as load_golden
 
 
 @pytest.fixture(scope="module")
 def golden():
-    if not GOLDEN.exists():
-        pytest.skip("shared golden vectors not available")
-    return torch.load(GOLDEN, weights_only=False)
+    return load_golden()  # vendored under tests/data/reference; a missing file fails
 
 
 def _official_stage_dicts(golden, kind):

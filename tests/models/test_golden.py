@@ -1,14 +1,12 @@
 """DDRNet with the official-compatible settings reproduces the official models' golden vectors."""
 
-from pathlib import Path
-
 import pytest
 import torch
 
-from mvsblocks.losses import cas_mvsnet_loss, ddr_loss
+from mvsblocks.losses import cas_mvsnet_loss
 from mvsblocks.models import load_official_checkpoint
+from tests.data.reference import golden as load_golden
 
-GOLDEN = Path(__file__).resolve().parents[3] / "shared" / "reference" / "golden_official.pt"
 KEYS = {
     "depth": "depth",
     "photometric_confidence": "photometric_confidence",
@@ -20,9 +18,7 @@ KEYS = {
 
 @pytest.fixture(scope="module")
 def golden():
-    if not GOLDEN.exists():
-        pytest.skip("shared golden vectors not available")
-    return torch.load(GOLDEN, weights_only=False)
+    return load_golden()  # vendored under tests/data/reference; a missing file fails
 
 
 @pytest.fixture(scope="module", params=["ddrnet", "casmvsnet"])
@@ -57,8 +53,7 @@ def test_per_stage_outputs_match(run, golden):
 def test_refined_depth_and_loss_match(run, golden):
     kind, _, out = run
     loss = golden[kind]["loss"]
-    fn = ddr_loss if kind == "ddrnet" else cas_mvsnet_loss
-    total, last = fn(out, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
+    total, last = cas_mvsnet_loss(out, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
     assert total.item() == pytest.approx(loss["total"].item(), rel=1e-5)
     assert last.item() == pytest.approx(loss["last_stage"].item(), rel=1e-5)
     if kind == "ddrnet":

@@ -52,16 +52,32 @@ def test_training_mode_never_takes_the_lean_path(monkeypatch):
     assert all(p.grad is not None for p in model.feature.parameters())
 
 
+def _record_onednn_convolutions(monkeypatch) -> list[str]:
+    """Record every call of the oneDNN convolution kernels that :func:`onednn.conv_forward` dispatches to."""
+    calls = []
+    for name in ("_convolution_pointwise", "_convolution_transpose_pointwise"):
+        kernel = getattr(torch.ops.mkldnn, name)
+        monkeypatch.setattr(
+            torch.ops.mkldnn, name, lambda *a, _k=kernel, _n=name, **kw: calls.append(_n) or _k(*a, **kw)
+        )
+    return calls
+
+
 def test_set_lean_inference_off_keeps_the_plain_path(monkeypatch):
     model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).eval().set_lean_inference(False)
     assert not model.lean_inference
-    _set_threshold(monkeypatch, 0)
-    monkeypatch.setattr(CostVolume, "stream_first_block", lambda *a, **k: pytest.fail("lean path when off"))
-    used = []
-    original = onednn.use_onednn
-    monkeypatch.setattr(onednn, "use_onednn", lambda *a: used.append(1) or original(*a))
+    _set_threshold(monkeypatch, 0)  # every convolution is large enough for oneDNN
+    streamed = []
+    original = CostVolume.stream_first_block
+    monkeypatch.setattr(CostVolume, "stream_first_block", lambda *a, **k: streamed.append(1) or original(*a, **k))
+    used = _record_onednn_convolutions(monkeypatch)
     imgs, cams, dv = toy_inputs(V=2, H=32, W=32)
     with torch.inference_mode():
         out = model(imgs, cams, dv)
     assert torch.isfinite(out.depth).all()
+    assert used == [] and streamed == []  # off: no convolution goes to oneDNN, no volume is streamed
     assert model.set_lean_inference(True).lean_inference
+    with torch.inference_mode():  # the recorders see the lean path when it is on
+        lean = model(imgs, cams, dv)
+    assert len(streamed) == 3 and "_convolution_pointwise" in used and "_convolution_transpose_pointwise" in used
+    assert ((lean.depth - out.depth).abs().max() / out.depth.abs().max()) < 1e-5

@@ -1,31 +1,22 @@
-import re
-from pathlib import Path
-
 import pytest
 import torch
 from torch import nn
 
 import mvsblocks.nn.onednn as onednn
 from mvsblocks.nn import ConvNormAct2d, ConvNormAct3d, ConvTransposeNormAct3d, CostRegularizer3d, FeaturePyramid
-
-REFERENCE = Path(__file__).resolve().parents[3] / "shared" / "reference" / "official_casmvsnet_state_dict.txt"
+from tests.data.reference import official_shapes
 
 
 def _official(prefix: str) -> dict[str, tuple[int, ...]]:
-    out = {}
-    for line in REFERENCE.read_text().splitlines():
-        match = re.match(rf"{re.escape(prefix)}(\S+) \(([\d, ]*)\)", line)
-        if match:
-            out[match.group(1)] = tuple(int(s) for s in match.group(2).replace(" ", "").split(",") if s)
-    return out
+    shapes = official_shapes("casmvsnet", prefix)  # vendored; a missing file fails
+    assert shapes, prefix
+    return shapes
 
 
-@pytest.mark.skipif(not REFERENCE.exists(), reason="shared reference not available")
 def test_fpn_names_and_shapes_match_official():
     assert {k: tuple(v.shape) for k, v in FeaturePyramid().state_dict().items()} == _official("feature.")
 
 
-@pytest.mark.skipif(not REFERENCE.exists(), reason="shared reference not available")
 @pytest.mark.parametrize("stage, channels", [(0, 32), (1, 16), (2, 8)])
 def test_regularizer_names_and_shapes_match_official(stage, channels):
     own = {k: tuple(v.shape) for k, v in CostRegularizer3d(channels).state_dict().items()}

@@ -1,21 +1,14 @@
-import re
-from pathlib import Path
-
 import pytest
 import torch
 from torch import nn
 
 from mvsblocks import REM, RangeEstimationModule
-
-REFERENCE = Path(__file__).resolve().parents[3] / "shared" / "reference" / "official_ddrnet_state_dict.txt"
+from tests.data.reference import official_shapes
 
 
 def _official_rem_keys(index: int) -> dict[str, tuple[int, ...]]:
-    keys = {}
-    for line in REFERENCE.read_text().splitlines():
-        match = re.match(rf"REM\.{index}\.(\S+) \(([\d, ]*)\)", line)
-        if match:
-            keys[match.group(1)] = tuple(int(s) for s in match.group(2).replace(" ", "").split(",") if s)
+    keys = official_shapes("ddrnet", f"REM.{index}.")  # vendored; a missing file fails
+    assert keys, index
     return keys
 
 
@@ -40,7 +33,6 @@ def test_plain_last_layer_spans_below_one_half():
     assert (c > 0).all() and (c < 0.5).all()
 
 
-@pytest.mark.skipif(not REFERENCE.exists(), reason="shared reference not available")
 @pytest.mark.parametrize("index, depth", [(0, 48), (1, 32)])
 def test_parameter_names_and_shapes_match_official(index, depth):
     own = {k: tuple(v.shape) for k, v in REM(depth).state_dict().items()}
