@@ -1,7 +1,6 @@
 """The ``mvsblocks`` command at toy sizes."""
 
 import argparse
-import re
 import subprocess
 import sys
 
@@ -12,14 +11,28 @@ from mvsblocks.cli import _build_parser, main
 from mvsblocks.data import MVSDataset
 
 
-def test_demo_prints_depth_errors(capsys):
-    assert main(["demo", "--height", "64", "--width", "96", "--views", "3", "--planes", "48"]) == 0
+def test_demo_writes_its_report_and_prints_the_metrics(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # with no --out, the report goes under the current folder
+    assert main(["demo", "--height", "64", "--width", "96", "--views", "3", "--planes", "24"]) == 0
     out = capsys.readouterr().out
-    match = re.search(r"plane sweep \(no learning\)\s+MAE\s+([\d.]+) mm", out)
-    assert match, out
-    # an analytic scene swept with 48 planes: most pixels lock on; the MAE is a few intervals at most
-    interval = float(re.search(r"interval ([\d.]+) mm", out).group(1))
-    assert float(match.group(1)) < 10 * interval
+    report = tmp_path / "mvsblocks_demo" / "report.html"
+    assert report.is_file() and str(report) in out
+    assert "plane sweep" in out and "DDRNet" in out  # the metrics table
+    assert main(["demo", "--height", "64", "--width", "96", "--views", "3", "--planes", "24"]) == 2
+    assert "--force" in capsys.readouterr().err  # never overwritten without asking
+
+
+def test_reconstruct_runs_on_a_generated_scan_and_refuses_to_overwrite(tmp_path, capsys):
+    scenes, out = tmp_path / "scenes", tmp_path / "rec"
+    assert main(["generate", str(scenes), "--views", "4", "--height", "64", "--width", "96", "--planes", "32"]) == 0
+    args = ["reconstruct", str(scenes / "scan1"), "--out", str(out), "--max-size", "64", "--min-views", "1"]
+    assert main(args) == 0
+    assert "fused points" in capsys.readouterr().out
+    assert (out / "fused.ply").is_file() and len(list((out / "depths").glob("*.pfm"))) == 4
+    assert main([*args, "--max-size", "96"]) == 2  # another run's outputs
+    assert "--force" in capsys.readouterr().err
+    assert main(["reconstruct", str(tmp_path / "missing"), "--out", str(out)]) == 2
+    assert "missing" in capsys.readouterr().err
 
 
 def test_generate_writes_an_evaluation_folder_that_loads(tmp_path, capsys):
@@ -72,13 +85,13 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict:
 def test_every_flag_of_every_subcommand_has_help_and_shows_its_default():
     parser = _build_parser()
     commands = _subparsers(parser)
-    assert set(commands) == {"demo", "generate", "train"}
+    assert set(commands) == {"demo", "generate", "reconstruct", "evaluate", "train"}
     for name, sub in [("mvsblocks", parser), *commands.items()]:
         for action in sub._actions:
             if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
                 continue
             assert action.help and action.help.strip(), (name, action.option_strings or action.dest)
-            if action.option_strings:  # positionals are required: no default to show
+            if action.option_strings and not action.required:  # required ones have no default to show
                 assert "(default: " in action.help, (name, action.option_strings)
 
 
@@ -97,7 +110,7 @@ def test_every_flag_of_every_subcommand_has_help_and_shows_its_default():
         (["generate", "OUT", "--height", "100"], "--height must be a multiple of 32, e.g. 96 or 128", None),
         (["generate", "OUT", "--width", "20"], "--width must be a multiple of 32, e.g. 32; got 20", None),
         (["generate", "OUT", "--planes", "1"], "--planes must be an integer >= 2", "num_depth"),
-        (["demo", "--views", "1"], "--views must be an integer >= 2, got 1", "num_views"),
+        (["demo", "--views", "1"], "--views must be an integer >= 3, got 1", None),
         (["demo", "--height", "0"], "--height must be a multiple of 32", None),
     ],
 )

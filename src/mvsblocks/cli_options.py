@@ -1,4 +1,7 @@
-"""The options of ``mvsblocks demo`` and ``mvsblocks generate``, as frozen settings dataclasses.
+"""The options of ``mvsblocks generate`` as a frozen settings dataclass, and building options from flags.
+
+``mvsblocks demo`` takes :class:`mvsblocks.report.DemoConfig`, ``mvsblocks reconstruct``
+:class:`mvsblocks.reconstruct.ReconstructConfig` (with its nested fusion settings).
 
 Like :class:`~mvsblocks.training.TrainConfig` for ``mvsblocks train``, each field is a
 :func:`mvsblocks.settings.setting`: its flag, help text and default come from the declaration, and
@@ -20,15 +23,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import typing
 from dataclasses import dataclass
-from typing import Any, Optional, TypeVar
+from typing import Any, TypeVar
 
 from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.option_checks import check_size_multiple
 from mvsblocks.settings import documented, field_choices, setting
 
-__all__ = ["DemoOptions", "GenerateOptions", "options_from_args"]
+__all__ = ["GenerateOptions", "options_from_args"]
 
 T = TypeVar("T")
 
@@ -44,25 +48,6 @@ def _check_scene(options: Any) -> None:
         choices = field_choices(field)
         if choices is not None:
             check_choice(getattr(options, field.name), field.name, choices)
-
-
-@documented
-@dataclass(frozen=True)
-class DemoOptions:
-    """Options of ``mvsblocks demo``: one analytic scene, the plane sweep (and the shipped DDRNet) on it."""
-
-    seed: int = setting(0, "Seed of the analytic scene.")
-    num_views: int = setting(5, "V, the reference plus the source views.", flag="--views", metavar="V")
-    height: int = setting(256, "Image height (a multiple of 32).", metavar="H")
-    width: int = setting(320, "Image width (a multiple of 32).", metavar="W")
-    num_depth: int = setting(96, "D0, the planes of the sweep.", flag="--planes", metavar="D0")
-    save: Optional[str] = setting(None, "Also write a figure of the depth maps and their errors.", metavar="PNG")
-    force: bool = setting(False, "Overwrite an existing figure.")
-
-    def __post_init__(self) -> None:
-        _check_scene(self)
-        if self.save is not None and not self.save:
-            raise ValueError("`save` must name a PNG file, got an empty string")
 
 
 @documented
@@ -87,8 +72,16 @@ class GenerateOptions:
 def options_from_args(cls: type[T], args: argparse.Namespace) -> T:
     """``cls`` built from the parsed flags of :func:`mvsblocks.settings.add_arguments` (absent: the default).
 
+    A nested settings dataclass (e.g. ``ReconstructConfig.fusion``) is built from its own fields' flags.
+
     Raises:
         ValueError: a value ``cls`` rejects (the message names the field; see ``settings.flag_message``).
     """
-    given = {f.name: getattr(args, f.name) for f in dataclasses.fields(cls) if hasattr(args, f.name)}  # type: ignore[arg-type]
+    hints = typing.get_type_hints(cls)
+    given: dict[str, Any] = {}
+    for field in dataclasses.fields(cls):  # type: ignore[arg-type]
+        if dataclasses.is_dataclass(hints[field.name]):
+            given[field.name] = options_from_args(hints[field.name], args)
+        elif hasattr(args, field.name):
+            given[field.name] = getattr(args, field.name)
     return cls(**given)

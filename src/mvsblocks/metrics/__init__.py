@@ -1,5 +1,32 @@
-"""Metrics: depth errors and depth-range coverage."""
+"""Metrics: depth errors, depth-range coverage (per stage), point-cloud accuracy / completeness / F-score."""
 
 from mvsblocks.metrics.depth import DepthErrors, RangeStats, depth_errors, range_stats
+from mvsblocks.metrics.dtu_files import (
+    ObservationMask,
+    load_dtu_observation_mask,
+    load_dtu_plane,
+    points_above_plane,
+    points_in_observation_mask,
+)
+from mvsblocks.metrics.nearest import nearest_distances
+from mvsblocks.metrics.pointcloud import DTUResult, FScoreResult, downsample_points, dtu_metrics, fscore
+from mvsblocks.metrics.stages import stage_range_stats
 
-__all__ = ["DepthErrors", "RangeStats", "depth_errors", "range_stats"]
+__all__ = [
+    "DTUResult",
+    "DepthErrors",
+    "FScoreResult",
+    "ObservationMask",
+    "RangeStats",
+    "depth_errors",
+    "downsample_points",
+    "dtu_metrics",
+    "fscore",
+    "load_dtu_observation_mask",
+    "load_dtu_plane",
+    "nearest_distances",
+    "points_above_plane",
+    "points_in_observation_mask",
+    "range_stats",
+    "stage_range_stats",
+]

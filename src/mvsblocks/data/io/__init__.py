@@ -12,11 +12,20 @@
 - :mod:`~mvsblocks.data.io.colmap_text`: readers for the COLMAP TEXT model files.
 - :mod:`~mvsblocks.data.io.view_selection`: default source-view selection (camera angles, MVSNet score).
 - :mod:`~mvsblocks.data.io.colmap`: the COLMAP importer into the evaluation layout.
+- :mod:`~mvsblocks.data.io.colmap_binary`: readers for the COLMAP BINARY model files.
+- :mod:`~mvsblocks.data.io.undistort`: undistorting COLMAP cameras and images (kornia).
 """
 
 from mvsblocks.data.io.atomic import atomic_file, staged_dir
 from mvsblocks.data.io.cams import CamFile, read_cam, write_cam
 from mvsblocks.data.io.colmap import import_colmap, view_selection_scores
+from mvsblocks.data.io.colmap_binary import (
+    read_cameras_binary,
+    read_colmap_model_binary,
+    read_images_binary,
+    read_points3d_binary,
+    read_sparse_model,
+)
 from mvsblocks.data.io.colmap_model import (
     ColmapCamera,
     ColmapImage,
@@ -42,6 +51,7 @@ from mvsblocks.data.io.layout import (
 from mvsblocks.data.io.pair import ViewPair, read_pair, write_pair
 from mvsblocks.data.io.paths import check_name, check_relative, confined_path
 from mvsblocks.data.io.pfm import read_pfm, write_pfm
+from mvsblocks.data.io.undistort import colmap_distortion, has_distortion, pinhole_camera, undistort_colmap_image
 
 __all__ = [
     "MAX_IMAGE_PIXELS",
@@ -58,26 +68,35 @@ __all__ = [
     "camera_angle_pairs",
     "check_name",
     "check_relative",
+    "colmap_distortion",
     "colmap_intrinsics",
     "confined_path",
     "dtu_pair_file",
     "dtu_view_files",
     "eval_pair_file",
     "eval_view_files",
+    "has_distortion",
     "import_colmap",
+    "pinhole_camera",
     "qvec_to_rotmat",
     "read_cam",
+    "read_cameras_binary",
     "read_cameras_text",
     "read_colmap_model",
+    "read_colmap_model_binary",
     "read_image",
     "read_image_size",
+    "read_images_binary",
     "read_images_text",
     "read_mask",
     "read_pair",
     "read_pfm",
+    "read_points3d_binary",
     "read_points3d_text",
+    "read_sparse_model",
     "scan_writer",
     "staged_dir",
+    "undistort_colmap_image",
     "view_selection_scores",
     "write_cam",
     "write_eval_layout",

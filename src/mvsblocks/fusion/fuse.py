@@ -1,0 +1,192 @@
+"""Depth-map fusion: photometric and multi-view geometric filtering, depth averaging, a coloured cloud.
+
+This re-derives the official DDR-Net/CasMVSNet ``filter_depth``: a reference pixel is kept when its
+confidence is ``> conf_threshold`` and at least ``min_views`` of the views in its pair list are
+geometrically consistent with it (:mod:`mvsblocks.fusion.consistency`). Its fused depth is the mean
+of the reference depth and the reprojected depths ``d'`` of the consistent sources; it is lifted to
+the world and coloured from the reference image.
+
+Memory is bounded by one reference view plus one source view at a time: ``views`` is indexed only when
+a view is needed (a lazy sequence loading from disk works) and each view is released after use. Only
+the photometrically valid reference pixels are checked against the sources.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from typing import Any, Callable, Optional
+
+import torch
+from kornia.geometry import create_meshgrid
+
+from mvsblocks._checks import check_floating, check_shape
+from mvsblocks.fusion.config import FusionConfig
+from mvsblocks.fusion.consistency import consistent_depths, valid_depth
+from mvsblocks.fusion.normals import depth_normals
+from mvsblocks.fusion.types import FusionView, PointCloud, empty_cloud
+from mvsblocks.geometry import depth_to_points
+
+__all__ = ["check_pairs", "check_view", "fuse_depth_maps", "fuse_view"]
+
+logger = logging.getLogger(__name__)
+
+Progress = Callable[..., Any]
+
+
+def check_view(view: Any, name: str = "view") -> FusionView:
+    """Return ``view`` as a :class:`FusionView` after checking its shapes and dtypes."""
+    try:
+        view = FusionView(view.depth, view.confidence, view.image, view.intrinsics, view.extrinsics)
+    except AttributeError as error:
+        raise TypeError(f"`{name}` must be a FusionView, got {type(view).__name__}") from error
+    check_shape(view.depth, f"{name}.depth", ["H", "W"])
+    H, W = (str(s) for s in view.depth.shape)
+    check_shape(view.confidence, f"{name}.confidence", [H, W])
+    check_shape(view.image, f"{name}.image", ["3", H, W])
+    check_shape(view.intrinsics, f"{name}.intrinsics", ["3", "3"])
+    check_shape(view.extrinsics, f"{name}.extrinsics", ["4", "4"])
+    for field in FusionView._fields:
+        check_floating(getattr(view, field), f"{name}.{field}")
+    return view
+
+
+def check_pairs(pairs: Sequence[Sequence[int]], num_views: int) -> None:
+    """Raise ``ValueError`` unless ``pairs[i]`` lists distinct source indices in ``[0, V)``, none ``i``."""
+    if len(pairs) != num_views:
+        raise ValueError(f"`pairs` must have one source list per view (V={num_views}), got {len(pairs)}")
+    for i, sources in enumerate(pairs):
+        sources = list(sources)
+        bad = [j for j in sources if isinstance(j, bool) or not isinstance(j, int) or not 0 <= j < num_views]
+        if bad or i in sources or len(set(sources)) != len(sources):
+            raise ValueError(
+                f"`pairs[{i}]` must list distinct view indices in [0, {num_views}) other than {i}, got {sources}"
+            )
+
+
+def _config(config: Optional[FusionConfig]) -> FusionConfig:
+    if config is None:
+        return FusionConfig()
+    if not isinstance(config, FusionConfig):
+        raise TypeError(f"`config` must be a FusionConfig, got {type(config).__name__}")
+    return config
+
+
+def _colors(image: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
+    rgb = image.permute(1, 2, 0)[keep]
+    return (rgb.clamp(0, 1) * 255).round().to(torch.uint8)
+
+
+def fuse_view(
+    index: int, views: Sequence[Any], pairs: Sequence[Sequence[int]], config: Optional[FusionConfig] = None
+) -> PointCloud:
+    """The fused points of reference view ``index`` (its filtered pixels, averaged and lifted).
+
+    Args:
+        index: the reference view.
+        views: the :class:`FusionView` sequence (indexed for the reference and each source only).
+        pairs: ``pairs[index]`` lists the source views to check.
+        config: thresholds (``None``: the official defaults).
+
+    Returns:
+        The reference's :class:`PointCloud` (``N`` kept pixels, row-major order).
+    """
+    config = _config(config)
+    ref = check_view(views[index], f"views[{index}]")
+    depth = ref.depth
+    keep = valid_depth(depth) & (ref.confidence.to(depth.device) > config.conf_threshold)
+    sources = list(pairs[index])[: config.max_sources]
+    fused = torch.where(keep, depth, torch.zeros_like(depth))
+    if config.min_views > 0 and bool(keep.any()):
+        fused = _average(ref, keep, views, sources, config)
+        keep = fused > 0
+    points = depth_to_points(torch.where(keep, fused, torch.ones_like(fused))[None], *_cams(ref))[0][keep]
+    normals = None
+    if config.normals:
+        normals = depth_normals(fused, keep, ref.intrinsics, ref.extrinsics)[keep].to(torch.float32)
+    return PointCloud(points.to(torch.float32), _colors(ref.image.to(depth.device), keep), normals)
+
+
+def _cams(view: FusionView) -> tuple[torch.Tensor, torch.Tensor]:
+    dtype, device = view.depth.dtype, view.depth.device
+    return tuple(m.to(device=device, dtype=torch.float64).to(dtype)[None] for m in (view.intrinsics, view.extrinsics))
+
+
+def _average(
+    ref: FusionView, keep: torch.Tensor, views: Sequence[Any], sources: list[int], config: FusionConfig
+) -> torch.Tensor:
+    """``(H, W)`` mean of the reference and consistent source depths where enough sources agree, else 0."""
+    H, W = ref.depth.shape
+    flat = keep.reshape(-1).nonzero()[:, 0]
+    pixels = create_meshgrid(H, W, False, ref.depth.device, ref.depth.dtype).reshape(-1, 2)[flat]
+    depth = ref.depth.reshape(-1)[flat]
+    total, count = depth.clone(), torch.zeros_like(flat)
+    for j in sources:
+        src = check_view(views[j], f"views[{j}]")
+        out = consistent_depths(
+            pixels,
+            depth,
+            ref.intrinsics,
+            ref.extrinsics,
+            src.depth,
+            src.intrinsics,
+            src.extrinsics,
+            config.pixel_threshold,
+            config.depth_threshold,
+        )
+        total += out.depth
+        count += out.mask
+        del src, out
+    enough = count >= config.min_views
+    fused = torch.zeros(H * W, dtype=depth.dtype, device=depth.device)
+    fused[flat] = torch.where(enough, total / (count + 1), torch.zeros_like(total))
+    return fused.view(H, W)
+
+
+def _wrap(progress: Optional[Progress], iterable: Any, **kwargs: Any) -> Any:
+    return iterable if progress is None else progress(iterable, **kwargs)
+
+
+def fuse_depth_maps(
+    views: Sequence[FusionView],
+    pairs: Sequence[Sequence[int]],
+    config: Optional[FusionConfig] = None,
+    progress: Optional[Progress] = None,
+) -> PointCloud:
+    """Filter and fuse per-view depth maps into one coloured point cloud.
+
+    Args:
+        views: ``V`` :class:`FusionView` items; may be lazy (``len`` + ``__getitem__``, e.g. loading
+            from disk). Each view is indexed once as a reference and once per pair list it appears in.
+        pairs: ``pairs[i]`` the source view indices of view ``i`` (e.g. from ``pair.txt``).
+        config: :class:`FusionConfig` thresholds (``None``: ``FusionConfig()``, the official defaults).
+        progress: optional ``progress(iterable, **tqdm_kwargs)`` wrapping the loop over reference views.
+
+    Returns:
+        :class:`PointCloud` of ``N`` points (``N = 0`` when everything is filtered), views in order.
+
+    Convention:
+        Depth is camera z (``0``/non-finite: none); ``K (3, 3)`` at the view's resolution with integer
+        pixel centres; extrinsics world→camera ``(4, 4)``.
+
+    Example:
+        >>> from mvsblocks.data.synthetic import Plane, horizontal_rig, render_depth
+        >>> K, E = horizontal_rig(4, 16, 20, focal=40.0, baseline=2.0)
+        >>> depth, _ = render_depth([Plane((0, 0, 100.0), (0, 0, -1.0))], K, E, 16, 20)
+        >>> views = [FusionView(d, torch.ones(16, 20), torch.rand(3, 16, 20), k.float(), e.float())
+        ...          for d, k, e in zip(depth, K, E)]
+        >>> pairs = [[j for j in range(4) if j != i] for i in range(4)]
+        >>> cloud = fuse_depth_maps(views, pairs)
+        >>> cloud.points.shape[1], bool((cloud.points[:, 2] - 100).abs().max() < 1e-3)
+        (3, True)
+    """
+    config = _config(config)
+    check_pairs(pairs, len(views))
+    parts = []
+    for index in _wrap(progress, range(len(views)), desc="fusion", unit="view"):
+        part = fuse_view(index, views, pairs, config)
+        logger.debug("view %d: %d fused points", index, part.points.shape[0])
+        parts.append(PointCloud(*(None if t is None else t.cpu() for t in part)))
+    if not parts:
+        return empty_cloud(config.normals)
+    return PointCloud(*(None if parts[0][k] is None else torch.cat([p[k] for p in parts]) for k in range(3)))

@@ -1,0 +1,204 @@
+"""Binary PLY point clouds: an atomic writer and a strict reader.
+
+:func:`write_ply` writes ``format binary_little_endian 1.0`` with one ``vertex`` element whose
+properties are ``x y z`` (``float``), optionally ``nx ny nz`` (``float``), then ``red green blue``
+(``uchar``) — the layout Open3D writes, read by Open3D, MeshLab, CloudCompare, plyfile and trimesh.
+:func:`read_ply` parses the header itself and reads the vertex element into a numpy structured array
+(binary little/big endian or ascii; scalar properties; other elements may follow the vertices).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Union
+
+import numpy as np
+import torch
+
+from mvsblocks.fusion.types import PointCloud, check_cloud
+
+__all__ = ["PLY_TYPES", "read_ply", "write_ply"]
+
+#: PLY scalar type names (both spellings of the spec) → numpy type codes (without byte order)
+PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
+    "short": "i2", "int16": "i2", "ushort": "u2", "uint16": "u2",
+    "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}  # fmt: skip
+_FORMATS = {"binary_little_endian": "<", "binary_big_endian": ">", "ascii": "="}
+_MAX_HEADER = 1 << 16
+PathLike = Union[str, os.PathLike]
+
+
+def _header(count: int, with_normals: bool) -> bytes:
+    names = ["x", "y", "z"] + (["nx", "ny", "nz"] if with_normals else [])
+    lines = ["ply", "format binary_little_endian 1.0", "comment written by mvsblocks", f"element vertex {count}"]
+    lines += [f"property float {name}" for name in names]
+    lines += [f"property uchar {name}" for name in ("red", "green", "blue")]
+    return ("\n".join([*lines, "end_header"]) + "\n").encode("ascii")
+
+
+def _vertex_array(cloud: PointCloud) -> np.ndarray:
+    with_normals = cloud.normals is not None
+    fields = [(n, "<f4") for n in ("x", "y", "z")] + [(n, "<f4") for n in ("nx", "ny", "nz")] * with_normals
+    data = np.empty(cloud.points.shape[0], dtype=fields + [(n, "u1") for n in ("red", "green", "blue")])
+    columns = [cloud.points] + ([cloud.normals] if with_normals else []) + [cloud.colors]
+    names = iter(data.dtype.names)
+    for column in columns:
+        values = column.detach().cpu().numpy()
+        for k in range(3):
+            data[next(names)] = values[:, k]
+    return data
+
+
+def write_ply(path: PathLike, cloud: PointCloud, *, overwrite: bool = False) -> Path:
+    """Write ``cloud`` as a binary little-endian PLY, atomically.
+
+    The file is written to a temporary sibling and moved into place, so ``path`` never holds a partial
+    file; on failure the temporary file is removed.
+
+    Args:
+        path: destination ``.ply``.
+        cloud: :class:`PointCloud` (finite points).
+        overwrite: replace an existing file (otherwise ``FileExistsError``).
+
+    Returns:
+        The written path.
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> cloud = PointCloud(torch.rand(4, 3), torch.zeros(4, 3, dtype=torch.uint8))
+        >>> path = write_ply(pathlib.Path(tempfile.mkdtemp()) / "cloud.ply", cloud)
+        >>> read_ply(path).points.equal(cloud.points)
+        True
+    """
+    check_cloud(cloud)
+    for name, tensor in (("cloud.points", cloud.points), ("cloud.normals", cloud.normals)):
+        if tensor is not None and not bool(torch.isfinite(tensor).all()):
+            raise ValueError(f"`{name}` must be finite, but it contains NaN or inf")
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+    data = _vertex_array(cloud)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(handle, "wb") as f:
+            f.write(_header(len(data), cloud.normals is not None))
+            f.write(data.tobytes())
+            f.flush()
+            os.fsync(f.fileno())
+        _publish(temporary, path, overwrite)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _publish(temporary: str, path: Path, overwrite: bool) -> None:
+    """Move the finished file into place; without ``overwrite`` never replace a file created meanwhile."""
+    if overwrite:
+        os.replace(temporary, path)
+        return
+    try:
+        os.link(temporary, path)  # atomic and fails if `path` exists
+    except FileExistsError:
+        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it") from None
+    except OSError:  # no hard links on this file system
+        if path.exists():
+            raise FileExistsError(f"{path} exists; pass overwrite=True to replace it") from None
+        os.replace(temporary, path)
+        return
+    os.unlink(temporary)
+
+
+def _parse_header(path: Path, raw: bytes) -> tuple[str, list[tuple[str, int, list[tuple[str, str]]]], int]:
+    """``(byte order, [(element, count, [(property, type code)])], data offset)`` of a PLY file."""
+    end = raw.find(b"end_header")
+    if not raw.startswith(b"ply") or end < 0:
+        raise ValueError(f"{path}: not a PLY file (no 'ply' magic or no 'end_header' in the first 64 KiB)")
+    offset = raw.index(b"\n", end) + 1 if b"\n" in raw[end:] else len(raw)
+    lines = raw[:end].decode("ascii", errors="replace").replace("\r", "").split("\n")[1:]
+    order, elements = None, []
+    for number, line in enumerate(lines, start=2):
+        words = line.split()
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        if words[0] == "format" and len(words) == 3 and words[1] in _FORMATS and words[2] == "1.0":
+            order = _FORMATS[words[1]]
+        elif words[0] == "element" and len(words) == 3 and words[2].isdigit():
+            elements.append((words[1], int(words[2]), []))
+        elif words[0] == "property" and len(words) == 3 and words[1] in PLY_TYPES and elements:
+            elements[-1][2].append((words[2], PLY_TYPES[words[1]]))
+        elif words[0] == "property" and len(words) == 5 and words[1] == "list" and elements:
+            elements[-1][2].append((words[4], "list"))
+        else:
+            raise ValueError(f"{path}: malformed PLY header line {number}: {line!r}")
+    if order is None:
+        raise ValueError(f"{path}: the PLY header has no valid 'format' line")
+    return order, elements, offset
+
+
+def _vertex_data(path: Path, raw: bytes) -> np.ndarray:
+    order, elements, offset = _parse_header(path, raw)
+    if not elements or elements[0][0] != "vertex":
+        raise ValueError(f"{path}: the first PLY element must be 'vertex', got {[e[0] for e in elements]}")
+    _, count, properties = elements[0]
+    if any(kind == "list" for _, kind in properties):
+        raise ValueError(f"{path}: list properties in the 'vertex' element are not supported")
+    dtype = np.dtype([(name, ("<" if order == "=" else order) + kind) for name, kind in properties])
+    if order == "=":
+        words = raw[offset:].split()
+        if len(words) < count * len(properties):
+            raise ValueError(f"{path}: truncated ascii PLY: {count} vertices declared")
+        table = np.array(words[: count * len(properties)], dtype=np.float64).reshape(count, len(properties))
+        data = np.empty(count, dtype=dtype)
+        for k, name in enumerate(dtype.names):
+            data[name] = table[:, k]
+        return data
+    if len(raw) - offset < count * dtype.itemsize:
+        raise ValueError(f"{path}: truncated PLY: {count} vertices of {dtype.itemsize} bytes declared")
+    return np.frombuffer(raw, dtype=dtype, count=count, offset=offset)
+
+
+def _columns(path: Path, data: np.ndarray, names: tuple[str, ...], kind: str) -> torch.Tensor:
+    missing = [n for n in names if n not in data.dtype.names]
+    if missing:
+        raise ValueError(f"{path}: the PLY vertices have no {', '.join(missing)} properties")
+    values = np.stack([data[n] for n in names], axis=-1)
+    if kind == "color" and values.dtype.kind == "f":
+        values = np.clip(np.rint(values * 255.0), 0, 255)
+    elif kind == "color":
+        values = np.clip(values, 0, 255)
+    return torch.from_numpy(np.ascontiguousarray(values, dtype=np.uint8 if kind == "color" else np.float32))
+
+
+def read_ply(path: PathLike) -> PointCloud:
+    """Read the vertices of a PLY file as a :class:`PointCloud`.
+
+    ``x y z`` are required; ``red green blue`` (or ``r g b``; float colours in ``[0, 1]`` are scaled)
+    read as 0 when absent; ``nx ny nz`` give the normals when present.
+
+    Args:
+        path: a ``.ply`` file.
+
+    Returns:
+        :class:`PointCloud` (float32 points and normals, uint8 colours).
+
+    Raises:
+        ValueError: naming the file, when it is not a PLY file, its header is malformed, it is
+            truncated or it lacks ``x y z``.
+    """
+    path = Path(path)
+    with open(path, "rb") as f:
+        head = f.read(_MAX_HEADER)
+        raw = head + f.read() if b"end_header" in head else head
+    data = _vertex_data(path, raw)
+    points = _columns(path, data, ("x", "y", "z"), "point")
+    names = set(data.dtype.names)
+    rgb = ("red", "green", "blue") if {"red", "green", "blue"} <= names else ("r", "g", "b")
+    colors = _columns(path, data, rgb, "color") if set(rgb) <= names else torch.zeros(len(points), 3, dtype=torch.uint8)
+    normals = _columns(path, data, ("nx", "ny", "nz"), "point") if {"nx", "ny", "nz"} <= names else None
+    return PointCloud(points, colors, normals)

@@ -1,0 +1,27 @@
+"""From calibrated photos to depth maps and a fused point cloud (``mvsblocks reconstruct``).
+
+:func:`reconstruct` takes an evaluation-layout scan or a COLMAP model (TEXT or BINARY, distorted or
+not), runs DDRNet on every view and fuses the depth maps with :func:`mvsblocks.fusion.fuse_depth_maps`.
+Its options are the fields of :class:`ReconstructConfig`.
+
+Modules: :mod:`~.sources` (what the input is), :mod:`~.colmap_input` (COLMAP to the evaluation layout),
+:mod:`~.views` (fitting and batching), :mod:`~.weights` (the network), :mod:`~.depth_stage`,
+:mod:`~.out_dir` (output layout, resume and ``force``), :mod:`~.fused_views`, :mod:`~.previews`,
+:mod:`~.pipeline`.
+"""
+
+from mvsblocks.reconstruct.config import ReconstructConfig, ReconstructResult
+from mvsblocks.reconstruct.pipeline import reconstruct
+from mvsblocks.reconstruct.previews import colorize_depth
+from mvsblocks.reconstruct.sources import SceneInput, detect_input
+from mvsblocks.reconstruct.weights import load_network
+
+__all__ = [
+    "ReconstructConfig",
+    "ReconstructResult",
+    "SceneInput",
+    "colorize_depth",
+    "detect_input",
+    "load_network",
+    "reconstruct",
+]

@@ -1,0 +1,115 @@
+"""A COLMAP model (TEXT or BINARY, with or without distortion) as an evaluation-layout scene.
+
+The conversion is :func:`mvsblocks.data.io.import_colmap`'s (depth ranges from the sparse points,
+MVSNet's view-selection score, COLMAP's +0.5 pixel centres). It reads TEXT models of undistorted
+cameras, so a BINARY model, or one with distortion, is first written as a TEXT model into a work folder,
+with its images undistorted by kornia (:mod:`mvsblocks.data.io.undistort`) and stored as PNG.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path, PurePosixPath
+from typing import Dict
+
+from mvsblocks.data.io import (
+    ColmapModel,
+    confined_path,
+    import_colmap,
+    read_image,
+    write_image,
+)
+from mvsblocks.data.io.colmap_binary import read_sparse_model
+from mvsblocks.data.io.undistort import has_distortion, pinhole_camera, undistort_colmap_image, undistort_keypoints
+
+__all__ = ["SCENE_NAME", "colmap_scene", "write_colmap_text"]
+
+logger = logging.getLogger(__name__)
+
+#: The scan folder name the converted scene gets inside the work folder.
+SCENE_NAME = "scene"
+
+
+def _numbers(values) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def write_colmap_text(model: ColmapModel, folder: Path) -> Path:
+    """Write ``model`` as COLMAP's ``cameras.txt``, ``images.txt`` and ``points3D.txt`` in ``folder``.
+
+    Floats are written with :func:`repr`, so they read back exactly.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    cameras = [f"{c.camera_id} {c.model} {c.width} {c.height} {_numbers(c.params)}\n" for c in model.cameras.values()]
+    (folder / "cameras.txt").write_text("".join(cameras), encoding="utf-8")
+    lines = []
+    for im in model.images.values():
+        lines.append(f"{im.image_id} {_numbers(im.qvec)} {_numbers(im.tvec)} {im.camera_id} {im.name}\n")
+        lines.append(" ".join(f"{_numbers(xy)} {pid}" for xy, pid in zip(im.xys, im.point3d_ids.tolist())) + "\n")
+    (folder / "images.txt").write_text("".join(lines), encoding="utf-8")
+    points = []
+    for p in model.points3d.values():
+        track = " ".join(f"{i} {j}" for i, j in zip(p.image_ids.tolist(), p.point2d_idxs.tolist()))
+        points.append(f"{p.point3d_id} {_numbers(p.xyz)} {' '.join(str(int(c)) for c in p.rgb)} {p.error!r} {track}\n")
+    (folder / "points3D.txt").write_text("".join(points), encoding="utf-8")
+    return folder
+
+
+def _check_model(model: ColmapModel, sparse_dir: Path) -> None:
+    suffix = ".txt" if (sparse_dir / "cameras.txt").is_file() else ".bin"
+    if not model.images:
+        raise ValueError(f"{sparse_dir / ('images' + suffix)} lists no images: the COLMAP model is empty")
+    if not model.points3d:
+        raise ValueError(
+            f"{sparse_dir / ('points3D' + suffix)} holds no 3D points: the depth ranges come from the sparse points"
+        )
+
+
+def _undistort(model: ColmapModel, sparse_dir: Path, image_dir: Path, work: Path) -> ColmapModel:
+    """Undistort every image of a distorted camera into ``work/images`` (PNG) and return the PINHOLE model."""
+    names: Dict[str, str] = {}
+    images = {}
+    for image_id, image in model.images.items():
+        camera = model.cameras[image.camera_id]
+        source = confined_path(image_dir, image.name, what=f"image {image.name!r}", source=(sparse_dir, None))
+        if not source.is_file():
+            raise FileNotFoundError(f"{source} does not exist (image {image.name!r} of the model in {sparse_dir})")
+        name = str(PurePosixPath(image.name.replace("\\", "/")).with_suffix(".png"))
+        if name in names:
+            raise ValueError(f"images {names[name]!r} and {image.name!r} of {sparse_dir} differ only in their suffix")
+        names[name] = image.name
+        write_image(work / "images" / name, undistort_colmap_image(read_image(source), camera))
+        images[image_id] = undistort_keypoints(image, camera)._replace(name=name)
+    cameras = {camera_id: pinhole_camera(camera) for camera_id, camera in model.cameras.items()}
+    return ColmapModel(cameras, images, model.points3d)
+
+
+def colmap_scene(sparse_dir: Path, image_dir: Path, work: Path, num_src: int, num_depth: int) -> Path:
+    """Convert the COLMAP model in ``sparse_dir`` into the evaluation layout ``work/scene``.
+
+    Args:
+        sparse_dir: a folder with a TEXT or BINARY model.
+        image_dir: the folder the model's image names are relative to.
+        work: an empty work folder (receives the TEXT model and undistorted images when needed).
+        num_src: source views kept per reference in ``pair.txt``.
+        num_depth: ``depth_num`` of the cams.
+
+    Returns:
+        The scene folder, with ``image_names.txt`` mapping view ids to the model's image names.
+
+    Raises:
+        FileNotFoundError: a missing model file or image.
+        DataFormatError: a malformed model.
+        ValueError: an empty model, a model without points, or what :func:`import_colmap` refuses.
+    """
+    model = read_sparse_model(sparse_dir)
+    _check_model(model, sparse_dir)
+    distorted = [c.camera_id for c in model.cameras.values() if has_distortion(c)]
+    text_dir, images = sparse_dir, image_dir
+    if distorted:
+        logger.info("undistorting the images of cameras %s of %s", distorted, sparse_dir)
+        model = _undistort(model, sparse_dir, image_dir, work)
+        images = work / "images"
+    if distorted or not (sparse_dir / "cameras.txt").is_file():
+        text_dir = write_colmap_text(model, work / "sparse")
+    return import_colmap(text_dir, images, work, SCENE_NAME, num_src=num_src, num_depth=num_depth)

@@ -1,0 +1,111 @@
+"""Per-view depth estimation: batch a reference with its sources, run the network, write the maps.
+
+Each view's files (:class:`~mvsblocks.reconstruct.out_dir.OutputPaths`) are written atomically, the
+depth map last; a view whose files all exist is skipped, so an interrupted run resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any, Callable, Iterable, NamedTuple, Optional
+
+import torch
+
+from mvsblocks.data.io import ViewPair, write_cam, write_image, write_pfm
+from mvsblocks.models import DDRNet
+from mvsblocks.reconstruct.out_dir import OutputPaths
+from mvsblocks.reconstruct.previews import colorize_depth
+from mvsblocks.reconstruct.views import SceneViews, ViewBatch
+
+__all__ = ["DepthStageResult", "estimate_depth", "run_depth_stage"]
+
+logger = logging.getLogger(__name__)
+
+Progress = Callable[..., Iterable]
+
+
+class DepthStageResult(NamedTuple):
+    """Which views have depth maps.
+
+    Attributes:
+        done: view ids with complete outputs, in ``pair.txt`` order.
+        skipped: how many of them an earlier run had written.
+    """
+
+    done: list[int]
+    skipped: int
+
+
+def estimate_depth(model: DDRNet, batch: ViewBatch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """The final depth and photometric confidence ``(H, W)`` (float32, CPU) of one batch.
+
+    Example:
+        >>> from mvsblocks.geometry import Cameras
+        >>> K = torch.tensor([[40.0, 0, 31.5], [0, 40, 31.5], [0, 0, 1]]).expand(1, 2, 3, 3)
+        >>> E = torch.eye(4).repeat(1, 2, 1, 1); E[0, 1, 0, 3] = -1.0
+        >>> batch = ViewBatch(torch.rand(1, 2, 3, 64, 64), Cameras(K, E), torch.linspace(10, 20, 32)[None], None, None)
+        >>> depth, confidence = estimate_depth(DDRNet().eval(), batch, torch.device("cpu"))
+        >>> depth.shape, confidence.shape
+        (torch.Size([64, 64]), torch.Size([64, 64]))
+    """
+    dtype = next(model.parameters()).dtype
+    with torch.inference_mode():
+        out = model(
+            batch.imgs.to(device=device, dtype=dtype),
+            batch.cameras.to(device),
+            batch.depth_values.to(device),
+        )
+        return out.depth[0].float().cpu(), out.confidence[0].float().cpu()
+
+
+def _write_view(paths: OutputPaths, batch: ViewBatch, depth: torch.Tensor, confidence: torch.Tensor) -> None:
+    write_image(paths.image, batch.reference.image.permute(1, 2, 0), overwrite=True)
+    write_cam(paths.cam, batch.cam, overwrite=True)
+    write_pfm(paths.confidence, confidence.numpy(), overwrite=True)
+    write_image(paths.preview, colorize_depth(depth), overwrite=True)
+    write_pfm(paths.depth, depth.numpy(), overwrite=True)  # last: the view is complete once it exists
+
+
+def _wrap(progress: Optional[Progress], iterable: Iterable, **kwargs: Any) -> Iterable:
+    return iterable if progress is None else progress(iterable, **kwargs)
+
+
+def run_depth_stage(
+    model: DDRNet,
+    views: SceneViews,
+    out_dir: Path,
+    num_views: int,
+    device: torch.device,
+    progress: Optional[Progress] = None,
+) -> DepthStageResult:
+    """Estimate and write the depth map of every view of ``views`` that lacks one.
+
+    Args:
+        model: the network (eval mode, on ``device``).
+        views: the scene.
+        out_dir: the output folder.
+        num_views: the reference plus at most ``num_views − 1`` source views per batch.
+        device: where the network runs.
+        progress: optional ``progress(iterable, **tqdm_kwargs)`` around the loop over views.
+
+    Returns:
+        The views with depth maps; views without any source view are left out (with a warning).
+    """
+    done, skipped = [], 0
+    pairs: list[ViewPair] = views.pairs
+    for pair in _wrap(progress, pairs, desc="depth maps", unit="view", total=len(pairs)):
+        paths = OutputPaths.of(out_dir, pair.ref_view)
+        if paths.complete():
+            done.append(pair.ref_view)
+            skipped += 1
+            continue
+        if not pair.src_views:
+            logger.warning("view %d has no source view in pair.txt; it gets no depth map", pair.ref_view)
+            continue
+        batch = views.batch(pair, num_views)
+        depth, confidence = estimate_depth(model, batch, device)
+        _write_view(paths, batch, depth, confidence)
+        done.append(pair.ref_view)
+        logger.debug("view %d: depth map %s", pair.ref_view, tuple(depth.shape))
+    return DepthStageResult(done, skipped)

@@ -1,0 +1,128 @@
+"""From calibrated images to depth maps and a fused point cloud: :func:`reconstruct`."""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import tempfile
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any, Callable, Iterable, Optional, Union
+
+from mvsblocks.data.io import atomic_file, write_pair
+from mvsblocks.fusion import fuse_depth_maps, read_ply, write_ply
+from mvsblocks.reconstruct.colmap_input import colmap_scene
+from mvsblocks.reconstruct.config import ReconstructConfig, ReconstructResult
+from mvsblocks.reconstruct.depth_stage import run_depth_stage
+from mvsblocks.reconstruct.fused_views import DiskViews, fusion_pairs
+from mvsblocks.reconstruct.out_dir import OutputPaths, prepare_out_dir
+from mvsblocks.reconstruct.sources import COLMAP, SceneInput, detect_input
+from mvsblocks.reconstruct.views import SceneViews
+from mvsblocks.reconstruct.weights import load_network, resolve_device
+from mvsblocks.settings import to_plain
+
+__all__ = ["MIN_SOURCES", "reconstruct"]
+
+logger = logging.getLogger(__name__)
+
+#: Source views kept per reference in the ``pair.txt`` of a converted COLMAP model (fusion checks them).
+MIN_SOURCES = 10
+#: Options that do not change what is written (a rerun with other values resumes).
+_RUN_LOCAL = ("force", "device")
+
+Progress = Callable[..., Iterable]
+
+
+def _manifest(source: SceneInput, config: ReconstructConfig) -> dict[str, Any]:
+    options = {k: v for k, v in to_plain(config).items() if k not in _RUN_LOCAL}
+    images = None if source.images is None else str(source.images.resolve())
+    return {"format": 1, "input": str(source.path.resolve()), "kind": source.kind, "images": images, "options": options}
+
+
+def _scene_dir(source: SceneInput, config: ReconstructConfig, stack: ExitStack) -> Path:
+    if source.kind != COLMAP:
+        return source.path
+    work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="mvsblocks-reconstruct-")))
+    num_src = max(MIN_SOURCES, config.num_views - 1)
+    return colmap_scene(source.path, source.images, work, num_src, config.num_depth)
+
+
+def _copy_once(source: Path, target: Path) -> None:
+    if source.is_file() and not target.exists():
+        with atomic_file(target, overwrite=False) as temporary:
+            shutil.copyfile(source, temporary)
+
+
+def reconstruct(
+    input_path: Union[str, Path],
+    out_dir: Union[str, Path],
+    config: Optional[ReconstructConfig] = None,
+    progress: Optional[Progress] = None,
+) -> ReconstructResult:
+    """Estimate a depth map per view of ``input_path`` with DDRNet and fuse them into ``out_dir/fused.ply``.
+
+    Args:
+        input_path: an evaluation-layout scan, a COLMAP workspace or a sparse model folder (with
+            ``config.images``); see :mod:`mvsblocks.reconstruct.sources`.
+        out_dir: the output folder (layout in :mod:`mvsblocks.reconstruct.out_dir`).
+        config: the options (default ``ReconstructConfig()``).
+        progress: optional ``progress(iterable, **tqdm_kwargs)`` (e.g. ``tqdm.tqdm``) around the loops
+            over views (depth maps, then fusion).
+
+    Returns:
+        :class:`ReconstructResult`.
+
+    A rerun with the same input and options resumes: views whose files exist are skipped (every file is
+    written atomically, so an interrupted run, Ctrl-C included, leaves only complete files). A COLMAP
+    model is converted in a temporary folder: distorted images are undistorted, depth ranges come
+    from the sparse points and source views from MVSNet's score (:func:`~mvsblocks.data.io.import_colmap`).
+
+    Raises:
+        FileNotFoundError: the input, an image, a model file or the checkpoint is missing (naming it).
+        DataFormatError: (a ``ValueError``) a malformed input file, naming it.
+        ValueError: an unrecognised input, an empty COLMAP model or one without points, an output
+            folder that holds the input.
+        FileExistsError: ``out_dir`` holds another run's outputs and ``config.force`` is False.
+
+    Example:
+        >>> from mvsblocks.data.synthetic import write_synthetic_scenes
+        >>> import tempfile
+        >>> root = tempfile.mkdtemp()
+        >>> scan = write_synthetic_scenes(root, 1, num_views=3, height=64, width=64, num_depth=32)[0]
+        >>> result = reconstruct(scan, f"{root}/out", ReconstructConfig(num_views=3))
+        >>> len(result.depth_paths), result.ply.name
+        (3, 'fused.ply')
+    """
+    config = ReconstructConfig() if config is None else config
+    if not isinstance(config, ReconstructConfig):
+        raise TypeError(f"`config` must be a ReconstructConfig, got {type(config).__name__}")
+    out_dir = Path(out_dir)
+    source = detect_input(input_path, config.images)
+    device = resolve_device(config.device)
+    model = load_network(config.checkpoint, device)
+    with ExitStack() as stack:
+        scene_dir = _scene_dir(source, config, stack)
+        views = SceneViews(
+            scene_dir,
+            config.max_size,
+            model.config.size_multiple,
+            model.config.stage_scales,
+            config.num_depth,
+            cache_size=2 * config.num_views + 2,
+        )
+        resumed = prepare_out_dir(out_dir, source.path, _manifest(source, config), config.force)
+        if not (out_dir / "pair.txt").exists():
+            write_pair(out_dir / "pair.txt", views.pairs)
+        _copy_once(scene_dir / "image_names.txt", out_dir / "image_names.txt")
+        stage = run_depth_stage(model, views, out_dir, config.num_views, device, progress)
+        ply = out_dir / "fused.ply"
+        if resumed and stage.skipped == len(stage.done) and ply.is_file():
+            num_points = len(read_ply(ply).points)
+        else:
+            cloud = fuse_depth_maps(DiskViews(out_dir, stage.done), fusion_pairs(views.pairs, stage.done),
+                                    config.fusion, progress)  # fmt: skip
+            write_ply(ply, cloud, overwrite=True)
+            num_points = len(cloud.points)
+    logger.info("%s: %d depth maps, %d fused points", out_dir, len(stage.done), num_points)
+    depth_paths = [OutputPaths.of(out_dir, view).depth for view in stage.done]
+    return ReconstructResult(out_dir, depth_paths, ply, num_points, stage.skipped)
