@@ -142,3 +142,12 @@ def test_truncating_a_written_file_is_detected(tmp_path):
     path.write_bytes(path.read_bytes()[:-5])
     with pytest.raises(ValueError, match="truncated"):
         read_ply(path)
+
+
+def test_a_written_ply_gets_the_mode_of_an_ordinary_file(tmp_path):
+    cloud = PointCloud(torch.rand(5, 3), torch.zeros(5, 3, dtype=torch.uint8))
+    path = write_ply(tmp_path / "cloud.ply", cloud)
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    assert (path.stat().st_mode & 0o777) == (plain.stat().st_mode & 0o777)
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]

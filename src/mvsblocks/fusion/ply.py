@@ -90,11 +90,18 @@ def write_ply(path: PathLike, cloud: PointCloud, *, overwrite: bool = False) -> 
             f.write(data.tobytes())
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(temporary, 0o666 & ~_umask())  # mkstemp makes 0600; a written file gets the usual mode
         _publish(temporary, path, overwrite)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _publish(temporary: str, path: Path, overwrite: bool) -> None:

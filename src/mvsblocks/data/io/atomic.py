@@ -67,10 +67,19 @@ def atomic_file(path: PathLike, overwrite: bool) -> Iterator[Path]:
     temporary = _sibling(path, "partial")
     try:
         yield temporary
+        _fsync(temporary)  # the content reaches the disk before the name does
         os.replace(temporary, path)
     finally:
         if os.path.lexists(temporary):
             _remove(temporary)
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _owned(folder: Path, names: Sequence[str]) -> list:
