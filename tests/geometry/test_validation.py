@@ -191,3 +191,22 @@ def test_casmvsnet_stage_tensor_errors_name_the_adapter():
         homography_warp(**_warp_args(src_proj=casmvsnet_projection_matrices(layout)))
     with pytest.raises(ValueError, match="cameras_to_casmvsnet"):
         cameras_from_casmvsnet(casmvsnet_projection_matrices(layout))  # (B, V, 4, 4) for the layout
+
+
+def test_moving_cameras_does_not_validate_again_but_a_cast_does(monkeypatch):
+    import mvsblocks.geometry.cameras as cameras_module
+    from mvsblocks.geometry import Cameras
+
+    K = torch.tensor([[50.0, 0, 15.5], [0, 50, 11.5], [0, 0, 1]]).expand(1, 2, 3, 3)
+    cams = Cameras(K, torch.eye(4).repeat(1, 2, 1, 1))
+    calls = []
+    original = cameras_module._check_cameras
+    monkeypatch.setattr(cameras_module, "_check_cameras", lambda *a: calls.append(1) or original(*a))
+    moved = cams.to("cpu")
+    assert torch.equal(moved.intrinsics, cams.intrinsics) and not calls
+    cams.to(torch.float64)
+    assert calls == [1]
+    far = torch.eye(4).repeat(1, 2, 1, 1)
+    far[0, 1, 0, 3] = 1e6  # beyond float16's range
+    with pytest.raises(ValueError, match="finite"):
+        Cameras(K, far).to(torch.float16)  # the cast overflows

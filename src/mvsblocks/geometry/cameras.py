@@ -225,8 +225,15 @@ class Cameras:
         return self.intrinsics.shape[1]
 
     def to(self, *args, **kwargs) -> Cameras:
-        """Move or cast both tensors, like :meth:`torch.Tensor.to` (the result is validated again)."""
-        return Cameras(self.intrinsics.to(*args, **kwargs), self.extrinsics.to(*args, **kwargs))
+        """Move or cast both tensors, like :meth:`torch.Tensor.to`.
+
+        A move that keeps the dtypes keeps the values, so it is not validated again; a cast is (it may
+        overflow, e.g. to float16).
+        """
+        K, E = self.intrinsics.to(*args, **kwargs), self.extrinsics.to(*args, **kwargs)
+        if K.dtype == self.intrinsics.dtype and E.dtype == self.extrinsics.dtype:
+            return Cameras.unchecked(K, E)
+        return Cameras(K, E)
 
     def scaled(self, scale: Scale, mode: str = "stride") -> Cameras:
         """Cameras for a pyramid level; see :func:`scale_intrinsics`."""
