@@ -34,14 +34,14 @@ def _naive_groupwise(features, P, hyp, G):
 @pytest.mark.parametrize("V", [2, 3, 5])
 @pytest.mark.parametrize("grad", [False, True])
 def test_variance_matches_naive(V, grad):
-    features = torch.rand(2, V, 4, 8, 16, dtype=torch.float64)
+    features = torch.rand(2, V, 4, 8, 16, dtype=torch.float64).requires_grad_(grad)
     P = _rig(2, V, dtype=torch.float64)
     hyp = torch.tensor([[2.0, 3.0, 5.0], [1.5, 2.5, 4.0]], dtype=torch.float64)
-    expected = _naive_variance(features, P, hyp)
+    expected = _naive_variance(features.detach(), P, hyp)
     with torch.set_grad_enabled(grad):
         out = cost_volume(features, P, hyp, depth_chunk=2)
-    assert out.shape == (2, 4, 3, 8, 16)
-    assert torch.allclose(out, expected, atol=1e-12)
+    assert out.shape == (2, 4, 3, 8, 16) and out.requires_grad == grad  # in training: VarianceCostFunction
+    assert torch.allclose(out.detach(), expected, atol=1e-12)
 
 
 def test_per_pixel_hypotheses_and_chunks_agree():

@@ -7,7 +7,7 @@ from mvsblocks.nn import ConvNormAct3d
 from tests.cost.test_cost_volume import _rig
 
 
-@pytest.mark.parametrize("D, chunk", [(2, 2), (3, 2), (5, 2), (8, 3), (8, 8), (7, 4)])
+@pytest.mark.parametrize("D, chunk", [(1, 1), (2, 1), (3, 1), (8, 1), (2, 2), (3, 2), (5, 2), (8, 3), (8, 8), (7, 4)])
 @pytest.mark.parametrize("aggregation", ["variance", "groupwise_correlation"])
 def test_streamed_first_block_equals_block_of_full_volume(D, chunk, aggregation):
     features = torch.rand(1, 3, 4, 8, 16, dtype=torch.float64)

@@ -3,6 +3,7 @@
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation
 from mvsblocks.cost.fused import can_fuse_first_block, fused_cost_volume_block
 from mvsblocks.cost.module import CostVolume
+from mvsblocks.cost.variance_function import VarianceCostFunction, variance_cost_volume_autograd
 from mvsblocks.cost.volume import (
     AGGREGATIONS,
     PreparedCostVolume,
@@ -15,6 +16,7 @@ __all__ = [
     "AGGREGATIONS",
     "CostVolume",
     "PreparedCostVolume",
+    "VarianceCostFunction",
     "can_fuse_first_block",
     "cost_volume",
     "fused_cost_volume_block",
@@ -22,4 +24,5 @@ __all__ = [
     "prepare_cost_volume",
     "validate_cost_inputs",
     "variance_aggregation",
+    "variance_cost_volume_autograd",
 ]

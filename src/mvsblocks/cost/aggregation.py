@@ -5,7 +5,9 @@ reference features ``(B, C, 1, H, W)`` broadcast over depth, so neither all ``V`
 ``D``-times repeated reference are ever materialised.
 
 With ``inplace=True`` (used when autograd is off) the warped volumes are consumed in place and the
-result is written into ``out``; otherwise every operation is out-of-place and differentiable.
+result is written into ``out``; otherwise every operation is out-of-place and differentiable. (In
+training the cost volume builds the variance with :class:`mvsblocks.cost.VarianceCostFunction`, which
+reproduces the out-of-place formula in place and differentiates it by hand.)
 """
 
 from __future__ import annotations

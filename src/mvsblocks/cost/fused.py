@@ -39,7 +39,7 @@ def fused_cost_volume_block(
     aggregation: str = "variance",
     groups: Optional[int] = None,
     align_corners: bool = True,
-    planes_per_chunk: int = 2,
+    planes_per_chunk: int = 1,
 ) -> torch.Tensor:
     """``block(cost_volume(features, proj, hypotheses))`` without the full volume (no autograd, no checks).
 
@@ -49,7 +49,8 @@ def fused_cost_volume_block(
         hypotheses: ``(B, D)`` or ``(B, D, H, W)``.
         block: a depth-local block (see :func:`can_fuse_first_block`).
         aggregation, groups, align_corners: as for :func:`mvsblocks.cost.cost_volume`.
-        planes_per_chunk: new cost planes built per step.
+        planes_per_chunk: new cost planes built per step (1, the default, keeps the window and the
+            warp's temporaries smallest: 4 planes and 1).
 
     Returns:
         ``(B, C_out, D, H, W)`` in ``torch.channels_last_3d``.
@@ -59,26 +60,26 @@ def fused_cost_volume_block(
     prepared = prepare_cost_volume(features, proj, aggregation, groups, align_corners)  # shared by every window
     B, _, _, H, W = features.shape
     D = hypotheses.shape[1]
-    planes_per_chunk = max(2, int(planes_per_chunk))  # a first window needs 3 planes: padding + 2
+    planes_per_chunk = max(1, int(planes_per_chunk))
     like = {"dtype": prepared.dtype, "device": features.device, "memory_format": torch.channels_last_3d}
     out = torch.empty(B, block.out_channels, D, H, W, **like)
     # a channels-last window of `planes_per_chunk` new planes after two carried ones (or zero padding)
     window = torch.empty(B, prepared.out_channels, planes_per_chunk + 3, H, W, **like).zero_()
-    written, first = 0, 1  # the first window starts with a single zero plane
+    written, low = 0, 1  # window plane 1 is the zero plane before the first hypothesis
     for start in range(0, D, planes_per_chunk):
         stop = min(start + planes_per_chunk, D)
-        n = stop - start
-        prepared.fill_(hypotheses[:, start:stop], window[:, :, 2 : 2 + n])
-        end = 2 + n
+        prepared.fill_(hypotheses[:, start:stop], window[:, :, 2 : 2 + stop - start])
+        end = 2 + stop - start
         if stop == D:
             window[:, :, end].zero_()  # the zero plane after the last hypothesis
             end += 1
-        planes = block.forward_depth_window(window[:, :, 2 - first : end])
-        out[:, :, written : written + planes.shape[2]] = planes
-        written += planes.shape[2]
+        if end - low >= 3:  # at least one output plane has both neighbours
+            planes = block.forward_depth_window(window[:, :, low:end])
+            out[:, :, written : written + planes.shape[2]] = planes
+            written += planes.shape[2]
+            del planes
         window[:, :, :2] = window[:, :, end - 2 : end].clone()
-        first = 2
-        del planes
+        low = 0
     if written != D:  # pragma: no cover - an internal invariant of the window arithmetic
         raise RuntimeError(f"streamed {written} of {D} planes")
     return out

@@ -61,7 +61,14 @@ class CostVolume(nn.Module):
         """Channels of the cost volume built from ``in_channels``-channel features."""
         return in_channels if self.aggregation == "variance" else int(self.groups)
 
-    def forward(self, features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self,
+        features: torch.Tensor,
+        proj: torch.Tensor,
+        hypotheses: torch.Tensor,
+        memory_format: torch.memory_format = torch.contiguous_format,
+    ) -> torch.Tensor:
+        """The volume; ``memory_format`` may ask for ``torch.channels_last_3d`` (see :func:`cost_volume`)."""
         return cost_volume(
             features,
             proj,
@@ -71,6 +78,7 @@ class CostVolume(nn.Module):
             self.depth_chunk,
             self.align_corners,
             self.check_values,
+            memory_format,
         )
 
     def can_stream_into(self, block: object) -> bool:

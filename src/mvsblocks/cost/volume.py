@@ -3,6 +3,11 @@
 Convention:
     ``features (B, V, C, H, W)`` with view 0 the reference, ``proj (B, V, 4, 4)`` projection matrices
     ``pad(K) @ E`` at the features' resolution, hypotheses ``(B, D)`` or ``(B, D, H, W)``.
+
+Paths: without autograd (or when the features need no gradient) the volume is built in place in depth
+chunks; in training the variance is :func:`mvsblocks.cost.variance_cost_volume_autograd` (in place,
+with a hand-written backward) and group-wise correlation is out of place. The grids
+(:mod:`mvsblocks.geometry.homography_grid`, from maps computed once per call) never get a gradient.
 """
 
 from __future__ import annotations
@@ -15,8 +20,16 @@ import torch
 
 from mvsblocks._checks import check_choice, check_positive_int, check_rules
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation
-from mvsblocks.geometry.homography import warp_source_view
-from mvsblocks.geometry.homography_grid import homogeneous_pixels, relative_projection
+from mvsblocks.cost.variance_function import variance_cost_volume_autograd
+from mvsblocks.geometry.homography import sample_source_view
+from mvsblocks.geometry.homography_grid import (
+    GridMaps,
+    grid_from_maps,
+    homogeneous_pixels,
+    homography_grid_maps,
+    relative_projection,
+    sampling_dtype,
+)
 from mvsblocks.geometry.validation import validate_sweep_inputs
 
 __all__ = ["AGGREGATIONS", "PreparedCostVolume", "cost_volume", "prepare_cost_volume", "validate_cost_inputs"]
@@ -82,6 +95,8 @@ class PreparedCostVolume(NamedTuple):
         aggregation: ``"variance"`` or ``"groupwise_correlation"``.
         groups: ``G`` of the group-wise correlation.
         align_corners: the warp's pixel-centre convention.
+        maps: the :class:`mvsblocks.geometry.homography_grid.GridMaps` of each source view (``V - 1``),
+            without gradient, computed once for every chunk (recomputed per call when empty).
     """
 
     features: torch.Tensor
@@ -92,6 +107,7 @@ class PreparedCostVolume(NamedTuple):
     aggregation: str
     groups: Optional[int]
     align_corners: bool
+    maps: tuple[GridMaps, ...] = ()
 
     @property
     def out_channels(self) -> int:
@@ -103,24 +119,41 @@ class PreparedCostVolume(NamedTuple):
         """The volume's dtype (float32 for half-precision features)."""
         return self.ref.dtype
 
+    @property
+    def differentiable(self) -> bool:
+        """Whether the volume is built for autograd now (autograd on and features that need a gradient)."""
+        return torch.is_grad_enabled() and self.features.requires_grad
+
+    def grids(self, hypotheses: torch.Tensor) -> Iterator[torch.Tensor]:
+        """Yield the sampling grid ``(B, D', H, W, 2)`` of each source view in turn (no gradient)."""
+        for maps in self.maps or _source_maps(self.features, self.src_T_ref, self.pixels):
+            with torch.no_grad():  # never around the yield: the consumer keeps its own grad mode
+                grid = grid_from_maps(maps, hypotheses)[0]
+            yield grid
+
     def _warped_views(self, hypotheses: torch.Tensor) -> Iterator[torch.Tensor]:
         """Yield the warped volume of each source view in turn (only one is alive at a time)."""
-        ref_size = (self.features.shape[-2], self.features.shape[-1])
-        for view in range(1, self.features.shape[1]):
-            yield warp_source_view(
-                self.features[:, view],
-                self.src_T_ref[:, view],
-                hypotheses,
-                ref_size,
-                align_corners=self.align_corners,
-                pixels=self.pixels,
-            )
+        for view, grid in enumerate(self.grids(hypotheses), start=1):
+            yield sample_source_view(self.features[:, view], grid, self.align_corners)
+
+    def _variance_autograd(self, hypotheses: torch.Tensor, memory_format: torch.memory_format) -> torch.Tensor:
+        sources = [self.features[:, view] for view in range(1, self.features.shape[1])]
+        grids = list(self.grids(hypotheses))
+        return variance_cost_volume_autograd(self.features[:, 0], sources, grids, self.align_corners, memory_format)
+
+    def _uses_function(self) -> bool:
+        # compiled graphs differentiate the out-of-place formula themselves
+        return self.aggregation == "variance" and self.differentiable and not torch.compiler.is_compiling()
 
     def aggregate(
         self, hypotheses: torch.Tensor, out: Optional[torch.Tensor] = None, inplace: bool = False
     ) -> torch.Tensor:
         """The volume ``(B, C|G, D', H, W)`` of ``hypotheses (B, D')`` or ``(B, D', H, W)``, written into
-        ``out`` when given (``inplace`` needs autograd off)."""
+        ``out`` when given (``inplace`` needs autograd off). In training the variance is
+        :func:`mvsblocks.cost.variance_cost_volume_autograd`."""
+        if not inplace and self._uses_function():
+            volume = self._variance_autograd(hypotheses, torch.contiguous_format)
+            return out.copy_(volume) if out is not None else volume
         views = self._warped_views(hypotheses)
         V = self.features.shape[1]
         if self.aggregation == "variance":
@@ -128,7 +161,7 @@ class PreparedCostVolume(NamedTuple):
         return groupwise_correlation(self.ref, views, V, self.groups, out=out, inplace=inplace)
 
     def fill_(self, hypotheses: torch.Tensor, out: torch.Tensor, depth_chunk: Optional[int] = None) -> torch.Tensor:
-        """Write the volume of ``hypotheses`` into ``out`` chunk by chunk, in place (autograd off)."""
+        """Write the volume of ``hypotheses`` into ``out`` (any layout) chunk by chunk, in place (autograd off)."""
         B, _, C, H, W = self.features.shape
         D = hypotheses.shape[1]
         step = _depth_chunk(B, C, D, H, W, depth_chunk)
@@ -137,13 +170,45 @@ class PreparedCostVolume(NamedTuple):
             self.aggregate(hypotheses[:, start:stop], out[:, :, start:stop], inplace=True)
         return out
 
-    def build(self, hypotheses: torch.Tensor, depth_chunk: Optional[int] = None) -> torch.Tensor:
-        """The whole volume: out of place with autograd, else in place in depth chunks."""
-        if torch.is_grad_enabled():
-            return self.aggregate(hypotheses)
+    def build(
+        self,
+        hypotheses: torch.Tensor,
+        depth_chunk: Optional[int] = None,
+        memory_format: torch.memory_format = torch.contiguous_format,
+    ) -> torch.Tensor:
+        """The whole volume ``(B, C|G, D, H, W)``.
+
+        Differentiable when autograd is on and the features need a gradient (the variance through
+        :func:`mvsblocks.cost.variance_cost_volume_autograd`, group-wise correlation out of place),
+        else built in place in depth chunks.
+
+        Args:
+            hypotheses: ``(B, D)`` or ``(B, D, H, W)``.
+            depth_chunk: hypotheses per chunk in place (default: automatic).
+            memory_format: the volume's layout: ``torch.contiguous_format`` (default) or
+                ``torch.channels_last_3d``, written directly in that layout (in place and for the
+                training variance; group-wise correlation under autograd is converted).
+        """
+        if self._uses_function():
+            return self._variance_autograd(hypotheses, memory_format)
+        if self.differentiable:
+            return self.aggregate(hypotheses).contiguous(memory_format=memory_format)
         B, _, _, H, W = self.features.shape
-        out = torch.empty(B, self.out_channels, hypotheses.shape[1], H, W, dtype=self.dtype, device=self.ref.device)
-        return self.fill_(hypotheses, out, depth_chunk)
+        shape = (B, self.out_channels, hypotheses.shape[1], H, W)
+        out = torch.empty(shape, dtype=self.dtype, device=self.ref.device, memory_format=memory_format)
+        with torch.no_grad():
+            return self.fill_(hypotheses, out, depth_chunk)
+
+
+def _source_maps(features: torch.Tensor, src_T_ref: torch.Tensor, pixels: torch.Tensor) -> tuple[GridMaps, ...]:
+    """The grid maps of every source view, in the features' sampling dtype, without gradient."""
+    dtype = sampling_dtype(features.dtype)
+    size = (features.shape[-2], features.shape[-1])
+    with torch.no_grad():  # the cost volume's grid never differentiates
+        return tuple(
+            homography_grid_maps(src_T_ref[:, view].to(dtype), size, size, pixels)
+            for view in range(1, features.shape[1])
+        )
 
 
 def prepare_cost_volume(
@@ -161,10 +226,13 @@ def prepare_cost_volume(
         aggregation, groups, align_corners: as for :func:`cost_volume`.
     """
     src_T_ref = relative_projection(proj, proj[:, :1])
+    differentiable = torch.is_grad_enabled() and features.requires_grad
     ref = features[:, 0, :, None].to(torch.promote_types(features.dtype, torch.float32))
-    ref_square = ref * ref if aggregation == "variance" and not torch.is_grad_enabled() else None
-    pixels = homogeneous_pixels(tuple(features.shape[-2:]), features.device, src_T_ref.dtype)
-    return PreparedCostVolume(features, src_T_ref, ref, ref_square, pixels, aggregation, groups, align_corners)
+    ref_square = ref * ref if aggregation == "variance" and not differentiable else None
+    size = (features.shape[-2], features.shape[-1])
+    pixels = homogeneous_pixels(size, features.device, src_T_ref.dtype)
+    maps = _source_maps(features, src_T_ref, pixels)
+    return PreparedCostVolume(features, src_T_ref, ref, ref_square, pixels, aggregation, groups, align_corners, maps)
 
 
 def cost_volume(
@@ -176,12 +244,14 @@ def cost_volume(
     depth_chunk: Optional[int] = None,
     align_corners: bool = True,
     check_values: bool = True,
+    memory_format: torch.memory_format = torch.contiguous_format,
 ) -> torch.Tensor:
     """Build the cost volume of a reference view against ``V - 1`` source views.
 
     Source views are warped (:func:`mvsblocks.geometry.homography_warp`) and aggregated one at a time.
     When autograd is off the volume is built in place, in depth chunks, straight into the output
-    buffer; when it is on, everything is out-of-place and differentiable with respect to ``features``.
+    buffer; when it is on, it is differentiable with respect to ``features`` (the variance through
+    :func:`mvsblocks.cost.variance_cost_volume_autograd`, which keeps only the grids and the mean).
 
     Args:
         features: ``(B, V, C, H, W)``; view 0 is the reference.
@@ -194,6 +264,8 @@ def cost_volume(
         check_values: also check the values of the hypotheses and of every view's projection (see
             :func:`validate_cost_inputs`; shapes are always checked); callers that validated them once
             may skip it.
+        memory_format: the volume's layout, ``torch.contiguous_format`` or ``torch.channels_last_3d``
+            (what oneDNN convolves; written directly in that layout).
 
     Returns:
         ``(B, C, D, H, W)`` for variance, ``(B, G, D, H, W)`` for group-wise correlation (float32
@@ -208,4 +280,4 @@ def cost_volume(
     """
     validate_cost_inputs(features, proj, hypotheses, aggregation, groups, check_values)
     prepared = prepare_cost_volume(features, proj, aggregation, groups, align_corners)
-    return prepared.build(hypotheses, depth_chunk)
+    return prepared.build(hypotheses, depth_chunk, memory_format)

@@ -12,7 +12,9 @@ Convention:
 
 Three functions, one return type each: :func:`homography_warp` (checked, the warped volume),
 :func:`homography_warp_with_mask` (checked, the volume and its validity mask) and
-:func:`warp_source_view` (unchecked, for loops that validated their inputs once, such as the cost volume).
+:func:`warp_source_view` (unchecked, for loops that validated their inputs once, such as the cost volume);
+:func:`sample_source_view` samples at a grid built beforehand
+(:func:`mvsblocks.geometry.homography_grid.grid_from_maps`).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ __all__ = [
     "HomographyWarpOutput",
     "homography_warp",
     "homography_warp_with_mask",
+    "sample_source_view",
     "warp_source_view",
 ]
 
@@ -63,9 +66,13 @@ def _grid(src_features, src_T_ref, depth_hypotheses, ref_size, hypotheses_grad, 
         return grid, inside_mask(grid, in_front) if with_mask else None
 
 
-def _sample(src_features: torch.Tensor, grid: torch.Tensor, align_corners: bool) -> torch.Tensor:
-    # Half-precision features are sampled (and returned) in float32: a half-precision grid is pixels
-    # off at 1600 px, and the variance of half-precision features cancels catastrophically.
+def sample_source_view(src_features: torch.Tensor, grid: torch.Tensor, align_corners: bool = True) -> torch.Tensor:
+    """Bilinear, zero-padded samples of ``src_features (B, C, H_src, W_src)`` at ``grid (B, D, H, W, 2)``
+    (from :func:`mvsblocks.geometry.homography_grid`): ``(B, C, D, H, W)`` in the grid's dtype (no checks).
+
+    Half-precision features are sampled (and returned) in float32: a half-precision grid is pixels off
+    at 1600 px, and the variance of half-precision features cancels catastrophically. Never under autocast.
+    """
     B, C = src_features.shape[:2]
     _, D, height, width, _ = grid.shape
     with torch.autocast(src_features.device.type, enabled=False):
@@ -104,7 +111,7 @@ def warp_source_view(
         ``(B, C, D, H, W)``.
     """
     grid, _ = _grid(src_features, src_T_ref, depth_hypotheses, ref_size, hypotheses_grad, eps, pixels, False)
-    return _sample(src_features, grid, align_corners)
+    return sample_source_view(src_features, grid, align_corners)
 
 
 def _validate_warp_inputs(
@@ -226,7 +233,7 @@ def homography_warp_with_mask(
     src_T_ref = relative_projection(src_proj, ref_proj)
     ref_size = _ref_size(src_features, depth_hypotheses)
     grid, mask = _grid(src_features, src_T_ref, depth_hypotheses, ref_size, hypotheses_grad, eps, None, True)
-    return HomographyWarpOutput(_sample(src_features, grid, align_corners), mask)
+    return HomographyWarpOutput(sample_source_view(src_features, grid, align_corners), mask)
 
 
 class DifferentiableHomography(nn.Module):

@@ -9,16 +9,34 @@ Convention:
       ``grid_sample(align_corners=True)``: ``2 u / (W - 1) - 1``.
     - Points at or behind the source camera (z <= ``eps``) are moved outside the image: they sample
       zeros and never produce inf or NaN.
+
+Every depth's grid comes from per-view maps (:class:`GridMaps`, computed once per view): with
+``M, t`` the rotation and translation blocks of ``src_T_ref`` and ``p = [u, v, 1]`` the source point is
+``(M p) d + t``, affine in depth. Each depth then costs, per component, a multiply and an add on
+contiguous planes, one divide per coordinate and the normalisation, and one pass that writes the
+interleaved grid and moves points behind the camera out (no host synchronisation). The operation
+order and its rounding are the official ones, so grids are bitwise the official grids: official
+checkpoints reproduce their golden outputs, whose last stages amplify a grid ulp (a fused multiply-add
+or a normalisation folded into the maps is more accurate but moves their outputs by 2e-4).
 """
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import NamedTuple, Optional
 
 import torch
 from kornia.geometry import create_meshgrid
 
-__all__ = ["homogeneous_pixels", "homography_grid", "inside_mask", "relative_projection", "sampling_dtype"]
+__all__ = [
+    "GridMaps",
+    "grid_from_maps",
+    "homogeneous_pixels",
+    "homography_grid",
+    "homography_grid_maps",
+    "inside_mask",
+    "relative_projection",
+    "sampling_dtype",
+]
 
 _OUTSIDE = 3.0  # a normalised coordinate that samples only padding (at least one pixel beyond the border)
 
@@ -43,23 +61,79 @@ def homogeneous_pixels(ref_size: tuple[int, int], device: torch.device, dtype: t
     return torch.cat([pixels, torch.ones_like(pixels[..., :1])], dim=-1).transpose(1, 2)
 
 
-def _source_points(
+class GridMaps(NamedTuple):
+    """The sampling grid of one source view as a function of depth.
+
+    The source point of reference pixel ``k`` at depth ``d`` is ``h = rays[:, :, k] d + translation``;
+    its grid coordinates are ``(h_x / h_z / half_w - 1, h_y / h_z / half_h - 1)``.
+
+    Attributes:
+        rays: ``(B, 3, H*W)``, ``M p`` of every reference pixel.
+        translation: ``(B, 3, 1)``, ``t``.
+        ref_size: the reference grid ``(H, W)``.
+        half_size: ``((W_src - 1) / 2, (H_src - 1) / 2)``.
+    """
+
+    rays: torch.Tensor
+    translation: torch.Tensor
+    ref_size: tuple[int, int]
+    half_size: tuple[float, float]
+
+
+def homography_grid_maps(
     src_T_ref: torch.Tensor,
-    depth_hypotheses: torch.Tensor,
     ref_size: tuple[int, int],
+    src_size: tuple[int, int],
     pixels: Optional[torch.Tensor] = None,
-) -> torch.Tensor:
-    """``src_T_ref @ [u d, v d, d, 1]`` for every reference pixel and hypothesis: ``(B, 3, D, H*W)``."""
-    B, D = src_T_ref.shape[0], depth_hypotheses.shape[1]
+) -> GridMaps:
+    """The :class:`GridMaps` of ``src_T_ref (B, 4, 4)`` for a reference grid ``(H, W)`` and a source image
+    ``(H_src, W_src)`` (no input checks), in ``src_T_ref``'s dtype; differentiable, never under autocast.
+
+    ``pixels`` (:func:`homogeneous_pixels` of ``ref_size``) may be passed to reuse them across calls.
+    """
     if pixels is None:
         pixels = homogeneous_pixels(ref_size, src_T_ref.device, src_T_ref.dtype)
-    rays = torch.matmul(src_T_ref[:, :3, :3], pixels.to(src_T_ref.dtype))  # (B, 3, HW)
-    depth = _compact(depth_hypotheses).to(src_T_ref.dtype).reshape(B, 1, D, -1)  # (B, 1, D, HW or 1)
-    # the official order of operations (rotate, scale by depth, then translate) and its rounding:
-    # a fused multiply-add would be faster but moves the grid by an ulp, which random features amplify
-    points = rays.unsqueeze(2) * depth
-    translation = src_T_ref[:, :3, 3].view(B, 3, 1, 1)
-    return points + translation if points.requires_grad else points.add_(translation)
+    with torch.autocast(src_T_ref.device.type, enabled=False):
+        rays = torch.matmul(src_T_ref[:, :3, :3], pixels.to(src_T_ref.dtype))  # (B, 3, HW), as officially
+    half_size = ((src_size[1] - 1) / 2, (src_size[0] - 1) / 2)
+    return GridMaps(rays, src_T_ref[:, :3, 3:], (int(ref_size[0]), int(ref_size[1])), half_size)
+
+
+def grid_from_maps(
+    maps: GridMaps, depth_hypotheses: torch.Tensor, eps: float = 1e-6
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The grid and in-front mask of ``depth_hypotheses`` (``(B, D)`` or ``(B, D, H, W)``) from
+    :class:`GridMaps` (see :func:`homography_grid`), in the maps' dtype.
+
+    Without autograd (or when neither the maps nor the hypotheses need a gradient) it is computed in
+    place, in contiguous planes, and written into the interleaved grid by the pass that also moves the
+    points behind the camera out; otherwise (and while compiling) out of place, differentiably, and
+    clamped to ``[-3, 3]``. Both give the same bits inside that range (and sample the same outside it).
+    """
+    rays, translation, (height, width), (half_w, half_h) = maps
+    B, D = depth_hypotheses.shape[0], depth_hypotheses.shape[1]
+    depth = _compact(depth_hypotheses).to(rays.dtype).reshape(B, 1, D, -1)  # (B, 1, D, HW or 1)
+    needs_grad = torch.is_grad_enabled() and (rays.requires_grad or translation.requires_grad or depth.requires_grad)
+    if needs_grad or torch.compiler.is_compiling():  # compiled graphs fuse this themselves
+        # the official order: scale the rays by depth, translate, divide, normalise
+        points = rays.unsqueeze(2) * depth + translation.unsqueeze(-1)  # (B, 3, D, HW)
+        in_front = points[:, 2] > eps
+        z = torch.where(in_front, points[:, 2], torch.ones_like(points[:, 2]))
+        grid = torch.stack([points[:, 0] / z / half_w - 1.0, points[:, 1] / z / half_h - 1.0], dim=-1)
+        grid = torch.where(in_front[..., None], grid, torch.full_like(grid, _OUTSIDE)).clamp(-_OUTSIDE, _OUTSIDE)
+        return grid.view(B, D, height, width, 2), in_front.view(B, D, height, width)
+    depth = depth[:, 0]  # (B, D, HW or 1)
+    z = torch.mul(rays[:, 2:], depth).add_(translation[:, 2:])  # (B, D, HW)
+    in_front = z > eps
+    grid = rays.new_empty(B, D, height * width, 2)
+    outside = rays.new_full((), _OUTSIDE)
+    coordinate = torch.empty_like(z)  # one contiguous plane, reused by both axes
+    for axis, half in ((0, half_w), (1, half_h)):
+        torch.mul(rays[:, axis : axis + 1], depth, out=coordinate).add_(translation[:, axis : axis + 1])
+        coordinate.div_(z).div_(half).sub_(1.0)
+        # the only interleaved write; z > eps bounds |u| and |v|, so only points behind the camera move out
+        torch.where(in_front, coordinate, outside, out=grid[..., axis])
+    return grid.view(B, D, height, width, 2), in_front.view(B, D, height, width)
 
 
 def homography_grid(
@@ -83,33 +157,14 @@ def homography_grid(
     Returns:
         ``(grid, in_front)``: align-corners-normalised source coordinates ``(B, D, H, W, 2)`` (x first;
         points at or behind the camera are moved outside the image) and the bool in-front mask
-        ``(B, D, H, W)``.
+        ``(B, D, H, W)``, in ``src_T_ref``'s dtype.
 
     Convention:
-        ``grid = (u / ((W_src - 1) / 2) - 1, v / ((H_src - 1) / 2) - 1)`` with ``(u, v)`` the source pixel.
+        ``grid = (u / ((W_src - 1) / 2) - 1, v / ((H_src - 1) / 2) - 1)`` with ``(u, v)`` the source pixel:
+        :func:`grid_from_maps` of :func:`homography_grid_maps`.
     """
-    height, width = ref_size
-    B, D = src_T_ref.shape[0], depth_hypotheses.shape[1]
-    points = _source_points(src_T_ref, depth_hypotheses, ref_size, pixels)
-    z = points[:, 2]
-    in_front = z > eps
-    half_w, half_h = (src_size[1] - 1) / 2, (src_size[0] - 1) / 2
-    if points.requires_grad or torch.compiler.is_compiling():  # compiled graphs fuse this themselves
-        z = torch.where(in_front, z, torch.ones_like(z))
-        grid = torch.stack([points[:, 0] / z / half_w - 1.0, points[:, 1] / z / half_h - 1.0], dim=-1)
-        grid = torch.where(in_front[..., None], grid, torch.full_like(grid, _OUTSIDE)).clamp(-_OUTSIDE, _OUTSIDE)
-    else:  # the same arithmetic, written in place into one interleaved buffer
-        grid = points.new_empty(B, D, height * width, 2)
-        gx, gy = grid[..., 0], grid[..., 1]
-        torch.div(points[:, 0], z, out=gx)
-        torch.div(points[:, 1], z, out=gy)
-        del points
-        gx.div_(half_w).sub_(1.0)
-        gy.div_(half_h).sub_(1.0)
-        # z > eps bounds |u| and |v|, so only points behind the camera need moving out
-        if torch.compiler.is_compiling() or not bool(in_front.all()):
-            grid.masked_fill_(~in_front.unsqueeze(-1), _OUTSIDE)
-    return grid.view(B, D, height, width, 2), in_front.view(B, D, height, width)
+    maps = homography_grid_maps(src_T_ref, ref_size, src_size, pixels)
+    return grid_from_maps(maps, depth_hypotheses, eps)
 
 
 def inside_mask(grid: torch.Tensor, in_front: torch.Tensor) -> torch.Tensor:
