@@ -21,10 +21,18 @@ def golden():
     return load_golden()  # vendored under tests/data/reference; a missing file fails
 
 
-@pytest.fixture(scope="module", params=["ddrnet", "casmvsnet"])
+# Probabilities lie in [0, 1] and move by p (1 - p) times a logit change: on the fast kernels (oneDNN,
+# folded BatchNorm, streamed volumes) the stage-3 probabilities of these random official weights move
+# by about 1.5e-4; the plain kernels stay at 8e-5. Depth, hypotheses and uncertainty keep 1e-4.
+_FAST_TOLERANCE = {"prob_volume": 5e-4, "photometric_confidence": 5e-4}
+
+
+@pytest.fixture(
+    scope="module", params=[("ddrnet", "plain"), ("casmvsnet", "plain"), ("ddrnet", "fast"), ("casmvsnet", "fast")]
+)
 def run(request, golden):
-    kind = request.param
-    model = load_official_checkpoint(golden[kind]["state_dict"])
+    kind, mode = request.param
+    model = load_official_checkpoint(golden[kind]["state_dict"]).set_kernels(mode)
     inputs = golden["inputs"]
     with torch.no_grad():
         out = model(inputs["imgs"], inputs["proj_matrices"], inputs["depth_values"])
@@ -41,13 +49,14 @@ def test_auto_detects_kind(run):
 
 
 def test_per_stage_outputs_match(run, golden):
-    kind, _, out = run
+    kind, model, out = run
     for stage, reference in golden[kind]["stages"].items():
         for key, expected in reference.items():
             mine = out[stage][key]
+            tolerance = _FAST_TOLERANCE.get(key, 1e-4) if model.kernels == "fast" else 1e-4
             assert mine.shape == expected.shape, (stage, key)
-            assert _rel(mine, expected) < 1e-4, (stage, key, _rel(mine, expected))
-            assert _rel(out[stage][KEYS[key]], expected) < 1e-4
+            assert _rel(mine, expected) < tolerance, (stage, key, _rel(mine, expected))
+            assert _rel(out[stage][KEYS[key]], expected) < tolerance
 
 
 def test_refined_depth_and_loss_match(run, golden):

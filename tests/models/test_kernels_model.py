@@ -1,83 +1,101 @@
-"""The lean inference path (streamed cost volume, oneDNN, channels-last, folded BN) equals the plain one."""
+"""The fast kernel policy (streamed cost volume, oneDNN, channels-last, folded BN) equals the plain one."""
+
+import warnings
 
 import pytest
 import torch
 
-import mvsblocks.models.ddrnet as ddrnet_module
-import mvsblocks.models.stage as stage_module
-import mvsblocks.nn.onednn as onednn
 from mvsblocks.cost import CostVolume
 from mvsblocks.models import DDRNet, DDRNetConfig
+from mvsblocks.nn import use_kernels
 from tests.models._toy import toy_inputs
 
-
-def _set_threshold(monkeypatch, value):
-    for module in (onednn, stage_module, ddrnet_module):
-        monkeypatch.setattr(module, "MIN_ELEMENTS", value)
+_KERNELS = ("_convolution_pointwise", "_convolution_transpose_pointwise")
 
 
-@pytest.mark.parametrize("sampler", ["learned", "fixed"])
-def test_lean_equals_plain(monkeypatch, sampler):
-    torch.manual_seed(0)
-    model = DDRNet(DDRNetConfig(sampler=sampler)).eval()
+def _randomise_bn(model):
     with torch.no_grad():  # non-trivial BN statistics, so folding is exercised
         for m in model.modules():
             if isinstance(m, torch.nn.modules.batchnorm._BatchNorm):
                 m.running_mean.uniform_(-0.1, 0.1)
                 m.running_var.uniform_(0.8, 1.2)
-    imgs, cams, dv = toy_inputs(V=3, H=64, W=96)
-    _set_threshold(monkeypatch, 1 << 60)
-    with torch.inference_mode():
-        plain = model(imgs, cams, dv)
-    _set_threshold(monkeypatch, 0)  # everything takes the lean path
-    calls = []
+
+
+def _record(monkeypatch) -> tuple[list[str], list[int]]:
+    """Record every direct oneDNN convolution call and every streamed cost volume."""
+    calls: list[str] = []
+    for name in _KERNELS:
+        kernel = getattr(torch.ops.mkldnn, name)
+        monkeypatch.setattr(
+            torch.ops.mkldnn, name, lambda *a, _k=kernel, _n=name, **kw: calls.append(_n) or _k(*a, **kw)
+        )
+    streamed: list[int] = []
     original = CostVolume.stream_first_block
-    monkeypatch.setattr(CostVolume, "stream_first_block", lambda *a, **k: calls.append(1) or original(*a, **k))
+    monkeypatch.setattr(CostVolume, "stream_first_block", lambda *a, **k: streamed.append(1) or original(*a, **k))
+    return calls, streamed
+
+
+@pytest.mark.parametrize("sampler", ["learned", "fixed"])
+def test_fast_inference_equals_plain(monkeypatch, sampler):
+    torch.manual_seed(0)
+    model = DDRNet(DDRNetConfig(sampler=sampler)).eval()
+    _randomise_bn(model)
+    imgs, cams, dv = toy_inputs(V=3, H=64, W=96)
     with torch.inference_mode():
-        lean = model(imgs, cams, dv)
-    assert len(calls) == 3
-    for a, b in zip(lean.stages, plain.stages):
+        plain = model.set_kernels("plain")(imgs, cams, dv)
+    calls, streamed = _record(monkeypatch)
+    with torch.inference_mode():
+        fast = model.set_kernels("fast")(imgs, cams, dv)
+    assert len(streamed) == 3 and set(calls) == set(_KERNELS)  # every size takes the fast path
+    for a, b in zip(fast.stages, plain.stages):
         assert torch.allclose(a.hypotheses, b.hypotheses, rtol=1e-5)
         assert ((a.depth - b.depth).abs().max() / b.depth.abs().max()) < 1e-5
         assert (a.probability - b.probability).abs().max() < 1e-4
 
 
-def test_training_mode_never_takes_the_lean_path(monkeypatch):
-    model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).train()
-    _set_threshold(monkeypatch, 0)
-    monkeypatch.setattr(CostVolume, "stream_first_block", lambda *a, **k: pytest.fail("lean path under grad"))
-    imgs, cams, dv = toy_inputs(V=2, H=32, W=32)
-    out = model(imgs, cams, dv)
-    sum(s.depth.mean() for s in out.stages).backward()
-    assert all(p.grad is not None for p in model.feature.parameters())
-
-
-def _record_onednn_convolutions(monkeypatch) -> list[str]:
-    """Record every call of the oneDNN convolution kernels that :func:`onednn.conv_forward` dispatches to."""
-    calls = []
-    for name in ("_convolution_pointwise", "_convolution_transpose_pointwise"):
-        kernel = getattr(torch.ops.mkldnn, name)
-        monkeypatch.setattr(
-            torch.ops.mkldnn, name, lambda *a, _k=kernel, _n=name, **kw: calls.append(_n) or _k(*a, **kw)
-        )
-    return calls
-
-
-def test_set_lean_inference_off_keeps_the_plain_path(monkeypatch):
-    model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).eval().set_lean_inference(False)
-    assert not model.lean_inference
-    _set_threshold(monkeypatch, 0)  # every convolution is large enough for oneDNN
-    streamed = []
-    original = CostVolume.stream_first_block
-    monkeypatch.setattr(CostVolume, "stream_first_block", lambda *a, **k: streamed.append(1) or original(*a, **k))
-    used = _record_onednn_convolutions(monkeypatch)
+def test_plain_uses_no_onednn_call_and_no_streaming(monkeypatch):
+    model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).eval().set_kernels("plain")
+    calls, streamed = _record(monkeypatch)
     imgs, cams, dv = toy_inputs(V=2, H=32, W=32)
     with torch.inference_mode():
         out = model(imgs, cams, dv)
     assert torch.isfinite(out.depth).all()
-    assert used == [] and streamed == []  # off: no convolution goes to oneDNN, no volume is streamed
-    assert model.set_lean_inference(True).lean_inference
-    with torch.inference_mode():  # the recorders see the lean path when it is on
-        lean = model(imgs, cams, dv)
-    assert len(streamed) == 3 and "_convolution_pointwise" in used and "_convolution_transpose_pointwise" in used
-    assert ((lean.depth - out.depth).abs().max() / out.depth.abs().max()) < 1e-5
+    assert calls == [] and streamed == []
+    model.set_kernels(None)  # back to the ambient policy, fast by default
+    with torch.inference_mode():
+        model(imgs, cams, dv)
+    assert len(streamed) == 3
+    calls.clear()
+    with torch.inference_mode(), use_kernels("plain"):  # the ambient policy, for models that follow it
+        model(imgs, cams, dv)
+    assert calls == []
+
+
+def test_pinned_mode_overrides_the_ambient_one(monkeypatch):
+    model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).eval().set_kernels("fast")
+    calls, _ = _record(monkeypatch)
+    imgs, cams, dv = toy_inputs(V=2, H=32, W=32)
+    with torch.inference_mode(), use_kernels("plain"):
+        model(imgs, cams, dv)
+    assert calls
+
+
+def test_training_never_streams_but_uses_onednn(monkeypatch):
+    model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).train()
+    monkeypatch.setattr(CostVolume, "stream_first_block", lambda *a, **k: pytest.fail("streamed under grad"))
+    calls, _ = _record(monkeypatch)
+    imgs, cams, dv = toy_inputs(V=2, H=32, W=32)
+    out = model(imgs, cams, dv)
+    sum(s.depth.mean() for s in out.stages).backward()
+    assert set(calls) == set(_KERNELS)
+    assert all(p.grad is not None for p in model.feature.parameters())
+
+
+def test_set_kernels_rejects_unknown_modes_and_deprecated_alias_maps():
+    model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8)))
+    with pytest.raises(ValueError, match="mode"):
+        model.set_kernels("turbo")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert model.set_lean_inference(False).kernels == "plain"
+    assert any(issubclass(w.category, DeprecationWarning) for w in caught)

@@ -2,8 +2,15 @@ import pytest
 import torch
 from torch import nn
 
-import mvsblocks.nn.onednn as onednn
-from mvsblocks.nn import ConvNormAct2d, ConvNormAct3d, ConvTransposeNormAct3d, CostRegularizer3d, FeaturePyramid
+from mvsblocks.nn import (
+    ConvNormAct2d,
+    ConvNormAct3d,
+    ConvTransposeNormAct3d,
+    CostRegularizer3d,
+    FeaturePyramid,
+    use_kernels,
+)
+from mvsblocks.nn.kernels import conv_backend
 from tests.data.reference import official_shapes
 
 
@@ -45,36 +52,75 @@ def _randomise_bn(module):
 @pytest.mark.parametrize("cls, shape", [(ConvNormAct3d, (1, 4, 6, 8, 10)), (ConvTransposeNormAct3d, (1, 4, 3, 4, 5))])
 def test_folded_batchnorm_equals_conv_then_bn(cls, shape):
     kwargs = {"stride": 2, "output_padding": 1} if cls is ConvTransposeNormAct3d else {}
-    block = cls(4, 6, **kwargs).eval().double()
+    block = cls(4, 6, **kwargs).eval()
     _randomise_bn(block)
-    x = torch.rand(*shape, dtype=torch.float64)
+    x = torch.rand(*shape)
+    reference = block.double()
     with torch.no_grad():
-        expected = block.act(block.bn(block.conv(x)))
-        block.fold_norm = True
+        expected = reference.act(reference.bn(reference.conv(x.double())))  # the unfolded float64 oracle
+    block.float()
+    with torch.no_grad():
         assert block.can_fold(x)
         folded = block(x)
-    assert torch.allclose(folded, expected, atol=1e-12)
+        with use_kernels("plain"):
+            assert not block.can_fold(x)  # plain never folds
+    assert torch.allclose(folded.double(), expected, atol=1e-5)
     block.train()
     assert not block.can_fold(x)  # batch statistics cannot be folded
 
 
-def test_onednn_path_equals_default_path(monkeypatch):
+@pytest.mark.parametrize("shape", [(1, 8, 8, 16, 24), (1, 8, 8, 64, 16)])  # the second: conv11 in 4 row bands
+def test_onednn_path_equals_default_path(shape):
     torch.manual_seed(0)
     net = CostRegularizer3d(8).eval()
     _randomise_bn(net)
-    x = torch.rand(1, 8, 8, 16, 24)
+    x = torch.rand(*shape)
     with torch.no_grad():
-        expected = net(x)
-        monkeypatch.setattr(onednn, "MIN_ELEMENTS", 0)
-        assert onednn.use_onednn(x, net.conv0.conv.weight)
-        fast = net(x.contiguous(memory_format=torch.channels_last_3d))
+        with use_kernels("plain"):
+            expected = net(x)
+        assert conv_backend(x, net.conv0.conv.weight) == "onednn"
+        fast = net(x)
     assert torch.allclose(fast, expected, atol=1e-4, rtol=1e-4)
 
 
-def test_grad_path_never_uses_onednn(monkeypatch):
-    monkeypatch.setattr(onednn, "MIN_ELEMENTS", 0)
+def test_grad_path_uses_onednn_with_autograd():
     block = ConvNormAct2d(3, 4)
-    assert not onednn.use_onednn(torch.rand(1, 3, 8, 8), block.conv.weight)
-    out = block(torch.rand(2, 3, 8, 8, requires_grad=True))
+    x = torch.rand(2, 3, 8, 8, requires_grad=True)
+    assert conv_backend(x, block.conv.weight) == "onednn_autograd"
+    with torch.no_grad():
+        assert conv_backend(x, block.conv.weight) == "onednn"
+    with use_kernels("plain"):
+        assert conv_backend(x, block.conv.weight) == "default"
+    out = block(x)
     out.sum().backward()
-    assert block.conv.weight.grad is not None
+    assert block.conv.weight.grad is not None and x.grad is not None
+
+
+@pytest.mark.parametrize("height", [1, 2, 5])
+def test_row_bands_of_the_transposed_block_equal_its_forward(height):
+    torch.manual_seed(0)
+    block = ConvTransposeNormAct3d(4, 3, stride=2, output_padding=1).eval()
+    _randomise_bn(block)
+    assert block.can_slice_rows() and not block.train().can_slice_rows()
+    block.eval()
+    x = torch.randn(1, 4, 2, height, 5)
+    with torch.no_grad():
+        with use_kernels("plain"):
+            whole = block(x)  # the oracle: PyTorch's own transposed convolution of the whole volume
+        for start in range(0, 2 * height, 2):
+            for stop in range(start + 2, 2 * height + 1, 2):
+                part = block.forward_rows(x, start, stop)
+                assert torch.allclose(part, whole[:, :, :, start:stop], atol=1e-5), (start, stop)
+    with pytest.raises(ValueError, match="even"):
+        block.forward_rows(x, 1, 2)
+
+
+@pytest.mark.parametrize("mode", ["fast", "plain"])
+def test_nan_inputs_stay_nan_on_every_kernel_path(mode):
+    """oneDNN's fused ReLU maps NaN to 0; the policy must keep PyTorch's NaN-propagating ReLU."""
+    net = CostRegularizer3d(4).eval()
+    x = torch.rand(1, 4, 8, 16, 16)
+    x[0, 0, 4, 8, 8] = float("nan")
+    with torch.no_grad(), use_kernels(mode):
+        assert torch.isnan(net(x)).any()
+        assert torch.isnan(ConvNormAct2d(4, 4).eval()(x[:, :, 4])).any()

@@ -9,6 +9,7 @@ Convention:
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from typing import Any, Optional, Union
@@ -16,7 +17,15 @@ from typing import Any, Optional, Union
 import torch
 from torch import nn
 
-from mvsblocks._checks import Rule, check_dim_size, check_floating, check_nonempty, check_rules, check_shape
+from mvsblocks._checks import (
+    Rule,
+    check_choice,
+    check_dim_size,
+    check_floating,
+    check_nonempty,
+    check_rules,
+    check_shape,
+)
 from mvsblocks.geometry.cameras import Cameras, check_casmvsnet_layout
 from mvsblocks.geometry.homography_grid import sampling_dtype
 from mvsblocks.geometry.validation import depth_values_rules, extrinsics_rules, intrinsics_rules
@@ -36,8 +45,7 @@ from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.models.official_keys import library_to_official_keys, official_to_library_keys
 from mvsblocks.models.outputs import DDRNetOutput, StageOutput
 from mvsblocks.nn.dtypes import parameter_dtype
-from mvsblocks.nn.kernels import set_fast_inference
-from mvsblocks.nn.onednn import MIN_ELEMENTS
+from mvsblocks.nn.kernels import KERNEL_MODES, use_kernels
 from mvsblocks.ranges.sampler_base import PreviousStage
 from mvsblocks.ranges.scene import SceneRange
 from mvsblocks.settings import from_plain
@@ -116,6 +124,7 @@ class DDRNet(nn.Module):
         self.stages = nn.ModuleList(
             build_stage(config, k, channels[k], regularizers, rems) for k in range(config.num_stages)
         )
+        self.kernels: Optional[str] = None  # see set_kernels
         self._register_load_state_dict_pre_hook(_accept_official_keys, with_module=True)
 
     # ------------------------------------------------------------------ inputs
@@ -181,12 +190,8 @@ class DDRNet(nn.Module):
     def _features(self, imgs: torch.Tensor) -> list[torch.Tensor]:
         """Per-stage features ``(B, V, C_k, H_k, W_k)``, one FPN pass per view (BN statistics per view)."""
         stacked: list[Optional[torch.Tensor]] = [None] * self.config.num_stages
-        # large inference inputs run channels-last (oneDNN's layout); small ones keep the official kernels
-        elements = imgs[:, 0].numel() * self.feature.out_channels[-1]
-        large = self.lean_inference and not torch.is_grad_enabled() and elements >= MIN_ELEMENTS
-        layout = torch.channels_last if large else torch.contiguous_format
         for view in range(imgs.shape[1]):
-            for k, feat in enumerate(self.feature(imgs[:, view].contiguous(memory_format=layout))):
+            for k, feat in enumerate(self.feature(imgs[:, view])):
                 if stacked[k] is None:
                     stacked[k] = feat.new_empty(feat.shape[0], imgs.shape[1], *feat.shape[1:])
                 stacked[k][:, view] = feat
@@ -205,6 +210,12 @@ class DDRNet(nn.Module):
         Returns:
             :class:`DDRNetOutput` with one :class:`StageOutput` per stage.
         """
+        if self.kernels is None or torch.compiler.is_compiling():
+            return self._forward(imgs, cameras, depth_values)
+        with use_kernels(self.kernels):
+            return self._forward(imgs, cameras, depth_values)
+
+    def _forward(self, imgs: torch.Tensor, cameras: CameraInput, depth_values: torch.Tensor) -> DDRNetOutput:
         rules = self._validate(imgs, depth_values)
         stage_proj, camera_rules = self._stage_projections(cameras, imgs)
         check_rules(camera_rules + rules)  # every value check of the call, one device sync
@@ -235,24 +246,32 @@ class DDRNet(nn.Module):
         return out.replace(lo=lo, hi=hi, refined_depth=refined)
 
     # ------------------------------------------------------------------ helpers
-    @property
-    def lean_inference(self) -> bool:
-        """Whether inference takes the lean path (see :meth:`set_lean_inference`)."""
-        return all(stage.lean_inference for stage in self.stages)
+    def set_kernels(self, mode: Optional[str] = "fast") -> DDRNet:
+        """Pin the kernel policy of this model's forward (:mod:`mvsblocks.nn.kernels`); returns ``self``.
+
+        Args:
+            mode: ``"fast"``: on the CPU, float32 convolutions run on oneDNN in channels-last, in training
+                and in inference (folded BatchNorm, cost volumes streamed through the first
+                3D block without autograd). ``"plain"``: PyTorch's default kernels and whole cost volumes,
+                what the official code runs. ``None``: follow the ambient policy
+                (:func:`mvsblocks.nn.use_kernels`, ``"fast"`` by default), the initial state.
+
+        Raises:
+            ValueError: an unknown mode.
+        """
+        if mode is not None:
+            check_choice(mode, "mode", KERNEL_MODES)
+        self.kernels = mode
+        return self
 
     def set_lean_inference(self, enabled: bool = True) -> DDRNet:
-        """Turn the lean inference path on (default) or off.
-
-        On: without autograd, large cost volumes are streamed through the first 3D block, large
-        convolutions go to oneDNN in channels-last with folded BatchNorm, and the FPN runs
-        channels-last. Off: every convolution keeps PyTorch's default kernels and the volumes are built
-        whole, the closest arithmetic to the official code at any input size (slower, 2.6× the memory at
-        the DTU test size). Small problems take the plain path either way.
-        """
-        for stage in self.stages:
-            stage.lean_inference = bool(enabled)
-        set_fast_inference(self, enabled)
-        return self
+        """Deprecated: ``set_kernels("fast" if enabled else "plain")``."""
+        warnings.warn(
+            "DDRNet.set_lean_inference is deprecated; use DDRNet.set_kernels('fast' | 'plain')",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.set_kernels("fast" if enabled else "plain")
 
     def loss(self) -> MultiStageDepthLoss:
         """The paper's loss (Eq. 9) with this config's weights: ``loss(out, depth_gt_ms, mask_ms)``."""

@@ -24,7 +24,7 @@ from mvsblocks.cost.module import CostVolume
 from mvsblocks.interfaces import StreamableRegularizer
 from mvsblocks.models.outputs import StageOutput
 from mvsblocks.nn.dtypes import cast_to_module, parameter_dtype
-from mvsblocks.nn.onednn import MIN_ELEMENTS
+from mvsblocks.nn.kernels import preferred_memory_format, streams_cost_volumes
 from mvsblocks.ranges.sampler_base import DepthRangeSampler, PreviousStage
 from mvsblocks.ranges.scene import SceneRange
 from mvsblocks.regression.soft_argmin import SoftArgmin
@@ -56,10 +56,9 @@ class DepthStage(nn.Module):
         soft_argmin: the :class:`mvsblocks.regression.SoftArgmin` applied to the logits (default: logits).
         rem: a REM applied to this stage's probability volume, or ``None``.
 
-    Attributes:
-        lean_inference: without autograd, stream large cost volumes through a
-            :class:`~mvsblocks.interfaces.StreamableRegularizer`'s first block instead of materialising
-            them (default True; see :mod:`mvsblocks.cost.fused`).
+    Under the ``"fast"`` kernel policy (:mod:`mvsblocks.nn.kernels`) and without autograd, the cost
+    volume is streamed through a :class:`~mvsblocks.interfaces.StreamableRegularizer`'s first block
+    instead of being materialised (:mod:`mvsblocks.cost.fused`); ``"plain"`` builds it whole.
 
     Shape:
         - features: ``(B, V, C, H, W)``; proj: ``(B, V, 4, 4)`` at this stage's resolution
@@ -90,7 +89,6 @@ class DepthStage(nn.Module):
         self.regularizer = regularizer
         self.soft_argmin = soft_argmin if soft_argmin is not None else SoftArgmin("logits")
         self.rem = rem
-        self.lean_inference = True
 
     @property
     def num_hypotheses(self) -> int:
@@ -117,32 +115,21 @@ class DepthStage(nn.Module):
         output = StageOutput(regressed.depth, regressed.confidence, probability, hypotheses.detach(), uncertainty)
         return StageResult(output, prev_bounds)
 
-    def _streams(self, features: torch.Tensor, hypotheses: torch.Tensor) -> bool:
-        """Stream the cost volume through the regulariser's first block: inference on large volumes only.
-
-        Small volumes (below :data:`mvsblocks.nn.onednn.MIN_ELEMENTS`) take the plain path, whose
-        numbers match the official code's to float rounding.
-        """
-        if not (self.lean_inference and isinstance(self.regularizer, StreamableRegularizer)):
+    def _streams(self, features: torch.Tensor) -> bool:
+        """Stream the cost volume through the regulariser's first block (the kernel policy decides when)."""
+        if not (streams_cost_volumes() and isinstance(self.regularizer, StreamableRegularizer)):
             return False
-        if torch.compiler.is_compiling():  # compiled graphs fuse the plain path themselves
-            return False
-        B, _, C, H, W = features.shape
-        elements = B * self.cost_volume.out_channels(C) * hypotheses.shape[1] * H * W
         # the streamed volume is built in the cost volume's dtype (>= float32): the block must share it
         same_dtype = parameter_dtype(self.regularizer) == torch.promote_types(features.dtype, torch.float32)
-        return (
-            elements >= MIN_ELEMENTS and same_dtype and self.cost_volume.can_stream_into(self.regularizer.first_block())
-        )
+        return same_dtype and self.cost_volume.can_stream_into(self.regularizer.first_block())
 
     def _regularised_cost(self, features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:
         """Logits ``(B, 1, D, H, W)``; in inference the cost volume may stream through the first block."""
-        if self._streams(features, hypotheses):
+        if self._streams(features):
             regularizer: StreamableRegularizer = self.regularizer  # type: ignore[assignment]
             first = self.cost_volume.stream_first_block(features, proj, hypotheses, regularizer.first_block())
             return regularizer.decode(first)
+        # built in the layout the regulariser's convolutions take (channels-last on the fast CPU path);
         # half-precision features give a float32 volume; a half-precision regulariser takes it in its dtype
-        return self.regularizer(cast_to_module(self.cost_volume(features, proj, hypotheses), self.regularizer))
-
-    def extra_repr(self) -> str:
-        return f"lean_inference={self.lean_inference}"
+        volume = self.cost_volume(features, proj, hypotheses, memory_format=preferred_memory_format(features))
+        return self.regularizer(cast_to_module(volume, self.regularizer))

@@ -2,7 +2,7 @@
 
 from mvsblocks.nn.dtypes import cast_to_module, parameter_dtype
 from mvsblocks.nn.fpn import FeaturePyramid
-from mvsblocks.nn.kernels import set_fast_inference
+from mvsblocks.nn.kernels import KERNEL_MODES, kernel_mode, use_kernels
 from mvsblocks.nn.layers import (
     ConvNormAct2d,
     ConvNormAct3d,
@@ -14,6 +14,7 @@ from mvsblocks.nn.layers import (
 from mvsblocks.nn.unet3d import CostRegularizer3d
 
 __all__ = [
+    "KERNEL_MODES",
     "ConvNormAct2d",
     "ConvNormAct3d",
     "ConvNormActNd",
@@ -23,6 +24,7 @@ __all__ = [
     "FeaturePyramid",
     "LayerFactory",
     "cast_to_module",
+    "kernel_mode",
     "parameter_dtype",
-    "set_fast_inference",
+    "use_kernels",
 ]

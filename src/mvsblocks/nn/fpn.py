@@ -14,6 +14,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from mvsblocks.interfaces import FeatureNet
+from mvsblocks.nn.kernels import apply_conv
 from mvsblocks.nn.layers import ConvNormAct2d, LayerFactory
 
 __all__ = ["FeaturePyramid"]
@@ -91,12 +92,12 @@ class FeaturePyramid(nn.Module, FeatureNet):
         for level in range(1, self.num_stages):
             encoded.append(getattr(self, f"conv{level}")(encoded[-1]))
         intra = encoded[-1]
-        outputs = [self.out1(intra)]
+        outputs = [apply_conv(self.out1, intra)]
         for i in range(1, self.num_stages):
-            lateral = getattr(self, f"inner{i}")(encoded[self.num_stages - 1 - i])
+            lateral = apply_conv(getattr(self, f"inner{i}"), encoded[self.num_stages - 1 - i])
             upsampled = F.interpolate(intra, scale_factor=2.0, mode="nearest")
             # without autograd, add in place: the finest level's 4·base channels are the FPN's largest tensors
             intra = upsampled.add_(lateral) if not torch.is_grad_enabled() else upsampled + lateral
             del lateral, upsampled
-            outputs.append(getattr(self, f"out{i + 1}")(intra))
+            outputs.append(apply_conv(getattr(self, f"out{i + 1}"), intra))
         return tuple(outputs)

@@ -1,27 +1,176 @@
-"""The inference-kernel switch of the library's blocks (see :mod:`mvsblocks.nn.onednn`)."""
+"""The kernel policy: the one place that picks the backend and memory format of every convolution.
+
+Two modes:
+
+- ``"fast"`` (default): on the CPU, float32 convolutions (2D and 3D, regular and transposed) run on
+  oneDNN in channels-last layout, in training (:class:`~mvsblocks.nn.onednn.OneDnnConvolution`, with
+  autograd) and in inference (:func:`~mvsblocks.nn.onednn.onednn_convolution`, with an eval-mode
+  BatchNorm folded into the weights); inference streams cost volumes through the first
+  3D block. Any size.
+- ``"plain"``: PyTorch's default choices everywhere, which is what the official code runs.
+
+Whatever the mode, the policy leaves PyTorch's choice alone on CUDA (cuDNN), for non-float32 dtypes,
+under ``torch.autocast`` and inside ``torch.compile`` (inductor picks its own kernels).
+
+The mode is a context variable: :func:`use_kernels` sets it for a block of code, and
+:meth:`mvsblocks.models.DDRNet.set_kernels` pins it for one model.
+
+Example:
+    >>> from mvsblocks.nn import CostRegularizer3d
+    >>> net = CostRegularizer3d(8).eval()
+    >>> x = torch.rand(1, 8, 8, 16, 16)
+    >>> with torch.no_grad():
+    ...     fast = net(x)
+    ...     with use_kernels("plain"):
+    ...         plain = net(x)
+    >>> bool((fast - plain).abs().max() < 1e-4), kernel_mode()
+    (True, 'fast')
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
+from typing import Optional
+
+import torch
+import torch.nn.functional as F
 from torch import nn
 
-from mvsblocks.nn.layers import ConvNormActNd
-from mvsblocks.nn.unet3d import CostRegularizer3d
+from mvsblocks._checks import check_choice
+from mvsblocks.nn.onednn import OneDnnConvolution, channels_last, is_transposed, onednn_convolution
 
-__all__ = ["set_fast_inference"]
+__all__ = [
+    "KERNEL_MODES",
+    "apply_conv",
+    "conv_backend",
+    "conv_forward",
+    "kernel_mode",
+    "preferred_memory_format",
+    "streams_cost_volumes",
+    "use_kernels",
+]
+
+#: the kernel modes (see the module docstring)
+KERNEL_MODES = ("fast", "plain")
+
+_MODE: ContextVar[str] = ContextVar("mvsblocks_kernels", default="fast")
 
 
-def set_fast_inference(root: nn.Module, enabled: bool) -> None:
-    """Let the blocks under ``root`` send large inference inputs to oneDNN (``True``) or keep PyTorch's kernels.
+def kernel_mode() -> str:
+    """The kernel mode in effect here: ``"fast"`` (default) or ``"plain"``."""
+    return _MODE.get()
 
-    Sets ``fast_inference`` on every :class:`mvsblocks.nn.ConvNormActNd` block and every
-    :class:`mvsblocks.nn.CostRegularizer3d` (its last convolution) under ``root``.
+
+@contextmanager
+def use_kernels(mode: str) -> Iterator[None]:
+    """Run the enclosed code with kernel mode ``mode`` (``"fast"`` or ``"plain"``).
+
+    Raises:
+        ValueError: an unknown mode.
+    """
+    check_choice(mode, "kernels", KERNEL_MODES)
+    token = _MODE.set(mode)
+    try:
+        yield
+    finally:
+        _MODE.reset(token)
+
+
+def _fast_cpu(x: torch.Tensor) -> bool:
+    """Fast mode, and ``x`` is a CPU float32 tensor that oneDNN can take outside autocast/compile."""
+    if torch.compiler.is_compiling() or _MODE.get() != "fast":
+        return False
+    return (
+        x.device.type == "cpu"
+        and x.dtype == torch.float32
+        and x.layout == torch.strided
+        and torch.backends.mkldnn.is_available()
+        and torch.backends.mkldnn.enabled
+        and not torch.is_autocast_enabled("cpu")
+    )
+
+
+def conv_backend(x: torch.Tensor, weight: torch.Tensor) -> str:
+    """The backend of a convolution of ``x`` with ``weight`` here and now.
+
+    Returns:
+        ``"onednn"`` (no autograd: direct oneDNN call), ``"onednn_autograd"``
+        (:class:`~mvsblocks.nn.onednn.OneDnnConvolution`) or ``"default"`` (PyTorch's choice).
+    """
+    if not (_fast_cpu(x) and weight.dtype == torch.float32):
+        return "default"
+    return "onednn_autograd" if torch.is_grad_enabled() else "onednn"
+
+
+def preferred_memory_format(x: torch.Tensor) -> torch.memory_format:
+    """The layout to build a convolution input like ``x`` in: channels-last on the fast CPU path, else contiguous.
 
     Example:
-        >>> net = CostRegularizer3d(8)
-        >>> set_fast_inference(net, False)
-        >>> net.fast_inference, net.conv0.fast_inference
-        (False, False)
+        >>> preferred_memory_format(torch.rand(1, 2, 3, 4, 5))
+        torch.channels_last_3d
     """
-    for module in root.modules():
-        if isinstance(module, (ConvNormActNd, CostRegularizer3d)):
-            module.fast_inference = bool(enabled)
+    return channels_last(x) if _fast_cpu(x) else torch.contiguous_format
+
+
+def streams_cost_volumes() -> bool:
+    """Whether inference may stream cost volumes through a regulariser's first block (fast mode, no autograd).
+
+    Streaming is a memory layout choice, not a kernel choice, so it applies on every device.
+    """
+    if torch.compiler.is_compiling():  # compiled graphs fuse the plain path themselves
+        return False
+    return _MODE.get() == "fast" and not torch.is_grad_enabled()
+
+
+def _default(conv: nn.Module, x, weight, bias, padding) -> torch.Tensor:
+    padding = tuple(conv.padding) if padding is None else tuple(padding)
+    if is_transposed(conv):
+        fn = F.conv_transpose3d if weight.dim() == 5 else F.conv_transpose2d
+        return fn(x, weight, bias, conv.stride, padding, conv.output_padding, conv.groups, conv.dilation)
+    fn = F.conv3d if weight.dim() == 5 else F.conv2d
+    return fn(x, weight, bias, conv.stride, padding, conv.dilation, conv.groups)
+
+
+def conv_forward(
+    conv: nn.Module,
+    x: torch.Tensor,
+    weight: torch.Tensor,
+    bias: Optional[torch.Tensor],
+    relu: bool = False,
+    padding: Optional[tuple[int, ...]] = None,
+) -> torch.Tensor:
+    """``conv``'s operation (regular or transposed, 2D or 3D) with the given parameters, on the policy's backend.
+
+    Args:
+        conv: the ``nn.ConvNd`` / ``nn.ConvTransposeNd`` whose hyper-parameters apply.
+        x: the input.
+        weight, bias: the parameters to use (e.g. with a folded norm).
+        relu: apply ReLU afterwards (in place without autograd; NaN stays NaN, as in PyTorch).
+        padding: override the padding (used to stream depth chunks; with autograd it takes PyTorch's
+            kernels).
+    """
+    backend = conv_backend(x, weight)
+    if backend == "onednn":
+        y = onednn_convolution(conv, x, weight, bias, padding)
+    elif backend == "onednn_autograd" and padding is None:
+        y = OneDnnConvolution.apply(x, weight, bias, conv)
+    else:
+        y = _default(conv, x, weight, bias, padding)
+    if relu:
+        y = torch.relu(y) if torch.is_grad_enabled() else torch.relu_(y)
+    return y
+
+
+def apply_conv(conv: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """``conv(x)`` on the policy's backend (for bare ``nn.ConvNd`` layers inside the library's blocks).
+
+    Example:
+        >>> conv = nn.Conv2d(3, 4, 1)
+        >>> apply_conv(conv, torch.rand(2, 3, 8, 8)).shape
+        torch.Size([2, 4, 8, 8])
+    """
+    if conv.padding_mode != "zeros":
+        return conv(x)
+    return conv_forward(conv, x, conv.weight, conv.bias)

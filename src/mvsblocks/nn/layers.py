@@ -14,7 +14,7 @@ from torch import nn
 from torch.nn.modules.batchnorm import _BatchNorm
 
 from mvsblocks.interfaces import DepthLocalBlock
-from mvsblocks.nn.onednn import conv_forward, use_onednn
+from mvsblocks.nn.kernels import conv_backend, conv_forward
 
 __all__ = [
     "ConvNormAct2d",
@@ -44,10 +44,6 @@ class ConvNormActNd(nn.Module):
 
     conv_type: type[nn.Module] = nn.Conv2d
     default_norm: type[nn.Module] = nn.BatchNorm2d
-    #: fold an eval-mode BatchNorm into the convolution when autograd is off (see :meth:`can_fold`)
-    fold_norm: Optional[bool] = None
-    #: let large inference inputs go to oneDNN (:mod:`mvsblocks.nn.onednn`); ``False`` keeps PyTorch's kernels
-    fast_inference: bool = True
 
     def __init__(
         self,
@@ -83,33 +79,32 @@ class ConvNormActNd(nn.Module):
         return self._apply_block(x, None)
 
     def _apply_block(self, x: torch.Tensor, padding: Optional[tuple[int, ...]]) -> torch.Tensor:
-        """The block with the convolution's padding replaced by ``padding`` (when given)."""
-        fast = self.fast_inference
+        """The block with the convolution's padding replaced by ``padding`` (when given).
+
+        The convolution's backend and layout come from the kernel policy (:mod:`mvsblocks.nn.kernels`).
+        """
+        if padding is None and self.conv.padding_mode != "zeros":
+            return self.act(self.bn(self.conv(x)))
         if self.can_fold(x):
             weight, bias = self.folded_parameters()
             relu = isinstance(self.act, nn.ReLU)
-            y = conv_forward(self.conv, x, weight, bias, relu=relu, padding=padding, allow_onednn=fast)
+            y = conv_forward(self.conv, x, weight, bias, relu=relu, padding=padding)
             return y if relu else self.act(y)
-        if padding is None and not (fast and use_onednn(x, self.conv.weight)):
-            return self.act(self.bn(self.conv(x)))
-        y = conv_forward(self.conv, x, self.conv.weight, self.conv.bias, padding=padding, allow_onednn=fast)
+        y = conv_forward(self.conv, x, self.conv.weight, self.conv.bias, padding=padding)
         return self.act(self.bn(y))
 
-    def can_fold(self, x: Optional[torch.Tensor] = None) -> bool:
-        """Whether this call may fold the norm into the convolution.
+    def can_fold(self, x: torch.Tensor) -> bool:
+        """Whether this call folds the norm into the convolution.
 
-        Folding needs autograd off and an eval-mode BatchNorm with running statistics: ``bn(conv(x))``
-        is then the convolution with rescaled weights and a bias, which saves passes over the (often
-        large) output. :attr:`fold_norm` decides: ``True`` always, ``False`` never, ``None`` (default)
-        only on the large inputs that go to oneDNN anyway (see :mod:`mvsblocks.nn.onednn`), so small
-        problems keep the official numbers exactly.
+        Folding needs an eval-mode BatchNorm with running statistics and the policy's direct oneDNN
+        inference call (:func:`mvsblocks.nn.kernels.conv_backend` ``== "onednn"``: fast mode, autograd
+        off, CPU float32): ``bn(conv(x))`` is then the convolution with rescaled weights and a bias,
+        which saves passes over the (often large) output. The ``"plain"`` mode never folds.
         """
         bn = self.bn
-        if self.fold_norm is False or torch.is_grad_enabled() or torch.compiler.is_compiling():
-            return False
         if not isinstance(bn, _BatchNorm) or bn.training or bn.running_mean is None:
             return False
-        return bool(self.fold_norm) or (x is not None and self.fast_inference and use_onednn(x, self.conv.weight))
+        return conv_backend(x, self.conv.weight) == "onednn"
 
     def is_depth_local(self) -> bool:
         """Whether output depth plane ``d`` reads only input planes ``d-1 .. d+1`` in the current mode.
@@ -203,3 +198,30 @@ class ConvTransposeNormAct3d(ConvNormActNd):
 
     conv_type = nn.ConvTranspose3d
     default_norm = nn.BatchNorm3d
+
+    def can_slice_rows(self) -> bool:
+        """Whether :meth:`forward_rows` applies: a 2× upsampling in height (kernel 3, stride 2, padding 1,
+        output padding 1, no groups or dilation) with no norm or an eval-mode BatchNorm."""
+        conv, norm = self.conv, self.bn
+        shape_ok = (conv.kernel_size[1], conv.stride[1], conv.padding[1], conv.output_padding[1]) == (3, 2, 1, 1)
+        shape_ok = shape_ok and conv.groups == 1 and conv.dilation[1] == 1 and conv.padding_mode == "zeros"
+        norm_ok = isinstance(norm, nn.Identity) or (isinstance(norm, _BatchNorm) and not norm.training)
+        return shape_ok and norm_ok
+
+    def forward_rows(self, x: torch.Tensor, start: int, stop: int) -> torch.Tensor:
+        """Output rows ``start:stop`` of :meth:`forward` (both even), from the input rows they need.
+
+        ``(B, C_in, D, H, W) → (B, C_out, 2D, stop - start, 2W)``; lets a decoder add its skip a band of
+        rows at a time instead of materialising the whole upsampled volume (see :meth:`can_slice_rows`).
+        Output row ``o`` reads input rows ``(o - 1) / 2 .. (o + 1) / 2``, so the band convolves input rows
+        ``start / 2 .. stop / 2`` with the block's own padding (the fastest oneDNN case) and keeps its first
+        ``stop - start`` output rows (only the last one of its ``stop - start + 2`` lacks an input row).
+
+        Raises:
+            ValueError: ``start`` or ``stop`` odd or outside ``[0, 2H]``.
+        """
+        limit = 2 * x.shape[3]
+        if start % 2 or stop % 2 or not 0 <= start < stop <= limit:
+            raise ValueError(f"`start`, `stop` must be even with 0 <= start < stop <= {limit}, got {start}, {stop}")
+        band = x[:, :, :, start // 2 : min(stop // 2 + 1, x.shape[3])]
+        return self._apply_block(band, None)[:, :, :, : stop - start]

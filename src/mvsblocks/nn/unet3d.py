@@ -13,8 +13,8 @@ import torch
 from torch import nn
 
 from mvsblocks.interfaces import StreamableRegularizer
+from mvsblocks.nn.kernels import apply_conv, streams_cost_volumes
 from mvsblocks.nn.layers import ConvNormAct3d, ConvTransposeNormAct3d, LayerFactory
-from mvsblocks.nn.onednn import conv_forward
 
 __all__ = ["CostRegularizer3d"]
 
@@ -49,7 +49,6 @@ class CostRegularizer3d(nn.Module, StreamableRegularizer):
         up = {"stride": 2, "padding": 1, "output_padding": 1, **blocks}
         self.in_channels = in_channels
         self.out_channels = 1
-        self.fast_inference = True  # see ConvNormAct3d.fast_inference
         self.conv0 = ConvNormAct3d(in_channels, b, **blocks)
         self.conv1 = ConvNormAct3d(b, 2 * b, stride=2, **blocks)
         self.conv2 = ConvNormAct3d(2 * b, 2 * b, **blocks)
@@ -73,7 +72,9 @@ class CostRegularizer3d(nn.Module, StreamableRegularizer):
         """Everything after ``conv0``: ``(B, base, D, H, W) → (B, 1, D, H, W)``.
 
         Without autograd the skip additions run in place and each skip is released as soon as it is
-        used, so at most two full-resolution activations are alive at once.
+        used. Under the ``"fast"`` kernel policy the last decoder block is also computed a band of rows
+        at a time and added into ``conv0`` in place (:meth:`ConvTransposeNormAct3d.forward_rows`), so the
+        upsampled full-resolution volume never exists whole (``conv0`` is then overwritten).
         """
         conv2 = self.conv2(self.conv1(conv0))
         conv4 = self.conv4(self.conv3(conv2))
@@ -82,11 +83,18 @@ class CostRegularizer3d(nn.Module, StreamableRegularizer):
             x = conv4 + self.conv7(x)
             x = conv2 + self.conv9(x)
             x = conv0 + self.conv11(x)
-            return self.prob(x)
+            return apply_conv(self.prob, x)
         x = self.conv7(x).add_(conv4)
         del conv4
         x = self.conv9(x).add_(conv2)
         del conv2
+        if streams_cost_volumes() and self.conv11.can_slice_rows():
+            rows = conv0.shape[3]
+            step = max(16, 2 * (rows // 16))  # about eight bands of rows, each with one extra output row
+            for start in range(0, rows, step):
+                stop = min(start + step, rows)
+                conv0[:, :, :, start:stop] += self.conv11.forward_rows(x, start, stop)
+            return apply_conv(self.prob, conv0)
         x = self.conv11(x).add_(conv0)
         del conv0
-        return conv_forward(self.prob, x, self.prob.weight, None, allow_onednn=self.fast_inference)
+        return apply_conv(self.prob, x)

@@ -1,0 +1,81 @@
+"""A whole training step on the fast kernels gives the plain path's gradients (float32, 1e-4 relative)."""
+
+import copy
+
+import pytest
+import torch
+from torch.utils.data import default_collate
+
+from mvsblocks.data import SyntheticMVSDataset
+from mvsblocks.models import DDRNet, DDRNetConfig
+from mvsblocks.nn import CostRegularizer3d, FeaturePyramid, use_kernels
+from mvsblocks.nn.onednn import OneDnnConvolution
+from mvsblocks.ranges import RangeEstimationModule
+
+
+def _smooth_ddrnet(config: DDRNetConfig) -> DDRNet:
+    """DDRNet with SiLU instead of ReLU everywhere (timm-style injected layers).
+
+    A ReLU network's step is not differentiable at its kinks: in float64, perturbing the images by
+    1e-7 (relative) moves the default DDRNet's gradients by about 2e-3, so no two float32
+    implementations can agree to 1e-4 there. With smooth activations the step is a smooth function and
+    float rounding only moves the gradients by rounding.
+    """
+    act = torch.nn.SiLU
+    return DDRNet(
+        config,
+        feature_net=FeaturePyramid(config.feature_channels, config.num_stages, act_layer=act),
+        regularizer_factory=lambda c, k: CostRegularizer3d(c, config.regularizer_channels[k], act_layer=act),
+        rem_factory=lambda d, k: RangeEstimationModule(d, config.rem_channels, config.rem_plain_last, act_layer=act),
+    )
+
+
+def _step_gradients(model, mode, batch):
+    """One whole training step's parameter gradients (forward, DDR loss, backward) under ``mode``."""
+    model.zero_grad(set_to_none=True)
+    with use_kernels(mode):
+        out = model(batch["imgs"], batch["proj_matrices"], batch["depth_values"])
+        loss, _ = model.loss()(out, batch["depth"], batch["mask"])
+        loss.backward()
+    return {name: p.grad.clone() for name, p in model.named_parameters() if p.grad is not None}
+
+
+@pytest.mark.parametrize("batch_size, sampler", [(1, "learned"), (2, "learned"), (2, "fixed")])
+def test_fast_step_gradients_equal_plain(batch_size, sampler):
+    dataset = SyntheticMVSDataset(batch_size, seed=3, num_views=3, height=64, width=96, num_depth=192)
+    batch = default_collate([dataset[i] for i in range(batch_size)])
+    torch.manual_seed(0)
+    model = _smooth_ddrnet(DDRNetConfig(num_hypotheses=(16, 8, 8), sampler=sampler)).train()
+    fast_model = copy.deepcopy(model)  # the same weights and BN statistics before the step
+    plain = _step_gradients(model, "plain", batch)
+    fast = _step_gradients(fast_model, "fast", batch)
+    assert plain.keys() == fast.keys() and len(plain) == len(list(model.parameters()))
+    worst = max(((fast[k] - plain[k]).abs().max() / plain[k].abs().max()).item() for k in plain)
+    assert worst <= 1e-4, worst
+    for a, b in zip(model.buffers(), fast_model.buffers()):  # train-mode BatchNorm statistics stay exact
+        assert torch.allclose(a.float(), b.float(), rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("transposed", [False, True])
+@pytest.mark.parametrize("shape", [(1, 3, 4, 6, 5), (2, 3, 4, 6, 5), (1, 3, 7, 6)])
+def test_onednn_convolution_gradients_match_float64(transposed, shape):
+    torch.manual_seed(0)
+    dims = len(shape) - 2
+    cls = {(2, False): torch.nn.Conv2d, (3, False): torch.nn.Conv3d}.get((dims, transposed))
+    if transposed:
+        cls = torch.nn.ConvTranspose3d if dims == 3 else torch.nn.ConvTranspose2d
+        conv = cls(3, 4, 3, stride=2, padding=1, output_padding=1)
+    else:
+        conv = cls(3, 4, 3, stride=1, padding=1)
+    x = torch.randn(shape, requires_grad=True)
+    y = OneDnnConvolution.apply(x, conv.weight, conv.bias, conv)
+    upstream = torch.randn_like(y)
+    gx, gw, gb = torch.autograd.grad(y, (x, conv.weight, conv.bias), upstream)
+    reference = copy.deepcopy(conv).double()
+    x64 = x.detach().double().requires_grad_()
+    y64 = reference(x64)
+    rx, rw, rb = torch.autograd.grad(y64, (x64, reference.weight, reference.bias), upstream.double())
+    assert torch.allclose(y.double(), y64, atol=1e-5)
+    for mine, exact in ((gx, rx), (gw, rw), (gb, rb)):
+        assert mine.shape == exact.shape
+        assert ((mine.double() - exact).abs().max() / exact.abs().max()) < 1e-5
