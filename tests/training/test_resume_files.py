@@ -24,8 +24,12 @@ def _lines(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
+#: wall-clock measures, which differ from run to run (the rest of a line is bitwise the same)
+WALL_CLOCK = {"time_s", "step_time_s", "data_wait_s", "data_wait_share"}
+
+
 def _without_time(records: list[dict]) -> list[dict]:
-    return [{k: v for k, v in r.items() if k != "time_s"} for r in records]
+    return [{k: v for k, v in r.items() if k not in WALL_CLOCK} for r in records]
 
 
 def test_resuming_an_older_checkpoint_drops_the_later_metrics(tmp_path):

@@ -45,7 +45,7 @@ __all__ = [
 PAPER_MILESTONE_FRACTIONS = (10 / 16, 12 / 16, 14 / 16)
 
 #: Options that belong to one invocation and are never inherited from a checkpoint on resume.
-RUN_LOCAL_KEYS = frozenset({"resume", "force", "max_steps", "device", "num_workers", "out"})
+RUN_LOCAL_KEYS = frozenset({"resume", "force", "max_steps", "device", "num_workers", "cache_mib", "out"})
 
 #: The :class:`DDRNetConfig` field names: the keys of the flat (legacy, command-line) form of ``model``.
 MODEL_KEYS = frozenset(f.name for f in dataclasses.fields(DDRNetConfig))
@@ -56,7 +56,7 @@ LEGACY_NULLABLE = frozenset({"depth_loss_weights", "refined_loss_weights"})
 
 #: The least value of each integer option (views: a reference and a source view; num_depth: an interval).
 _MINIMA = {"epochs": 1, "batch_size": 1, "train_size": 1, "val_size": 0, "views": 2, "num_depth": 2}
-_MINIMA |= {"val_every": 0, "num_workers": 0}
+_MINIMA |= {"val_every": 0, "cache_mib": 0}
 
 
 def lr_milestones(epochs: int, fractions: Sequence[float] = PAPER_MILESTONE_FRACTIONS) -> tuple[int, ...]:
@@ -171,7 +171,17 @@ class TrainConfig:
     max_steps: Optional[int] = setting(None, "Stop after this many optimiser steps in total (unset: no cap).")
     seed: int = setting(0, "Seeds Python, NumPy, torch, the DataLoader generator and its workers.")
     val_every: int = setting(1, "Validate every this many epochs (and after the last); 0 disables validation.")
-    num_workers: int = setting(0, "DataLoader workers.", flag="--workers")
+    num_workers: Optional[int] = setting(
+        None,
+        "DataLoader workers (unset: 1 for synthetic data, 0 for folders); an epoch whose items are all "
+        "cached loads in the main process.",
+        flag="--workers",
+    )
+    cache_mib: int = setting(
+        1024,
+        "MiB of rendered synthetic items kept in memory across epochs (training and validation); 0 renders "
+        "every item every epoch.",
+    )
     device: Optional[str] = setting(None, "Training device (unset: CUDA when available).", choices=("cpu", "cuda"))
     sync_bn: bool = setting(False, "Convert BatchNorm to SyncBatchNorm (distributed CUDA runs).")
     skip_nonfinite: bool = setting(
@@ -195,6 +205,8 @@ class TrainConfig:
             check_positive_int(getattr(self, name), name, minimum)
         if self.max_steps is not None:
             check_positive_int(self.max_steps, "max_steps", 1)
+        if self.num_workers is not None:
+            check_positive_int(self.num_workers, "num_workers", 0)
         check_number(self.lr, "lr", low=0)
         check_number(self.val_fraction, "val_fraction", low=0, high=1)
         check_number(self.interval_scale, "interval_scale", low=0)

@@ -1,28 +1,38 @@
-"""Datasets, samplers and loaders of the trainer.
+"""Datasets, samplers and loaders of the trainer, and the clock of the steps' data wait.
 
 Training order comes from a :class:`~torch.utils.data.DistributedSampler` (also in one process, with one
 replica), so it depends only on ``(seed, epoch)``; ``set_epoch`` is called every epoch. A resumed
 mid-epoch run skips the batches the checkpoint already consumed. Validation shards the items over
 ranks without padding (rank ``r`` takes items ``r, r + N, ...``), so all-reduced sums equal the
 single-process ones.
+
+Synthetic items are rendered once and kept (:class:`~mvsblocks.data.cache.CachedDataset`, up to
+``cache_mib`` for the training and validation sets together), so only the first epoch renders; it does
+so ahead of the steps in ``num_workers`` DataLoader workers (by default 1 for synthetic data), and an
+epoch whose items are all cached loads in the main process. A cached item equals a fresh render and the
+order is the sampler's, so the batches are the same with or without the cache and the workers.
+:class:`StepClock` measures how long each step waits for its batch.
 """
 
 from __future__ import annotations
 
 import math
 import random
-from collections.abc import Iterator, Sequence
+import statistics
+import time
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler, Subset
 
+from mvsblocks.data.cache import CachedDataset, ItemCache
 from mvsblocks.training.config import TrainConfig
 from mvsblocks.training.distributed import DistContext
 
-__all__ = ["SkipSampler", "build_datasets", "train_loader", "val_loader"]
+__all__ = ["SkipSampler", "StepClock", "build_datasets", "train_loader", "val_loader"]
 
 _MASK63 = (1 << 63) - 1
 
@@ -88,6 +98,9 @@ def build_datasets(config: TrainConfig) -> tuple[Dataset, Dataset]:
         }
         train = SyntheticMVSDataset(config.train_size, seed=config.data_seed, **size)
         val = SyntheticMVSDataset(config.val_size, seed=config.data_seed + 1, **size)
+        if config.cache_mib > 0:
+            cache = ItemCache(config.cache_mib * 2**20)
+            return CachedDataset(train, cache, "train"), CachedDataset(val, cache, "val")
         return train, val
     if not Path(config.data).is_dir():
         raise FileNotFoundError(f"data folder not found: {config.data} (or pass --data synthetic)")
@@ -122,6 +135,7 @@ class _Shard(Sampler[int]):
 
 
 def _seed_worker(worker_id: int) -> None:
+    torch.set_num_threads(1)  # the workers share the cores with the steps
     seed = torch.initial_seed() % 2**32
     np.random.seed(seed)
     random.seed(seed)
@@ -145,32 +159,127 @@ def steps_per_epoch(sampler: Sampler, config: TrainConfig) -> int:
     return steps
 
 
+class _Batches:
+    """A DataLoader's batches; with workers over a :class:`CachedDataset`, their items are stored on the way."""
+
+    def __init__(self, loader: DataLoader, cached: Optional[CachedDataset]) -> None:
+        self.loader, self.cached = loader, cached
+
+    def __len__(self) -> int:
+        return len(self.loader)
+
+    def __iter__(self) -> Iterator[Any]:
+        if self.cached is None:
+            return iter(self.loader)
+        return self.cached.filling(self.loader, self.loader.batch_sampler)  # type: ignore[arg-type]
+
+
+def _loader(
+    dataset: Dataset, sampler: Sampler[int], config: TrainConfig, ctx: DistContext, seed: int, *, train: bool
+) -> Iterable[Any]:
+    """The batches of ``sampler``'s items: workers unless every item is cached, cached items stored."""
+    workers = config.num_workers
+    if workers is None:  # synthetic items render ahead of the steps in a worker; validation is short
+        workers = 1 if train and config.synthetic else 0
+    cached = dataset if isinstance(dataset, CachedDataset) else None
+    if cached is not None and workers > 0 and cached.holds(sampler):
+        workers = 0  # nothing to render: copying the items out of the cache is faster than any worker
+    loader = DataLoader(
+        dataset,
+        batch_size=config.batch_size,
+        sampler=sampler,
+        drop_last=train,
+        num_workers=workers,
+        worker_init_fn=_seed_worker,
+        generator=torch.Generator().manual_seed(seed),
+        pin_memory=ctx.device.type == "cuda",
+    )
+    return _Batches(loader, cached if workers > 0 else None)
+
+
 def train_loader(
     dataset: Dataset, sampler: DistributedSampler, config: TrainConfig, ctx: DistContext, epoch: int, skip_batches: int
-) -> DataLoader:
-    """The loader of one epoch: ``set_epoch``, skip already-done batches, seeded generator and workers."""
+) -> Iterable[Any]:
+    """The batches of one epoch (with ``len``): ``set_epoch``, skip already-done batches, seeded workers."""
     sampler.set_epoch(epoch)
-    generator = torch.Generator().manual_seed(_mix(config.seed, epoch, ctx.rank))
-    return DataLoader(
-        dataset,
-        batch_size=config.batch_size,
-        sampler=SkipSampler(sampler, skip_batches * config.batch_size),
-        drop_last=True,
-        num_workers=config.num_workers,
-        worker_init_fn=_seed_worker,
-        generator=generator,
-        pin_memory=ctx.device.type == "cuda",
-    )
+    skipping = SkipSampler(sampler, skip_batches * config.batch_size)
+    return _loader(dataset, skipping, config, ctx, _mix(config.seed, epoch, ctx.rank), train=True)
 
 
-def val_loader(dataset: Dataset, config: TrainConfig, ctx: DistContext) -> DataLoader:
-    """The validation loader of this rank's shard (no shuffling, no padding)."""
-    return DataLoader(
-        dataset,
-        batch_size=config.batch_size,
-        sampler=_Shard(len(dataset), ctx.rank, ctx.world_size),  # type: ignore[arg-type]
-        num_workers=config.num_workers,
-        worker_init_fn=_seed_worker,
-        generator=torch.Generator().manual_seed(_mix(config.seed, -1, ctx.rank)),
-        pin_memory=ctx.device.type == "cuda",
-    )
+def val_loader(dataset: Dataset, config: TrainConfig, ctx: DistContext) -> Iterable[Any]:
+    """The validation batches of this rank's shard (no shuffling, no padding)."""
+    shard = _Shard(len(dataset), ctx.rank, ctx.world_size)  # type: ignore[arg-type]
+    return _loader(dataset, shard, config, ctx, _mix(config.seed, -1, ctx.rank), train=False)
+
+
+class StepClock:
+    """The wall-clock of one epoch's steps: how long each step waited for its batch, and each whole step.
+
+    A step starts when the loader is asked for its batch (``next``); its *wait* lasts until the batch is
+    ready on the device (``prepare``, e.g. the move), and the step ends at :meth:`step_done`. So the wait
+    is a part of the step, and the steps' sum is the time spent in them.
+
+    Example:
+        >>> clock = StepClock()
+        >>> for batch in clock.batches(range(3), prepare=lambda b: b * 2):
+        ...     clock.step_done()
+        >>> len(clock.steps), 0 <= clock.wait_s <= sum(clock.steps)
+        (3, True)
+    """
+
+    def __init__(self) -> None:
+        self.waits: list[float] = []
+        self.steps: list[float] = []
+        self._started: Optional[float] = None
+
+    def batches(self, iterable: Iterable[Any], prepare: Optional[Callable[[Any], Any]] = None) -> Iterator[Any]:
+        """The batches of ``iterable`` (through ``prepare``), each one's wait timed."""
+        iterator = iter(iterable)
+        while True:
+            started = time.perf_counter()
+            try:
+                batch = next(iterator)
+            except StopIteration:
+                return
+            if prepare is not None:
+                batch = prepare(batch)
+            self.waits.append(time.perf_counter() - started)
+            self._started = started
+            yield batch
+
+    def step_done(self) -> None:
+        """End the step of the last batch."""
+        if self._started is None:
+            raise RuntimeError("step_done() without a batch")
+        self.steps.append(time.perf_counter() - self._started)
+        self._started = None
+
+    @property
+    def wait_s(self) -> float:
+        """Seconds waited for the batches of the finished steps."""
+        return float(sum(self.waits[: len(self.steps)]))
+
+    @property
+    def median_step_s(self) -> Optional[float]:
+        """The median seconds per finished step (``None``: none)."""
+        return statistics.median(self.steps) if self.steps else None
+
+    def sums(self) -> list[float]:
+        """``[median step, 1 (0 without steps), wait, steps' sum]``: what :meth:`fields` reads, summed over ranks."""
+        median = self.median_step_s
+        return [median or 0.0, float(median is not None), self.wait_s, float(sum(self.steps))]
+
+    @staticmethod
+    def fields(sums: Sequence[float], world_size: int = 1) -> dict[str, Optional[float]]:
+        """The epoch record's timings from the :meth:`sums` of ``world_size`` ranks (means over the ranks).
+
+        Example:
+            >>> StepClock.fields([0.5, 1.0, 0.3, 2.0])
+            {'step_time_s': 0.5, 'data_wait_s': 0.3, 'data_wait_share': 0.15}
+        """
+        median_sum, ranks, wait, total = sums
+        return {
+            "step_time_s": round(median_sum / ranks, 4) if ranks else None,
+            "data_wait_s": round(wait / max(world_size, 1), 3),
+            "data_wait_share": round(min(wait / total, 1.0), 4) if total > 0 else None,
+        }

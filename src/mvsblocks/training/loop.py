@@ -2,17 +2,18 @@
 
 :func:`~mvsblocks.training.state.build_state` does everything before the first step (in the RNG order
 that keeps a resumed run bitwise the uninterrupted one); :class:`_Run` trains the remaining epochs, each
-one ``train epoch → validate when due → checkpoint``. A step whose loss, gradients or buffers are not
-finite (:class:`~mvsblocks.training.guard.StepGuard`, agreed over the ranks) is undone; it is then skipped
-and counted (``skip_nonfinite``) or it stops the run with a :class:`NonFiniteError` naming the step, after
-the last good state is saved as a mid-epoch checkpoint.
+one ``train epoch → validate when due → its line in metrics.jsonl → checkpoint``; each step's wait for its
+batch is timed (:class:`~mvsblocks.training.data.StepClock`) for the epoch's record. A step whose loss,
+gradients or buffers are not finite (:class:`~mvsblocks.training.guard.StepGuard`, agreed over the
+ranks) is undone; it is then skipped and counted (``skip_nonfinite``) or it stops the run with a
+:class:`NonFiniteError` naming the step, after the last good state is saved as a mid-epoch checkpoint.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NoReturn, Optional
 
@@ -21,7 +22,7 @@ from torch import nn
 
 from mvsblocks.training import checkpoint as ckpt
 from mvsblocks.training.config import TrainConfig
-from mvsblocks.training.data import train_loader, val_loader
+from mvsblocks.training.data import StepClock, train_loader, val_loader
 from mvsblocks.training.distributed import all_reduce_sum, barrier, broadcast_buffers, setup, teardown
 from mvsblocks.training.guard import NonFiniteError, StepGuard
 from mvsblocks.training.result import Progress, TrainResult
@@ -72,6 +73,10 @@ def _wrap(progress: Progress, iterable: Any, **kwargs: Any) -> Any:
         return progress(iterable)
 
 
+def _or_nan(value: Optional[float]) -> float:
+    return float("nan") if value is None else value
+
+
 def _set_postfix(bar: Any, **values: Any) -> None:
     setter = getattr(bar, "set_postfix", None)
     if callable(setter):
@@ -86,7 +91,8 @@ class _Run:
         self.guard = StepGuard(state.model, state.ctx)
         self.epoch, self.done, self.complete, self.stopped = -1, 0, True, False
         self.losses: list[float] = []
-        self.records: list[dict[str, Any]] = []
+        self.records: list[dict[str, Any]] = []  # validated epochs
+        self.epoch_records: list[dict[str, Any]] = []  # every epoch (the lines of metrics.jsonl)
         self.last_checkpoint: Optional[Path] = None
         self.checked_gradients = False
         self.loss_sum, self.loss_count, self.epoch_skipped = 0.0, 0, 0
@@ -98,7 +104,7 @@ class _Run:
         s = self.state
         return TrainResult(
             s.run_dir, self.epoch, self.complete, s.step, tuple(self.losses), tuple(self.records),
-            self.last_checkpoint, s.model, s.skipped,
+            self.last_checkpoint, s.model, s.skipped, tuple(self.epoch_records),
         )  # fmt: skip
 
     # ---------------------------------------------------------------------------------------- epochs
@@ -114,6 +120,7 @@ class _Run:
             self.epoch = epoch
             record = self._train_epoch(epoch)
             self._validate(epoch, record)
+            self._write_record(record)
             self._save_checkpoint()
             barrier(self.ctx)
             if self.stopped:
@@ -133,11 +140,13 @@ class _Run:
             desc, total = f"epoch {epoch + 1}/{config.epochs}", state.per_epoch - self.done
             batches = _wrap(self.progress, loader, desc=desc, total=total)
         state.network.train()
-        for batch in batches:
+        clock = StepClock()
+        for batch in clock.batches(batches, self._prepare):
             try:
                 value = self._train_step(batch)
             except NonFiniteError as error:
                 self._stop(error)
+            clock.step_done()
             self.done += 1
             if value is not None:
                 self.loss_sum, self.loss_count = self.loss_sum + value, self.loss_count + 1
@@ -149,12 +158,15 @@ class _Run:
         epoch_lr = state.optimizer.param_groups[0]["lr"]
         if self.complete:
             state.scheduler.step()
-        return self._epoch_record(epoch, epoch_lr, started)
+        return self._epoch_record(epoch, epoch_lr, started, clock)
+
+    def _prepare(self, batch: Mapping[str, Any]) -> dict[str, Any]:
+        """A loaded batch checked and on the device (timed as a part of the step's data wait)."""
+        check_ground_truth(batch)
+        return move_batch(batch, self.ctx.device)
 
     def _train_step(self, batch: Mapping[str, Any]) -> Optional[float]:
-        """One optimiser step; returns the loss (``None``: a non-finite step, skipped)."""
-        check_ground_truth(batch)
-        batch = move_batch(batch, self.ctx.device)
+        """One optimiser step on a prepared batch; returns the loss (``None``: a non-finite step, skipped)."""
         state = self.state
         self.guard.snapshot()
         out = state.network(batch["imgs"], batch["proj_matrices"], batch["depth_values"])
@@ -196,7 +208,7 @@ class _Run:
     def _stop(self, error: NonFiniteError) -> NoReturn:
         """Save the last good state (when the step was undone and the weights are finite), then raise."""
         self.complete = False
-        self.totals = self._totals()
+        self._reduce()
         note = f"; the last checkpoint is {self.last_checkpoint}" if self.last_checkpoint else ""
         if error.recoverable and self.state.run_dir is not None and self.guard.weights_problem() is None:
             path = self._save_checkpoint(keep_existing=True)
@@ -213,13 +225,15 @@ class _Run:
                 raise RuntimeError(message + " (DistributedDataParallel needs every parameter in the loss)")
             logger.warning(message)
 
-    def _totals(self) -> dict[str, Any]:
-        """The epoch's loss sum and count over every rank, and its skipped steps."""
-        totals = all_reduce_sum(torch.tensor([self.loss_sum, float(self.loss_count)], dtype=torch.float64), self.ctx)
-        return {"loss_sum": float(totals[0]), "loss_count": int(totals[1]), "skipped_steps": self.epoch_skipped}
+    def _reduce(self, extra: Sequence[float] = ()) -> list[float]:
+        """Set ``totals`` (the epoch's loss sum and count over every rank, its skipped steps); ``extra`` summed too."""
+        values = torch.tensor([self.loss_sum, float(self.loss_count), *extra], dtype=torch.float64)
+        sums = all_reduce_sum(values, self.ctx).tolist()
+        self.totals = {"loss_sum": sums[0], "loss_count": int(sums[1]), "skipped_steps": self.epoch_skipped}
+        return sums[2:]
 
-    def _epoch_record(self, epoch: int, lr: float, started: float) -> dict[str, Any]:
-        self.totals = self._totals()
+    def _epoch_record(self, epoch: int, lr: float, started: float, clock: StepClock) -> dict[str, Any]:
+        timings = StepClock.fields(self._reduce(clock.sums()), self.ctx.world_size)
         count = self.totals["loss_count"]
         train_loss = self.totals["loss_sum"] / count if count > 0 else None
         record: dict[str, Any] = {
@@ -230,14 +244,23 @@ class _Run:
             "train_loss": train_loss,
             "skipped_steps": self.epoch_skipped,
             "time_s": round(time.perf_counter() - started, 3),
+            **timings,
         }
         if self.ctx.is_main:
             loss_text = f"{train_loss:.4f}" if train_loss is not None else "n/a"
+            per_step, share = (_or_nan(timings[k]) for k in ("step_time_s", "data_wait_share"))
             logger.info(
-                "epoch %d/%d: step %d, train loss %s, lr %.3g, %.1f s",
+                "epoch %d/%d: step %d, train loss %s, lr %.3g, %.1f s, %.3f s/step, data wait %.1f %%",
                 *(epoch + 1, self.config.epochs, record["step"], loss_text, lr, record["time_s"]),
+                *(per_step, 100 * share),
             )
         return record
+
+    def _write_record(self, record: dict[str, Any]) -> None:
+        """Keep the epoch's record; rank 0 appends it to ``metrics.jsonl`` (validated or not)."""
+        self.epoch_records.append(record)
+        if self.ctx.is_main and self.state.run_dir is not None:
+            append_metrics(self.state.run_dir, record)
 
     # ---------------------------------------------------------------------------------------- validation, checkpoint
 
@@ -260,8 +283,6 @@ class _Run:
             *(record[f"within_{t}"] or 0.0 for t in (1, 2, 4)),
             record.get("stage1_coverage"),
         )
-        if state.run_dir is not None:
-            append_metrics(state.run_dir, record)
 
     def _save_checkpoint(self, keep_existing: bool = False) -> Optional[Path]:
         """Rank 0 writes the checkpoint of this position (atomically); returns its path (every rank)."""

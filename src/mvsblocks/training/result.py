@@ -24,10 +24,14 @@ class TrainResult:
         epoch_complete: whether that epoch ran to its end (False when ``max_steps`` stopped it).
         step: optimiser steps done in total (including those before a resume).
         losses: this process's training loss at every step of this invocation.
-        metrics: the validation records of this invocation (the lines of ``metrics.jsonl``).
+        metrics: the records of this invocation's validated epochs (``epoch_records`` with the validation
+            metrics).
         checkpoint: the last checkpoint written (rank 0), or ``None``.
         model: the trained model (unwrapped from DistributedDataParallel), in train mode on its device.
         skipped_steps: non-finite steps skipped in total (``skip_nonfinite``; including before a resume).
+        epoch_records: the record of every epoch of this invocation, validated or not (the lines of
+            ``metrics.jsonl``): position, train loss, timings (``step_time_s``, ``data_wait_s``,
+            ``data_wait_share``) and, after a validation, its metrics.
     """
 
     run_dir: Optional[Path]
@@ -39,3 +43,4 @@ class TrainResult:
     checkpoint: Optional[Path]
     model: nn.Module
     skipped_steps: int = 0
+    epoch_records: tuple[dict[str, Any], ...] = ()

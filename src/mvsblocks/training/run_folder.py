@@ -3,9 +3,10 @@
 A fresh run refuses a non-empty folder, and a resumed run refuses to overwrite checkpoints newer than the
 one it resumed, unless ``force``. ``config.json`` is the run's :class:`TrainConfig` as
 ``settings.to_plain`` writes it (nested), a file ``--config`` accepts as is; ``metrics.jsonl`` gets one
-line per validation, always valid JSON: a non-finite number is written as ``null`` and its key listed
-under ``"nonfinite"``. A resumed run first drops the lines after the position it resumed (they belong to
-the abandoned continuation) and the temporary files a killed save left behind.
+line per epoch (with the validation metrics when it was validated), always valid JSON: a non-finite
+number is written as ``null`` and its key listed under ``"nonfinite"``. A resumed run first drops the
+lines after the position it resumed (they belong to the abandoned continuation) and the temporary files
+a killed save left behind.
 
 Example:
     >>> finite_record({"epoch": 0, "val_loss": float("nan"), "mae": 1.5})
@@ -90,8 +91,9 @@ def finite_record(record: Mapping[str, Any]) -> dict[str, Any]:
 def append_metrics(run_dir: Path, record: Mapping[str, Any]) -> None:
     """Append one JSON line (:func:`finite_record`) to ``run_dir / metrics.jsonl`` (flushed and fsynced)."""
     line = finite_record(record)
-    if "nonfinite" in line:
-        logger.warning("epoch %s: %s not finite, written as null", record.get("epoch"), line["nonfinite"])
+    bad = [k for k, v in record.items() if isinstance(v, float) and not math.isfinite(v)]
+    if bad:  # (not line["nonfinite"]: a validation record has a count of that name)
+        logger.warning("epoch %s: %s not finite, written as null", record.get("epoch"), bad)
     with open(run_dir / METRICS_FILE, "a", encoding="utf-8") as handle:
         handle.write(json.dumps(line, allow_nan=False) + "\n")
         handle.flush()
