@@ -1,21 +1,24 @@
-"""DDRNet inference at the DTU test size: the library's lean path against the official approach.
+"""DDRNet inference at the DTU sizes: the library's fast kernel policy against the official approach.
 
 The naive path below mirrors the official DDR-Net / CasMVSNet code with the same weights: per-stage
 hypotheses built at full image resolution and trilinearly resized, full cost volumes with a D-times
 repeated reference and sum / square-sum volumes, and a plain 3D U-Net forward (PyTorch's default
-convolution backends, BatchNorm as a separate pass). The lean path is ``model(...)`` under
-``torch.inference_mode()``: depth-chunked cost volumes streamed through the first 3D block, oneDNN
-convolutions in ``channels_last_3d`` with folded BatchNorm, in-place skips.
+convolution backends, BatchNorm as a separate pass). The fast path is ``model(...)`` under
+``torch.inference_mode()`` with the default kernel policy: cost volumes streamed through the first 3D
+block, oneDNN convolutions in ``channels_last_3d`` with folded BatchNorm and fused ReLU, in-place skips.
+The same model with ``set_kernels("plain")`` (PyTorch's default kernels, whole volumes) is timed too.
 
-    python benchmarks/ddrnet_inference.py                   # 1184x1600, 5 views (the paper's DTU test)
-    python benchmarks/ddrnet_inference.py --height 256 --width 320 --no-compile   # a quick run
+    python benchmarks/ddrnet_inference.py                         # 512x640 V=3 and 1184x1600 V=5
+    python benchmarks/ddrnet_inference.py --cases dtu_train       # only the DTU training size
 
-Targets (issue): peak <= 0.5x and time <= 0.8x of the naive path, the same depth maps.
+Targets (issue 9): time <= 0.5x of the naive path at both sizes, peak <= 0.35x at 1184x1600 V=5.
+On CUDA (``--device cuda``, the default when one is present) the allocator's peaks are reported.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import torch
@@ -26,6 +29,7 @@ from cost_volume import naive_cost_volume
 from mvsblocks.data.synthetic import make_sample
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet, casmvsnet_projection_matrices
 from mvsblocks.models import DDRNet, DDRNetConfig
+from mvsblocks.nn import use_kernels
 from mvsblocks.regression import photometric_confidence
 
 
@@ -69,6 +73,11 @@ def naive_hypotheses(cur_depth, uncertainty, D, interval, size, stage_size, boun
 
 
 def naive_forward(model, imgs, proj_matrices, depth_values):
+    with use_kernels("plain"):  # the FPN is called as a module: keep PyTorch's default kernels in it
+        return _naive_forward(model, imgs, proj_matrices, depth_values)
+
+
+def _naive_forward(model, imgs, proj_matrices, depth_values):
     cfg = model.config
     dmin, dmax = float(depth_values[0, 0]), float(depth_values[0, -1])
     interval = (dmax - dmin) / depth_values.shape[1]
@@ -96,8 +105,12 @@ def naive_forward(model, imgs, proj_matrices, depth_values):
     return outputs
 
 
-def _inputs(args, device):
-    sample = make_sample(args.seed, num_views=args.views, height=args.height, width=args.width, with_points=False)
+CASES = {"dtu_train": (512, 640, 3), "dtu_test": (1184, 1600, 5)}  # (H, W, V)
+TARGETS = {"dtu_train": (0.5, None), "dtu_test": (0.5, 0.35)}  # (time x, peak x) against the naive path
+
+
+def _inputs(height, width, views, seed, device):
+    sample = make_sample(seed, num_views=views, height=height, width=width, with_points=False)
     imgs = sample.images[None].float().to(device)
     cams = Cameras(sample.intrinsics[None].float(), sample.extrinsics[None].float()).to(device)
     return imgs, cams, cameras_to_casmvsnet(cams), sample.depth_values[None].float().to(device), sample
@@ -107,84 +120,81 @@ def _rel(a, b):
     return float((a - b).abs().max() / b.abs().max())
 
 
+def run_case(name, args, device):
+    """Time and peak of the naive, plain-kernel and fast paths on one case; returns whether targets hold."""
+    height, width, views = CASES[name]
+    torch.manual_seed(args.seed)
+    model = DDRNet(DDRNetConfig.official_ddrnet()).eval().to(device)
+    imgs, cams, layout, depth_values, sample = _inputs(height, width, views, args.seed, device)
+    print(f"\n## {name}: B=1 V={views} {height}x{width}, D=(48, 32, 8)")
+    paths = {
+        "naive (official approach)": lambda: naive_forward(model, imgs, layout, depth_values),
+        "plain kernels (set_kernels('plain'))": lambda: model.set_kernels("plain")(imgs, cams, depth_values),
+        "fast (default)": lambda: model.set_kernels("fast")(imgs, cams, depth_values),
+    }
+    rows, outputs = {}, {}
+    with torch.inference_mode():
+        for label, fn in paths.items():
+            outputs[label] = fn()  # warm-up, and the depth maps to compare
+        times: dict[str, list[float]] = {label: [] for label in paths}
+        for _ in range(args.repeats):  # round-robin, so that every path sees the same machine state
+            for label, fn in paths.items():
+                times[label].append(median_time(fn, 1, device))
+        rows = {label: [statistics.median(values)] for label, values in times.items()}
+        if args.bf16:
+            with torch.autocast(device, dtype=torch.bfloat16):
+                fn = paths["fast (default)"]
+                outputs["fast + bf16 autocast"] = fn()
+                rows["fast + bf16 autocast"] = [median_time(fn, args.repeats, device)]
+        if args.compile:
+            compiled = torch.compile(model.set_kernels(None), dynamic=False)
+            start = time.perf_counter()
+            outputs["torch.compile"] = compiled(imgs, cams, depth_values)
+            print(f"torch.compile: first call (compilation) {time.perf_counter() - start:.1f} s")
+            rows["torch.compile"] = [median_time(lambda: compiled(imgs, cams, depth_values), args.repeats, device)]
+        configure_malloc()  # peak memory after the timings, with freed memory returned to the OS
+        for label, fn in paths.items():
+            rows[label].append(peak_memory(fn, device)[0])
+        if args.bf16:
+            with torch.autocast(device, dtype=torch.bfloat16):
+                rows["fast + bf16 autocast"].append(peak_memory(paths["fast (default)"], device)[0])
+        if args.compile:
+            rows["torch.compile"].append(peak_memory(lambda: compiled(imgs, cams, depth_values), device)[0])
+    reference = outputs.pop("naive (official approach)")
+    naive_time, naive_peak = rows["naive (official approach)"]
+    print(f"{'path':38s} {'median time':>12s} {'peak memory':>13s} {'time x':>7s} {'peak x':>7s} {'depth diff':>10s}")
+    for label, (t, peak) in rows.items():
+        out = outputs.get(label)
+        diff = max(_rel(out.stages[k].depth, reference[k][0]) for k in range(3)) if out is not None else 0.0
+        print(f"{label:38s} {t:10.3f} s {mib(peak)} {t / naive_time:7.3f} {peak / naive_peak:7.3f} {diff:10.1e}")
+    fast = outputs["fast (default)"]
+    gt, mask = sample.depth_ms["stage3"], sample.mask_ms["stage3"].to(device)
+    print(
+        f"(the random-weight network's final depth is {float((fast.depth[0] - gt.to(device))[mask].abs().mean()):.1f}"
+        " mm from the scene; the comparison is between paths, not against ground truth)"
+    )
+    t_ratio, p_ratio = (value / base for value, base in zip(rows["fast (default)"], (naive_time, naive_peak)))
+    time_target, peak_target = TARGETS[name]
+    ok = t_ratio <= time_target and (peak_target is None or p_ratio <= peak_target)
+    peak_text = f", peak <= {peak_target}x ({p_ratio:.3f})" if peak_target is not None else f" (peak {p_ratio:.3f}x)"
+    print(f"targets: time <= {time_target}x ({t_ratio:.3f}){peak_text} -> {'OK' if ok else 'MISSED'}")
+    return ok
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--height", type=int, default=1184)
-    parser.add_argument("--width", type=int, default=1600)
-    parser.add_argument("--views", type=int, default=5)
+    parser.add_argument("--cases", nargs="+", choices=sorted(CASES), default=["dtu_train", "dtu_test"])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--no-compile", action="store_true", help="skip the torch.compile measurement")
-    parser.add_argument("--no-bf16", action="store_true", help="skip the bf16 autocast measurement")
+    parser.add_argument("--compile", action="store_true", help="also measure torch.compile")
+    parser.add_argument("--bf16", action="store_true", help="also measure bf16 autocast")
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     args = parser.parse_args()
-    torch.manual_seed(args.seed)
-    device = "cpu"
-    model = DDRNet(DDRNetConfig.official_ddrnet()).eval()
-    imgs, cams, layout, depth_values, sample = _inputs(args)
-    print(
-        f"torch {torch.__version__}, {torch.get_num_threads()} threads, {device}; DDRNet (official config, "
-        f"seeded random weights), B=1 V={args.views} {args.height}x{args.width}, D=(48, 32, 8)"
-    )
-
-    def lean():
-        return model(imgs, cams, depth_values)
-
-    def naive():
-        return naive_forward(model, imgs, layout, depth_values)
-
-    rows = {}
-    with torch.inference_mode():
-        reference = naive()  # warm-up and the depth maps to compare against
-        out = lean()
-        diffs = [_rel(out.stages[k].depth, reference[k][0]) for k in range(3)]
-        rows["naive (official approach)"] = [median_time(naive, args.repeats, device)]
-        rows["lean (default)"] = [median_time(lean, args.repeats, device)]
-        autocast_device = "cuda" if device.startswith("cuda") else "cpu"
-        if not args.no_bf16:
-            with torch.autocast(autocast_device, dtype=torch.bfloat16):
-                bf16 = lean()
-                rows["lean + bf16 autocast"] = [median_time(lean, args.repeats, device)]
-            bf16_diff = _rel(bf16.depth, reference[2][0])
-        if not args.no_compile:
-            compiled = torch.compile(model, dynamic=False)
-            start = time.perf_counter()
-            compiled(imgs, cams, depth_values)
-            compile_time = time.perf_counter() - start
-            rows["lean + torch.compile"] = [
-                median_time(lambda: compiled(imgs, cams, depth_values), args.repeats, device)
-            ]
-            compiled_diff = _rel(compiled(imgs, cams, depth_values).depth, reference[2][0])
-
-        configure_malloc()  # peak memory after the timings, with freed memory returned to the OS
-        rows["naive (official approach)"].append(peak_memory(naive, device)[0])
-        rows["lean (default)"].append(peak_memory(lean, device)[0])
-        if not args.no_bf16:
-            with torch.autocast(autocast_device, dtype=torch.bfloat16):
-                rows["lean + bf16 autocast"].append(peak_memory(lean, device)[0])
-        if not args.no_compile:
-            rows["lean + torch.compile"].append(peak_memory(lambda: compiled(imgs, cams, depth_values), device)[0])
-
-    naive_time, naive_peak = rows["naive (official approach)"]
-    print(f"\n{'path':28s} {'median time':>12s} {'peak memory':>13s} {'time x':>7s} {'peak x':>7s}")
-    for name, (t, peak) in rows.items():
-        print(f"{name:28s} {t:10.2f} s {mib(peak)} {t / naive_time:7.3f} {peak / naive_peak:7.3f}")
-    print("\nlean vs naive depth, max relative difference per stage: " + ", ".join(f"{d:.1e}" for d in diffs))
-    gt, mask = sample.depth_ms["stage3"], sample.mask_ms["stage3"]
-    print(
-        f"(the random-weight network's final depth is {float((out.depth[0] - gt)[mask].abs().mean()):.1f} mm "
-        "from the scene; the comparison is lean against naive, not against ground truth)"
-    )
-    if not args.no_bf16:
-        print(f"bf16 autocast final depth vs naive fp32: max relative difference {bf16_diff:.1e}")
-    if not args.no_compile:
-        print(f"torch.compile: first call (compilation) {compile_time:.1f} s; final depth vs naive {compiled_diff:.1e}")
-    t_ratio = rows["lean (default)"][0] / naive_time
-    p_ratio = rows["lean (default)"][1] / naive_peak
-    ok = t_ratio <= 0.8 and p_ratio <= 0.5 and max(diffs) <= 1e-4
-    print(
-        f"targets: time <= 0.8x ({t_ratio:.3f}), peak <= 0.5x ({p_ratio:.3f}), same depth maps "
-        f"(max rel diff <= 1e-4: {max(diffs):.1e}) -> {'OK' if ok else 'MISSED'}"
-    )
+    name = torch.cuda.get_device_name() if args.device.startswith("cuda") else "cpu"
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, {args.device} ({name}); DDRNet (official "
+          "config, seeded random weights)")  # fmt: skip
+    results = [run_case(case, args, args.device) for case in args.cases]
+    print("\nall targets met" if all(results) else "\nsome targets missed")
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from typing import Any, Optional
 
 from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.models.config import DDRNetConfig
+from mvsblocks.nn.kernels import KERNEL_MODES
 from mvsblocks.option_checks import check_number, check_size_multiple
 from mvsblocks.ranges.registry import SAMPLERS
 from mvsblocks.settings import coerce_fields, documented, field_choices, setting, to_plain
@@ -45,7 +46,7 @@ __all__ = [
 PAPER_MILESTONE_FRACTIONS = (10 / 16, 12 / 16, 14 / 16)
 
 #: Options that belong to one invocation and are never inherited from a checkpoint on resume.
-RUN_LOCAL_KEYS = frozenset({"resume", "force", "max_steps", "device", "num_workers", "cache_mib", "out"})
+RUN_LOCAL_KEYS = frozenset({"resume", "force", "max_steps", "device", "num_workers", "cache_mib", "kernels", "out"})
 
 #: The :class:`DDRNetConfig` field names: the keys of the flat (legacy, command-line) form of ``model``.
 MODEL_KEYS = frozenset(f.name for f in dataclasses.fields(DDRNetConfig))
@@ -183,6 +184,12 @@ class TrainConfig:
         "every item every epoch.",
     )
     device: Optional[str] = setting(None, "Training device (unset: CUDA when available).", choices=("cpu", "cuda"))
+    kernels: str = setting(
+        "fast",
+        "Convolution kernels: fast (oneDNN in channels-last on the CPU) or plain (PyTorch's defaults, what the "
+        "official code runs); see mvsblocks.nn.kernels.",
+        choices=KERNEL_MODES,
+    )
     sync_bn: bool = setting(False, "Convert BatchNorm to SyncBatchNorm (distributed CUDA runs).")
     skip_nonfinite: bool = setting(
         False, "Skip (count and log) a step whose loss or gradients are not finite instead of stopping the run."

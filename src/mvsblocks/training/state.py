@@ -133,7 +133,7 @@ def _build_model(config: TrainConfig, ctx: DistContext, resume: Optional[Mapping
             raise ValueError(
                 f"{resume['path']} was trained with another model configuration: " + "; ".join(differences)
             )
-    model = DDRNet(config.model)
+    model = DDRNet(config.model).set_kernels(config.kernels)
     if config.sync_bn:
         model = nn.SyncBatchNorm.convert_sync_batchnorm(model)
     model.to(ctx.device)
