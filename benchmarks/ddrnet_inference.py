@@ -5,7 +5,8 @@ hypotheses built at full image resolution and trilinearly resized, full cost vol
 repeated reference and sum / square-sum volumes, and a plain 3D U-Net forward (PyTorch's default
 convolution backends, BatchNorm as a separate pass). The fast path is ``model(...)`` under
 ``torch.inference_mode()`` with the default kernel policy: cost volumes streamed through the first 3D
-block, oneDNN convolutions in ``channels_last_3d`` with folded BatchNorm and fused ReLU, in-place skips.
+block, oneDNN convolutions in ``channels_last_3d`` with folded BatchNorm, the last decoder block in row
+bands, in-place skips.
 The same model with ``set_kernels("plain")`` (PyTorch's default kernels, whole volumes) is timed too.
 
     python benchmarks/ddrnet_inference.py                         # 512x640 V=3 and 1184x1600 V=5
