@@ -6,13 +6,38 @@ integer pixel centre, at every pyramid stage. :func:`write_synthetic_scenes` exp
 CasMVSNet evaluation layout.
 """
 
+from mvsblocks.data.synthetic.capture_rigs import HELDOUT_RIGS, RIG_KINDS, TRAIN_RIGS, capture_rig
+from mvsblocks.data.synthetic.cluttered import RealisticScene, cluttered_scene
 from mvsblocks.data.synthetic.dataset import SyntheticMVSDataset, item_seed, sample_to_casmvsnet
 from mvsblocks.data.synthetic.export import write_synthetic_scenes
+from mvsblocks.data.synthetic.patterns import (
+    FAMILIES,
+    PHOTOS,
+    TEXTURE_SOURCES,
+    dead_leaves,
+    gradient_pattern,
+    natural_palette,
+    photo_raster,
+    stripe_pattern,
+    text_pattern,
+    texture_raster,
+)
+from mvsblocks.data.synthetic.photometric import CameraEffects, apply_camera_effects, random_camera_effects
 from mvsblocks.data.synthetic.primitives import Box, Plane, Primitive, Sphere
+from mvsblocks.data.synthetic.raster import RasterTexture, mip_pyramid, texel_for_footprint
 from mvsblocks.data.synthetic.raycast import Hits, RayBundle, camera_rays, closest_hit
+from mvsblocks.data.synthetic.realism import CONDITIONS, Realism, condition
+from mvsblocks.data.synthetic.realistic import (
+    PLANE_COUNTS,
+    RealisticMVSDataset,
+    make_realistic_sample,
+    realistic_shape,
+)
 from mvsblocks.data.synthetic.render import (
     DEFAULT_WAVELENGTH_PX,
     RenderedViews,
+    ViewHits,
+    cast_views,
     render_depth,
     render_plane_views,
     render_scene,
@@ -26,41 +51,78 @@ from mvsblocks.data.synthetic.sample import (
     make_sample,
 )
 from mvsblocks.data.synthetic.scene import Difficulty, Scene, random_rotation, random_scene
+from mvsblocks.data.synthetic.shading import Lighting, Material, ShadowBand, shade_view, shadow_factor
 from mvsblocks.data.synthetic.textures import ConstantTexture, ProceduralTexture, Texture, make_texture
 
 __all__ = [
+    "CONDITIONS",
     "DEFAULT_WAVELENGTH_PX",
+    "FAMILIES",
+    "HELDOUT_RIGS",
+    "PHOTOS",
+    "PLANE_COUNTS",
+    "RIG_KINDS",
     "STAGE_SCALES",
+    "TEXTURE_SOURCES",
+    "TRAIN_RIGS",
     "Box",
+    "CameraEffects",
     "ConstantTexture",
     "Difficulty",
     "Hits",
+    "Lighting",
+    "Material",
     "Plane",
     "Primitive",
     "ProceduralTexture",
+    "RasterTexture",
     "RayBundle",
+    "Realism",
+    "RealisticMVSDataset",
+    "RealisticScene",
     "RenderedViews",
     "Scene",
+    "ShadowBand",
     "Sphere",
     "SyntheticMVSDataset",
     "SyntheticSample",
     "Texture",
+    "ViewHits",
+    "apply_camera_effects",
     "camera_rays",
+    "capture_rig",
+    "cast_views",
     "closest_hit",
+    "cluttered_scene",
+    "condition",
     "covering_depth_values",
+    "dead_leaves",
     "dtu_like_rig",
+    "gradient_pattern",
     "horizontal_rig",
     "item_seed",
     "look_at",
     "make_depth_values",  # deprecated alias of covering_depth_values
+    "make_realistic_sample",
     "make_sample",
     "make_texture",
+    "mip_pyramid",
+    "natural_palette",
+    "photo_raster",
     "pinhole_intrinsics",
+    "random_camera_effects",
     "random_rotation",
     "random_scene",
+    "realistic_shape",
     "render_depth",
     "render_plane_views",
     "render_scene",
     "sample_to_casmvsnet",
+    "shade_view",
+    "shadow_factor",
+    "stripe_pattern",
+    "texel_for_footprint",
+    "text_pattern",
+    "texture_raster",
     "write_synthetic_scenes",
 ]

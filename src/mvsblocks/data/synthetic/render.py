@@ -28,6 +28,8 @@ __all__ = [
     "DEFAULT_LIGHT_DIRECTION",
     "DEFAULT_WAVELENGTH_PX",
     "RenderedViews",
+    "ViewHits",
+    "cast_views",
     "render_depth",
     "render_plane_views",
     "render_scene",
@@ -55,7 +57,9 @@ class RenderedViews(NamedTuple):
     mask: torch.Tensor
 
 
-class _ViewHits(NamedTuple):
+class ViewHits(NamedTuple):
+    """One view's rays and their closest hits (see :func:`cast_views`)."""
+
     rays: RayBundle
     hits: Hits
 
@@ -72,13 +76,14 @@ def _as_primitives(scene: Union[Scene, Sequence[Primitive]]) -> tuple[Primitive,
     return scene.primitives if isinstance(scene, Scene) else Scene(tuple(scene)).primitives
 
 
-def _cast_views(
+def cast_views(
     primitives: Sequence[Primitive],
     intrinsics: torch.Tensor,
     extrinsics: torch.Tensor,
     height: int,
     width: int,
-) -> list[_ViewHits]:
+) -> list[ViewHits]:
+    """Ray cast every view: ``[ViewHits(rays, hits), ...]`` with the closest hit of each pixel's ray."""
     out = []
     for view in range(intrinsics.shape[0]):
         rays = camera_rays(intrinsics[view], extrinsics[view], height, width)
@@ -87,7 +92,7 @@ def _cast_views(
             for start in range(0, rays.directions.shape[0], _CHUNK)
         ]
         hits = Hits(*(torch.cat(parts, dim=0) for parts in zip(*chunks)))
-        out.append(_ViewHits(rays, hits))
+        out.append(ViewHits(rays, hits))
     return out
 
 
@@ -99,7 +104,7 @@ def _lambert(rays: RayBundle, normal: torch.Tensor, light: torch.Tensor, ambient
 
 def _colour_view(
     primitives: Sequence[Primitive],
-    view: _ViewHits,
+    view: ViewHits,
     light: Optional[torch.Tensor],
     ambient: float,
     antialias: bool,
@@ -121,7 +126,7 @@ def _colour_view(
 
 
 def _stack(
-    views: Sequence[_ViewHits], colours: Optional[Sequence[torch.Tensor]], height: int, width: int
+    views: Sequence[ViewHits], colours: Optional[Sequence[torch.Tensor]], height: int, width: int
 ) -> RenderedViews:
     depth = torch.stack([v.hits.depth.reshape(height, width) for v in views], dim=0)
     mask = torch.isfinite(depth)
@@ -157,7 +162,7 @@ def render_depth(
         (True, True)
     """
     _validate_cameras(intrinsics, extrinsics, height, width)
-    views = _cast_views(_as_primitives(scene), intrinsics, extrinsics, height, width)
+    views = cast_views(_as_primitives(scene), intrinsics, extrinsics, height, width)
     out = _stack(views, None, height, width)
     return out.depth, out.mask
 
@@ -223,12 +228,12 @@ def render_scene(
             raise ValueError("`light_direction` must be non-zero")
         light = light / light.norm()
     primitives = _as_primitives(scene)
-    views = _cast_views(primitives, intrinsics, extrinsics, height, width)
+    views = cast_views(primitives, intrinsics, extrinsics, height, width)
     colours = [_colour_view(primitives, view, light, ambient, antialias) for view in views]
     return _stack(views, colours, height, width)
 
 
-def _auto_texture_scale(views: Sequence[_ViewHits], intrinsics: torch.Tensor) -> float:
+def _auto_texture_scale(views: Sequence[ViewHits], intrinsics: torch.Tensor) -> float:
     """``DEFAULT_WAVELENGTH_PX`` pixel footprints (median hit depth / focal) of the finest view."""
     footprints = []
     for view, K in zip(views, intrinsics):
@@ -293,7 +298,7 @@ def render_plane_views(
     if float(normal.norm()) < 1e-12:
         raise ValueError(f"`plane_normal` must be a non-zero (3,) vector, got {normal.tolist()}")
     plane = Plane(point, normal)
-    views = _cast_views([plane], intrinsics, extrinsics, height, width)
+    views = cast_views([plane], intrinsics, extrinsics, height, width)
     if texture is None:
         scale = _auto_texture_scale(views, intrinsics) if texture_scale is None else texture_scale
         texture = make_texture(seed, scale=scale, contrast=contrast)
