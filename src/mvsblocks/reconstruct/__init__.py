@@ -1,11 +1,13 @@
 """From calibrated photos to depth maps and a fused point cloud (``mvsblocks reconstruct``).
 
 :func:`reconstruct` takes an evaluation-layout scan or a COLMAP model (TEXT or BINARY, distorted or
-not), runs DDRNet on every view and fuses the depth maps with :func:`mvsblocks.fusion.fuse_depth_maps`.
-Its options are the fields of :class:`ReconstructConfig`.
+not), runs DDRNet (or, with ``method="plane-sweep"``, the classical plane sweep of
+:func:`mvsblocks.baselines.classical_plane_sweep`) on every view and fuses the depth maps with
+:func:`mvsblocks.fusion.fuse_depth_maps`. Its options are the fields of :class:`ReconstructConfig`.
 
 Modules: :mod:`~.sources` (what the input is), :mod:`~.colmap_input` (COLMAP to the evaluation layout),
-:mod:`~.views` (fitting and batching), :mod:`~.weights` (the network), :mod:`~.depth_stage`,
+:mod:`~.views` (fitting and batching), :mod:`~.weights` (the network), :mod:`~.estimators` (network or
+plane sweep), :mod:`~.depth_stage`,
 :mod:`~.out_dir` (output layout, resume and ``force``), :mod:`~.fused_views`, :mod:`~.previews`,
 :mod:`~.pipeline`.
 """

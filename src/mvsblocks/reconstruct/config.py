@@ -2,6 +2,8 @@
 
 Every field is a :func:`mvsblocks.settings.setting`, so the command-line flags derive from the
 declarations below; the fusion thresholds are the nested :class:`~mvsblocks.fusion.FusionConfig`.
+``method`` picks the depth estimator: the network, or :func:`mvsblocks.baselines.classical_plane_sweep`
+with the ``sweep_*`` fields (whose rules are the function's, checked here under the field names).
 """
 
 from __future__ import annotations
@@ -10,14 +12,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple, Optional
 
-from mvsblocks._checks import check_positive_int
+from mvsblocks._checks import check_choice, check_positive_int
+from mvsblocks.baselines import AGGREGATIONS, COSTS, validate_sweep_options
 from mvsblocks.fusion import FusionConfig
 from mvsblocks.settings import documented, setting
 
-__all__ = ["MIN_SIZE", "ReconstructConfig", "ReconstructResult"]
+__all__ = ["METHODS", "MIN_SIZE", "NETWORK", "PLANE_SWEEP", "ReconstructConfig", "ReconstructResult"]
 
 #: The smallest ``max_size``: one multiple of the 3-stage network's 32-pixel size step.
 MIN_SIZE = 32
+#: The depth estimators of ``--method``.
+NETWORK, PLANE_SWEEP = "network", "plane-sweep"
+METHODS = (NETWORK, PLANE_SWEEP)
 
 
 @documented
@@ -32,8 +38,18 @@ class ReconstructConfig:
         Traceback (most recent call last):
         ...
         ValueError: `num_views` must be an integer >= 2, got 1
+        >>> ReconstructConfig(method="plane-sweep", sweep_window=4)
+        Traceback (most recent call last):
+        ...
+        ValueError: `sweep_window` must be odd, got 4
     """
 
+    method: str = setting(
+        NETWORK,
+        "Depth estimator: the DDRNet network, or a classical plane sweep with no learned weights "
+        "(the --sweep-* options).",
+        choices=METHODS,
+    )
     checkpoint: Optional[str] = setting(
         None,
         "Network weights: an official DDR-Net/CasMVSNet checkpoint or an `mvsblocks train` checkpoint "
@@ -47,9 +63,32 @@ class ReconstructConfig:
     images: Optional[str] = setting(None, "Image folder of a bare COLMAP sparse model given as INPUT.")
     force: bool = setting(False, "Replace the outputs of another run in the output folder.")
     device: Optional[str] = setting(None, "Torch device (default: cuda if available, else cpu).")
+    sweep_cost: str = setting(
+        "census", "Plane-sweep matching cost: census (Hamming), zncc (1 - ZNCC) or variance.", choices=COSTS
+    )
+    sweep_window: int = setting(5, "Odd side of the plane sweep's matching window (pixels).")
+    sweep_aggregation: str = setting(
+        "guided",
+        "Plane-sweep cost aggregation per depth plane (guided: guided filter on the grey reference).",
+        choices=AGGREGATIONS,
+    )
+    sweep_radius: int = setting(4, "Radius r of the plane sweep's aggregation window, (2r+1) x (2r+1) pixels.")
+    sweep_eps: float = setting(1e-4, "Guided-filter regularisation of the plane sweep, in squared [0, 1] intensities.")
+    sweep_subpixel: bool = setting(True, "Refine the plane sweep's depth between neighbouring planes (parabola fit).")
     fusion: FusionConfig = setting(FusionConfig(), "Depth-map filtering and fusion thresholds.")  # noqa: RUF009
 
     def __post_init__(self) -> None:
+        check_choice(self.method, "method", METHODS)
+        if self.method == PLANE_SWEEP and self.checkpoint is not None:
+            raise ValueError(
+                "`checkpoint` gives network weights, which `method` plane-sweep does not use; "
+                "drop `checkpoint`, or use `method` network"
+            )
+        validate_sweep_options(
+            self.sweep_cost, self.sweep_window, self.sweep_aggregation, self.sweep_radius, self.sweep_eps, "sweep_"
+        )
+        if not isinstance(self.sweep_subpixel, bool):
+            raise ValueError(f"`sweep_subpixel` must be a bool, got {self.sweep_subpixel!r}")
         check_positive_int(self.max_size, "max_size", MIN_SIZE)
         check_positive_int(self.num_views, "num_views", 2)
         check_positive_int(self.num_depth, "num_depth", 2)

@@ -1,4 +1,7 @@
-"""Per-view depth estimation: batch a reference with its sources, run the network, write the maps.
+"""Per-view depth estimation: batch a reference with its sources, run the estimator, write the maps.
+
+The estimator is the network (:func:`estimate_depth`) or the classical plane sweep
+(:mod:`mvsblocks.reconstruct.estimators`).
 
 Each view's files (:class:`~mvsblocks.reconstruct.out_dir.OutputPaths`) are written atomically, the
 depth map last; a view whose files all exist is skipped, so an interrupted run resumes where it stopped.
@@ -18,11 +21,13 @@ from mvsblocks.reconstruct.out_dir import OutputPaths
 from mvsblocks.reconstruct.previews import colorize_depth
 from mvsblocks.reconstruct.views import SceneViews, ViewBatch
 
-__all__ = ["DepthStageResult", "estimate_depth", "run_depth_stage"]
+__all__ = ["DepthStageResult", "Estimate", "estimate_depth", "run_depth_stage"]
 
 logger = logging.getLogger(__name__)
 
 Progress = Callable[..., Iterable]
+#: ``estimate(batch) -> (depth, confidence)``, both ``(H, W)`` float32 on the CPU.
+Estimate = Callable[[ViewBatch], tuple[torch.Tensor, torch.Tensor]]
 
 
 class DepthStageResult(NamedTuple):
@@ -72,21 +77,20 @@ def _wrap(progress: Optional[Progress], iterable: Iterable, **kwargs: Any) -> It
 
 
 def run_depth_stage(
-    model: DDRNet,
+    estimate: Estimate,
     views: SceneViews,
     out_dir: Path,
     num_views: int,
-    device: torch.device,
     progress: Optional[Progress] = None,
 ) -> DepthStageResult:
     """Estimate and write the depth map of every view of ``views`` that lacks one.
 
     Args:
-        model: the network (eval mode, on ``device``).
+        estimate: ``estimate(batch) -> (depth, confidence)``, e.g. ``functools.partial(estimate_depth,
+            model, device=device)``.
         views: the scene.
         out_dir: the output folder.
         num_views: the reference plus at most ``num_views − 1`` source views per batch.
-        device: where the network runs.
         progress: optional ``progress(iterable, **tqdm_kwargs)`` around the loop over views.
 
     Returns:
@@ -104,7 +108,7 @@ def run_depth_stage(
             logger.warning("view %d has no source view in pair.txt; it gets no depth map", pair.ref_view)
             continue
         batch = views.batch(pair, num_views)
-        depth, confidence = estimate_depth(model, batch, device)
+        depth, confidence = estimate(batch)
         _write_view(paths, batch, depth, confidence)
         done.append(pair.ref_view)
         logger.debug("view %d: depth map %s", pair.ref_view, tuple(depth.shape))

@@ -12,13 +12,14 @@ from typing import Any, Callable, Iterable, Optional, Union
 from mvsblocks.data.io import atomic_file, write_pair
 from mvsblocks.fusion import fuse_depth_maps, read_ply, write_ply
 from mvsblocks.reconstruct.colmap_input import colmap_scene
-from mvsblocks.reconstruct.config import ReconstructConfig, ReconstructResult
+from mvsblocks.reconstruct.config import NETWORK, ReconstructConfig, ReconstructResult
 from mvsblocks.reconstruct.depth_stage import run_depth_stage
+from mvsblocks.reconstruct.estimators import depth_estimator
 from mvsblocks.reconstruct.fused_views import DiskViews, fusion_pairs
 from mvsblocks.reconstruct.out_dir import OutputPaths, prepare_out_dir
 from mvsblocks.reconstruct.sources import COLMAP, SceneInput, detect_input
 from mvsblocks.reconstruct.views import SceneViews
-from mvsblocks.reconstruct.weights import load_network, resolve_device
+from mvsblocks.reconstruct.weights import resolve_device
 from mvsblocks.settings import to_plain
 
 __all__ = ["MIN_SOURCES", "reconstruct"]
@@ -29,12 +30,15 @@ logger = logging.getLogger(__name__)
 MIN_SOURCES = 10
 #: Options that do not change what is written (a rerun with other values resumes).
 _RUN_LOCAL = ("force", "device")
+#: The plane sweep's options (left out of a network run's manifest, so that runs made before they existed resume).
+_SWEEP = ("method", "sweep_cost", "sweep_window", "sweep_aggregation", "sweep_radius", "sweep_eps", "sweep_subpixel")
 
 Progress = Callable[..., Iterable]
 
 
 def _manifest(source: SceneInput, config: ReconstructConfig) -> dict[str, Any]:
-    options = {k: v for k, v in to_plain(config).items() if k not in _RUN_LOCAL}
+    unused = _SWEEP if config.method == NETWORK else ("checkpoint",)
+    options = {k: v for k, v in to_plain(config).items() if k not in _RUN_LOCAL + unused}
     images = None if source.images is None else str(source.images.resolve())
     return {"format": 1, "input": str(source.path.resolve()), "kind": source.kind, "images": images, "options": options}
 
@@ -59,7 +63,11 @@ def reconstruct(
     config: Optional[ReconstructConfig] = None,
     progress: Optional[Progress] = None,
 ) -> ReconstructResult:
-    """Estimate a depth map per view of ``input_path`` with DDRNet and fuse them into ``out_dir/fused.ply``.
+    """Estimate a depth map per view of ``input_path`` and fuse them into ``out_dir/fused.ply``.
+
+    Depth comes from DDRNet (``config.method="network"``) or from the classical plane sweep with no
+    learned weights (``"plane-sweep"``, :func:`mvsblocks.baselines.classical_plane_sweep`), see
+    :mod:`mvsblocks.reconstruct.estimators`.
 
     Args:
         input_path: an evaluation-layout scan, a COLMAP workspace or a sparse model folder (with
@@ -99,14 +107,14 @@ def reconstruct(
     out_dir = Path(out_dir)
     source = detect_input(input_path, config.images)
     device = resolve_device(config.device)
-    model = load_network(config.checkpoint, device)
+    estimator = depth_estimator(config, device)
     with ExitStack() as stack:
         scene_dir = _scene_dir(source, config, stack)
         views = SceneViews(
             scene_dir,
             config.max_size,
-            model.config.size_multiple,
-            model.config.stage_scales,
+            estimator.size_multiple,
+            estimator.stage_scales,
             config.num_depth,
             cache_size=2 * config.num_views + 2,
         )
@@ -114,7 +122,7 @@ def reconstruct(
         if not (out_dir / "pair.txt").exists():
             write_pair(out_dir / "pair.txt", views.pairs)
         _copy_once(scene_dir / "image_names.txt", out_dir / "image_names.txt")
-        stage = run_depth_stage(model, views, out_dir, config.num_views, device, progress)
+        stage = run_depth_stage(estimator.estimate, views, out_dir, config.num_views, progress)
         ply = out_dir / "fused.ply"
         if resumed and stage.skipped == len(stage.done) and ply.is_file():
             num_points = len(read_ply(ply).points)
