@@ -1,16 +1,21 @@
-"""The weights shipped in the package load in one line and beat the untrained net and a plane sweep."""
+"""The weights shipped in the package load in one line and beat the untrained net and a plane sweep.
 
+The numbers checked here are those of one version of the weights (``synthetic-v1``); ``synthetic`` names
+the current weights, which may be replaced, so only its loading is checked.
+"""
+
+import pytest
 import torch
 
 from mvsblocks.baselines import plane_sweep
 from mvsblocks.data.synthetic import SyntheticMVSDataset
 from mvsblocks.geometry import casmvsnet_projection_matrices
 from mvsblocks.metrics import depth_errors
-from mvsblocks.models import DDRNet
+from mvsblocks.models import DDRNet, DDRNetConfig, shipped_weights
 
 
 def test_shipped_weights_load_and_beat_the_baselines():
-    model = DDRNet.pretrained("synthetic")
+    model = DDRNet.pretrained("synthetic-v1")
     assert not model.training
     torch.manual_seed(0)
     untrained = DDRNet(model.config).eval()
@@ -34,8 +39,14 @@ def test_shipped_weights_load_and_beat_the_baselines():
     assert totals["trained"] < totals["sweep"]
 
 
-def test_unknown_weights_name_lists_the_available_ones():
-    import pytest
+def test_the_current_and_the_versioned_weights_are_both_shipped():
+    assert {"synthetic", "synthetic-v1"} <= set(shipped_weights())
+    for name in ("synthetic", "synthetic-v1"):
+        model = DDRNet.pretrained(name)
+        assert isinstance(model.config, DDRNetConfig) and not model.training
+        assert all(bool(torch.isfinite(t).all()) for t in model.state_dict().values() if t.is_floating_point())
 
-    with pytest.raises(ValueError, match="available: .*synthetic"):
+
+def test_unknown_weights_name_lists_the_available_ones():
+    with pytest.raises(ValueError, match=r"available: .*'synthetic'.*'synthetic-v1'"):
         DDRNet.pretrained("imagenet")

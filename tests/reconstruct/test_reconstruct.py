@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from importlib import resources
+
 import numpy as np
 import pytest
 import torch
@@ -14,7 +16,9 @@ from mvsblocks.reconstruct import ReconstructConfig, detect_input, reconstruct
 from mvsblocks.settings import to_plain
 
 FUSION = FusionConfig(conf_threshold=0.3, min_views=1)
-CONFIG = ReconstructConfig(num_views=3, max_size=96, fusion=FUSION, device="cpu")
+#: the accuracy bounds below are those of one version of the shipped weights (`synthetic` may be replaced)
+WEIGHTS = str(resources.files("mvsblocks") / "weights" / "synthetic-v1.pt")
+CONFIG = ReconstructConfig(checkpoint=WEIGHTS, num_views=3, max_size=96, fusion=FUSION, device="cpu")
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +42,7 @@ def test_eval_layout_depth_is_accurate(scene, eval_run):
     assert depth.shape == (NUM_VIEWS, 64, 96)
     valid = scene.depth > 0
     relative = np.abs(depth - scene.depth)[valid] / scene.depth[valid]
-    assert np.median(relative) < 0.01  # the shipped weights on the analytic scene
+    assert np.median(relative) < 0.01  # the shipped synthetic-v1 weights on the analytic scene
     assert eval_run.num_points > 1000 and eval_run.num_points == len(read_ply(eval_run.ply).points)
     cam = read_cam(eval_run.out_dir / "cams" / "00000000_cam.txt")
     np.testing.assert_allclose(cam.intrinsic, scene.K[0], rtol=1e-6)

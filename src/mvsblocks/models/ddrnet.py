@@ -56,7 +56,10 @@ CameraInput = Union[Cameras, Mapping[str, torch.Tensor]]
 
 
 def shipped_weights() -> list[str]:
-    """The names of the weights that ship inside the package (``mvsblocks/weights/{name}.pt``)."""
+    """The names of the weights that ship inside the package (``mvsblocks/weights/{name}.pt``), sorted.
+
+    A versioned name (``synthetic-v1``) always holds the same numbers; ``synthetic`` holds the current ones.
+    """
     folder = resources.files("mvsblocks").joinpath("weights")
     return sorted(p.name[:-3] for p in folder.iterdir() if p.name.endswith(".pt")) if folder.is_dir() else []
 
@@ -289,6 +292,9 @@ class DDRNet(nn.Module):
     @classmethod
     def pretrained(cls, name: str = "synthetic", map_location: Any = "cpu") -> DDRNet:
         """Load weights shipped with the package (see ``docs/weights.md``), in eval mode.
+
+        ``name`` is one of :func:`shipped_weights`: ``"synthetic"`` (the current weights, which may change
+        between releases) or a versioned name such as ``"synthetic-v1"`` (always the same numbers).
 
         Raises:
             ValueError: no shipped weights of that name (the available ones are listed).

@@ -16,7 +16,8 @@ command's one entry.
 
 Modules: :mod:`~.config` (the options), :mod:`~.options` (flags, files, resume precedence),
 :mod:`~.loop` (the loop), :mod:`~.data`, :mod:`~.checkpoint`, :mod:`~.run_folder`, :mod:`~.distributed`,
-:mod:`~.validation`, :mod:`~.guard` (non-finite steps), :mod:`~.checksum` (checkpoint checksums).
+:mod:`~.validation`, :mod:`~.guard` (non-finite steps), :mod:`~.checksum` (checkpoint checksums),
+:mod:`~.initial_weights` (``init_weights``: the weights a new run starts from).
 """
 
 from mvsblocks.training.checkpoint import model_config_from_dict, read_training_checkpoint

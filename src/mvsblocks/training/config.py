@@ -143,6 +143,12 @@ class TrainConfig:
         "the command needs it, or a resumed checkpoint whose folder is used).",
     )
     resume: Optional[str] = setting(None, "A checkpoint file, or a run folder (its latest checkpoint), to resume.")
+    init_weights: Optional[str] = setting(
+        None,
+        "Start a new run from these model weights (not their optimiser or step): the name of shipped weights "
+        "(e.g. synthetic-v1) or a checkpoint file; their architecture must be the run's model. A resumed run "
+        "keeps its checkpoint's weights.",
+    )
     force: bool = setting(False, "Overwrite existing checkpoints and accept a non-empty run folder.")
     # data
     data: str = setting("synthetic", "`synthetic` (generated scenes) or a dataset folder.")
@@ -165,6 +171,17 @@ class TrainConfig:
     width: int = setting(160, "Synthetic image width (a multiple of 32).")
     views: int = setting(3, "V, the reference plus the source views.")
     num_depth: int = setting(192, "D0, the planes of depth_values.")
+    scenes: str = setting(
+        "classic",
+        "Synthetic scene generator: classic (noise textures, DTU-like rig) or realistic (natural textures, hard "
+        "regions, photometric changes, varied rigs; see docs/weights.md).",
+        choices=("classic", "realistic"),
+    )
+    mixed_shapes: bool = setting(
+        False,
+        "Realistic scenes: each item draws its view count (2..views) and size (up to height×width); needs batch "
+        "size 1.",
+    )
     # optimisation
     epochs: int = setting(16, "Epochs to train.")
     batch_size: int = setting(2, "Items per step and per process.")
@@ -206,6 +223,22 @@ class TrainConfig:
             if choices is not None and value is not None:
                 check_choice(value, field.name, choices)
         self._check_ranges()
+        self._check_scenes()
+
+    def _check_scenes(self) -> None:
+        if self.scenes != "classic" and not self.synthetic:
+            raise ValueError(
+                f"`scenes` {self.scenes} generates synthetic data: it needs `data` synthetic, got {self.data!r}"
+            )
+        if self.mixed_shapes and self.scenes != "realistic":
+            raise ValueError(f"`mixed_shapes` needs `scenes` realistic, got `scenes` {self.scenes}")
+        if self.mixed_shapes and self.batch_size != 1:
+            raise ValueError(
+                "`mixed_shapes` needs `batch_size` 1 (items of different shapes cannot be batched), "
+                f"got {self.batch_size}"
+            )
+        if self.init_weights is not None and not (isinstance(self.init_weights, str) and self.init_weights):
+            raise ValueError(f"`init_weights` must be the name of shipped weights or a file, got {self.init_weights!r}")
 
     def _check_ranges(self) -> None:
         for name, minimum in _MINIMA.items():

@@ -6,11 +6,14 @@ mid-epoch run skips the batches the checkpoint already consumed. Validation shar
 ranks without padding (rank ``r`` takes items ``r, r + N, ...``), so all-reduced sums equal the
 single-process ones.
 
-Synthetic items are rendered once and kept (:class:`~mvsblocks.data.cache.CachedDataset`, up to
-``cache_mib`` for the training and validation sets together), so only the first epoch renders; it does
-so ahead of the steps in ``num_workers`` DataLoader workers (by default 1 for synthetic data), and an
-epoch whose items are all cached loads in the main process. A cached item equals a fresh render and the
-order is the sampler's, so the batches are the same with or without the cache and the workers.
+Synthetic items come from :class:`~mvsblocks.data.SyntheticMVSDataset` (``scenes="classic"``) or
+:class:`~mvsblocks.data.synthetic.RealisticMVSDataset` (``"realistic"``; with ``mixed_shapes`` each item
+draws its view count, size and plane count, so batches hold one item). They are rendered once and kept
+(:class:`~mvsblocks.data.cache.CachedDataset`, up to ``cache_mib`` for the training and validation sets
+together), so only the first epoch renders; it does so ahead of the steps in ``num_workers`` DataLoader
+workers (by default 1 for synthetic data), and an epoch whose items are all cached loads in the main
+process. A cached item equals a fresh render and the order is the sampler's, so the batches are the same
+with or without the cache and the workers.
 :class:`StepClock` measures how long each step waits for its batch.
 """
 
@@ -85,19 +88,28 @@ def _folder_datasets(config: TrainConfig) -> tuple[Dataset, Dataset]:
     return Subset(everything, range(n - held)), Subset(everything, range(n - held, n))
 
 
+def _synthetic_datasets(config: TrainConfig) -> tuple[Dataset, Dataset]:
+    """The generated training and validation scenes (``scenes``: classic or realistic), seeds ``data_seed`` (+1)."""
+    size = {"num_views": config.views, "height": config.height, "width": config.width}
+    if config.scenes == "realistic":
+        from mvsblocks.data.synthetic import RealisticMVSDataset
+
+        num_depth = None if config.mixed_shapes else config.num_depth  # None: each item draws its planes
+        options = {**size, "num_depth": num_depth, "mixed_shapes": config.mixed_shapes}
+        train = RealisticMVSDataset(config.train_size, seed=config.data_seed, split="train", **options)
+        val = RealisticMVSDataset(config.val_size, seed=config.data_seed + 1, split="train", **options)
+        return train, val
+    from mvsblocks.data import SyntheticMVSDataset
+
+    size["num_depth"] = config.num_depth
+    train = SyntheticMVSDataset(config.train_size, seed=config.data_seed, **size)
+    return train, SyntheticMVSDataset(config.val_size, seed=config.data_seed + 1, **size)
+
+
 def build_datasets(config: TrainConfig) -> tuple[Dataset, Dataset]:
     """The training and validation datasets the config describes."""
     if config.synthetic:
-        from mvsblocks.data import SyntheticMVSDataset
-
-        size = {
-            "num_views": config.views,
-            "height": config.height,
-            "width": config.width,
-            "num_depth": config.num_depth,
-        }
-        train = SyntheticMVSDataset(config.train_size, seed=config.data_seed, **size)
-        val = SyntheticMVSDataset(config.val_size, seed=config.data_seed + 1, **size)
+        train, val = _synthetic_datasets(config)
         if config.cache_mib > 0:
             cache = ItemCache(config.cache_mib * 2**20)
             return CachedDataset(train, cache, "train"), CachedDataset(val, cache, "val")

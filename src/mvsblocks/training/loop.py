@@ -48,9 +48,9 @@ def train(config: TrainConfig, progress: Optional[Progress] = None) -> TrainResu
 
     Raises:
         FileExistsError: a non-empty run folder or an existing checkpoint without ``force``.
-        FileNotFoundError: missing data folder or resume checkpoint.
-        ValueError: inconsistent options (e.g. a resumed checkpoint of another model configuration), or a
-            corrupted checkpoint to resume.
+        FileNotFoundError: missing data folder, resume checkpoint or ``init_weights``.
+        ValueError: inconsistent options (e.g. a resumed checkpoint of another model configuration, or
+            ``init_weights`` of another architecture), or a corrupted checkpoint to resume or start from.
         NonFiniteError: a non-finite loss or gradient (without ``skip_nonfinite``) or weight; the message
             names the step and the checkpoint that holds the last good state.
     """

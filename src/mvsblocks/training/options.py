@@ -44,9 +44,9 @@ __all__ = [
 
 _OWN_KEYS = frozenset(f.name for f in dataclasses.fields(TrainConfig)) - {"model"}
 
-_RUN = ("out", "resume", "force", "device")
+_RUN = ("out", "resume", "init_weights", "force", "device")
 _DATA = ("data", "layout", "scans", "val_scans", "val_fraction", "interval_scale", "resize", "train_size")
-_DATA += ("val_size", "data_seed", "height", "width", "views", "num_depth")
+_DATA += ("val_size", "data_seed", "height", "width", "views", "num_depth", "scenes", "mixed_shapes")
 _OPTIMISATION = tuple(f.name for f in dataclasses.fields(TrainConfig) if f.name in _OWN_KEYS - set(_RUN + _DATA))
 _GROUPS = {"run": _RUN, "data": _DATA, "optimisation": _OPTIMISATION}
 _VALID_KEYS = _OWN_KEYS | MODEL_KEYS | {"model"}

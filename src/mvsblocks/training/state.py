@@ -2,7 +2,8 @@
 
 The order is part of the trainer's contract. A resumed run is bitwise the uninterrupted one because the
 RNG-consuming operations always come in the same order: seeding → model construction → (resume: the RNG
-restore) → datasets and sampler (each epoch's loader is seeded on its own).
+restore) → datasets and sampler (each epoch's loader is seeded on its own). A fresh run's ``init_weights``
+replace the constructed model's weights right after its construction, without drawing from the RNG.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from mvsblocks.training import checkpoint as ckpt
 from mvsblocks.training.config import TrainConfig
 from mvsblocks.training.data import build_datasets, steps_per_epoch, train_sampler
 from mvsblocks.training.distributed import DistContext, barrier
+from mvsblocks.training.initial_weights import config_differences, load_initial_weights
 from mvsblocks.training.run_folder import check_run_folder, prepare_run_folder
 
 __all__ = ["TrainState", "build_state"]
@@ -114,12 +116,15 @@ def _seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def _config_differences(stored: Any, current: Any) -> list[str]:
-    return [
-        f"{f.name}: checkpoint {getattr(stored, f.name)!r} vs now {getattr(current, f.name)!r}"
-        for f in dataclasses.fields(current)
-        if getattr(stored, f.name) != getattr(current, f.name)
-    ]
+def _check_init_weights_on_resume(config: TrainConfig, resume: Mapping[str, Any]) -> None:
+    """A resumed run keeps its checkpoint's weights: ``init_weights`` must be unset or the one it started from."""
+    stored = resume["train_config"].get("init_weights") if isinstance(resume.get("train_config"), Mapping) else None
+    if config.init_weights is not None and config.init_weights != stored:
+        started = f"started from --init-weights {stored!r}" if stored is not None else "started without --init-weights"
+        raise ValueError(
+            f"--init-weights {config.init_weights!r} with --resume: a resumed run continues from the weights of "
+            f"{resume['path']} (its run {started}); drop --init-weights, or start a new run from that checkpoint"
+        )
 
 
 def _build_model(config: TrainConfig, ctx: DistContext, resume: Optional[Mapping[str, Any]]) -> tuple[Any, ...]:
@@ -128,12 +133,17 @@ def _build_model(config: TrainConfig, ctx: DistContext, resume: Optional[Mapping
     if ctx.device.type == "cuda":
         torch.backends.cudnn.benchmark = False
     if resume is not None:
-        differences = _config_differences(ckpt.model_config_from_dict(resume["config"]), config.model)
+        differences = config_differences(ckpt.model_config_from_dict(resume["config"]), config.model)
         if differences:
             raise ValueError(
                 f"{resume['path']} was trained with another model configuration: " + "; ".join(differences)
             )
+        _check_init_weights_on_resume(config, resume)
     model = DDRNet(config.model).set_kernels(config.kernels)
+    if config.init_weights is not None and resume is None:
+        weights = load_initial_weights(model, config.init_weights)
+        if ctx.is_main:
+            logger.info("initialised the model from %s", weights.description)
     if config.sync_bn:
         model = nn.SyncBatchNorm.convert_sync_batchnorm(model)
     model.to(ctx.device)
