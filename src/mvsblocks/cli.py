@@ -76,6 +76,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
     _add_reconstruct(sub)
     _add_evaluate(sub)
+    _add_panel(sub)
 
     text = "train DDRNet (or the fixed/variance baselines)"
     train = _subcommand(sub, "train", text, _train, {**settings.flag_names(TrainConfig), "config": "--config"})
@@ -133,6 +134,28 @@ def _evaluate(args: argparse.Namespace) -> int:
             shown = {k: v for k, v in pooled.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
             print(f"{section}: " + ", ".join(f"{k} {v:.4g}" for k, v in shown.items()))
     print(f"metrics written to {result['output']}")
+    return 0
+
+
+def _add_panel(sub) -> None:
+    from mvsblocks.panel import PanelConfig
+
+    text = (
+        "networks against classical plane sweeps on held-out realistic synthetic scenes, per condition "
+        "(texture-less, specular, stereo, wide baseline, far range, low light, noise); prints tables, writes JSON"
+    )
+    parser = _subcommand(sub, "panel", text, _panel, settings.flag_names(PanelConfig))
+    settings.add_arguments(parser, PanelConfig)
+
+
+def _panel(args: argparse.Namespace) -> int:
+    from mvsblocks.panel import PanelConfig, panel_table, run_panel
+
+    report = run_panel(options_from_args(PanelConfig, args), progress=_progress)
+    for metric in ("relative_mae", "bad_1", "bad_2", "stage1_coverage", "stage2_coverage"):
+        print(panel_table(report, metric))
+    if report["config"]["out"] is not None:
+        print(f"results written to {report['config']['out']}")
     return 0
 
 

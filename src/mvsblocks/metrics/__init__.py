@@ -10,6 +10,7 @@ from mvsblocks.metrics.dtu_files import (
 )
 from mvsblocks.metrics.nearest import nearest_distances
 from mvsblocks.metrics.pointcloud import DTUResult, FScoreResult, downsample_points, dtu_metrics, fscore
+from mvsblocks.metrics.reprojection import ToleranceErrors, reprojection_tolerance, tolerance_errors
 from mvsblocks.metrics.stages import stage_range_stats
 
 __all__ = [
@@ -18,6 +19,7 @@ __all__ = [
     "FScoreResult",
     "ObservationMask",
     "RangeStats",
+    "ToleranceErrors",
     "depth_errors",
     "downsample_points",
     "dtu_metrics",
@@ -28,5 +30,7 @@ __all__ = [
     "points_above_plane",
     "points_in_observation_mask",
     "range_stats",
+    "reprojection_tolerance",
     "stage_range_stats",
+    "tolerance_errors",
 ]

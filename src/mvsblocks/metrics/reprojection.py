@@ -1,0 +1,129 @@
+"""Scale-free depth errors: tolerances of one pixel of reprojection, and bad-pixel rates against them.
+
+A fixed depth threshold in mm means something different at 0.5 m and at 20 m, and for a 5 cm and a
+50 cm baseline. The tolerance used here is physical instead: :func:`reprojection_tolerance` is the
+depth error that moves the reference pixel's match by ``pixels`` pixels in the source view where depth
+moves it fastest, i.e. one pixel of disparity for a rectified stereo pair (``z² / (f b)``). The bad-pixel
+rate at ``k`` pixels is then the stereo benchmarks' "bad-k" rate, for any rig.
+
+Conventions: as :mod:`~mvsblocks.metrics.depth` — valid pixels are masked, finite, ``> 0`` ground
+truth; a non-finite prediction is bad at every threshold and makes the means ``+inf``; no valid pixel
+gives zeros and ``count = 0``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import torch
+
+from mvsblocks._checks import check_shape
+from mvsblocks.losses.numerics import valid_depth_mask
+
+__all__ = ["ToleranceErrors", "reprojection_tolerance", "tolerance_errors"]
+
+
+def reprojection_tolerance(
+    depth: torch.Tensor, intrinsics: torch.Tensor, extrinsics: torch.Tensor, pixels: float = 1.0
+) -> torch.Tensor:
+    """Depth tolerance ``(H, W)`` (scene units) of ``pixels`` pixels of reprojection in the best source view.
+
+    Args:
+        depth: ``(H, W)`` reference depth (ground truth), camera z.
+        intrinsics: ``K (V, 3, 3)`` at the depth map's resolution, view 0 the reference.
+        extrinsics: world→camera ``(V, 4, 4)``.
+        pixels: the reprojection distance.
+
+    Returns:
+        ``(H, W)`` float64: ``pixels / max_v |d p_v / d z|``; ``inf`` where no source view moves
+        (e.g. a point on the baseline) or the depth is not positive.
+
+    Example:
+        >>> from mvsblocks.data.synthetic import horizontal_rig
+        >>> K, E = horizontal_rig(2, 4, 6, focal=100.0, baseline=10.0)
+        >>> tol = reprojection_tolerance(torch.full((4, 6), 500.0), K, E)
+        >>> round(float(tol[0, 0]), 3)  # z² / (f b) = 500² / 1000
+        250.0
+    """
+    check_shape(depth, "depth", ["H", "W"])
+    check_shape(intrinsics, "intrinsics", ["V", "3", "3"])
+    check_shape(extrinsics, "extrinsics", [str(intrinsics.shape[0]), "4", "4"])
+    if intrinsics.shape[0] < 2:
+        raise ValueError("`intrinsics` must hold the reference and at least one source view (V >= 2)")
+    height, width = depth.shape
+    K, E = intrinsics.double(), extrinsics.double()
+    v, u = torch.meshgrid(
+        torch.arange(height, dtype=torch.float64), torch.arange(width, dtype=torch.float64), indexing="ij"
+    )
+    rays = torch.stack([u, v, torch.ones_like(u)], dim=-1) @ torch.linalg.inv(K[0]).T  # (H, W, 3), z = 1
+    z = depth.double()
+    point = rays * z[..., None]
+    world_from_ref = torch.linalg.inv(E[0])
+    rates = []
+    for view in range(1, K.shape[0]):
+        to_source = E[view] @ world_from_ref
+        x, y, w = (point @ to_source[:3, :3].T + to_source[:3, 3]).unbind(-1)
+        dx, dy, dw = (rays @ to_source[:3, :3].T).unbind(-1)  # d(camera point) / dz
+        dxw, dyw = (dx * w - x * dw) / w.square(), (dy * w - y * dw) / w.square()  # d(x/w)/dz, d(y/w)/dz
+        rate = torch.hypot(K[view, 0, 0] * dxw + K[view, 0, 1] * dyw, K[view, 1, 1] * dyw)
+        rates.append(torch.where(w > 0, rate, torch.zeros_like(rate)))
+    best = torch.stack(rates).amax(dim=0)
+    tolerance = float(pixels) / best
+    return torch.where((z > 0) & (best > 0), tolerance, torch.full_like(tolerance, float("inf")))
+
+
+class ToleranceErrors(NamedTuple):
+    """Errors against a per-pixel tolerance (see the module's conventions).
+
+    Attributes:
+        relative_mae: mean ``|d - gt| / gt``.
+        mae: mean ``|d - gt|`` (scene units).
+        bad: fraction of valid pixels with ``|d - gt| > k · tolerance`` for each ``k`` in ``multiples``.
+        multiples: the multiples.
+        count: valid pixels.
+    """
+
+    relative_mae: float
+    mae: float
+    bad: tuple[float, ...]
+    multiples: tuple[float, ...]
+    count: int
+
+
+def tolerance_errors(
+    depth: torch.Tensor,
+    target: torch.Tensor,
+    mask: torch.Tensor,
+    tolerance: torch.Tensor,
+    multiples: Sequence[float] = (1.0, 2.0),
+) -> ToleranceErrors:
+    """Relative MAE, MAE and bad-pixel rates of ``depth`` against ``target`` at ``k · tolerance``.
+
+    Args:
+        depth: predicted depth, any shape.
+        target: ground truth, the same shape.
+        mask: bool valid pixels, the same shape.
+        tolerance: per-pixel tolerance, the same shape (e.g. :func:`reprojection_tolerance`).
+        multiples: the ``k`` of the bad-pixel rates.
+
+    Example:
+        >>> gt = torch.full((2, 2), 100.0)
+        >>> e = tolerance_errors(gt + torch.tensor([[0.0, 1.0], [3.0, 0.5]]), gt, gt > 0, torch.ones(2, 2))
+        >>> e.bad, round(e.mae, 3)
+        ((0.25, 0.25), 1.125)
+    """
+    for name, tensor in (("target", target), ("mask", mask), ("tolerance", tolerance)):
+        if tensor.shape != depth.shape:
+            raise ValueError(f"`{name}` must have the shape of `depth` {tuple(depth.shape)}, got {tuple(tensor.shape)}")
+    multiples = tuple(float(k) for k in multiples)
+    if not multiples or any(not k > 0 for k in multiples):
+        raise ValueError(f"`multiples` must be positive numbers, got {multiples!r}")
+    valid = valid_depth_mask(target, mask.bool())
+    count = int(valid.sum())
+    if count == 0:
+        return ToleranceErrors(0.0, 0.0, tuple(0.0 for _ in multiples), multiples, 0)
+    pred, gt, tol = depth[valid].double(), target[valid].double(), tolerance[valid].double()
+    error = torch.where(torch.isfinite(pred), (pred - gt).abs(), torch.full_like(pred, float("inf")))
+    bad = tuple(float((~(error <= k * tol)).double().mean()) for k in multiples)
+    return ToleranceErrors(float((error / gt).mean()), float(error.mean()), bad, multiples, count)

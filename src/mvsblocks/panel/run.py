@@ -1,0 +1,174 @@
+"""Run the evaluation panel: every method on held-out realistic scenes, per condition, into JSON and tables.
+
+For each condition of :data:`~mvsblocks.data.synthetic.CONDITIONS` the panel draws ``scenes`` samples
+(:class:`~mvsblocks.data.synthetic.RealisticMVSDataset`, held-out textures by default, seeds that
+training never uses) and scores every method on the reference view's full-resolution depth:
+
+- ``relative_mae``: mean ``|d - gt| / gt``;
+- ``bad_1`` / ``bad_2``: share of pixels whose error exceeds 1 / 2 pixels of reprojection
+  (:func:`~mvsblocks.metrics.reprojection_tolerance`: one pixel of disparity for a stereo pair), i.e.
+  the bad-pixel rates at τ and 2τ;
+- networks only, ``stage1_coverage`` / ``stage2_coverage``: the share of pixels whose range for the
+  next stage contains the truth, and ``stage1_length`` / ``stage2_length`` its mean length over the
+  true depth.
+
+Scenes weigh equally: each metric is the mean of the per-scene values.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import torch
+
+from mvsblocks.data.io import atomic_file
+from mvsblocks.data.synthetic import CONDITIONS, RealisticMVSDataset, item_seed, sample_to_casmvsnet
+from mvsblocks.metrics import range_stats, reprojection_tolerance, tolerance_errors
+from mvsblocks.panel.config import PanelConfig
+from mvsblocks.panel.methods import PanelMethod, estimate, load_methods
+from mvsblocks.reconstruct.weights import resolve_device
+from mvsblocks.settings import to_plain
+
+__all__ = ["METRICS", "panel_datasets", "panel_table", "run_panel", "scene_metrics"]
+
+#: metric -> (label, unit scale for tables)
+METRICS = {
+    "relative_mae": ("MAE (% of depth)", 100.0),
+    "bad_1": ("bad @ τ = 1 px (%)", 100.0),
+    "bad_2": ("bad @ 2τ (%)", 100.0),
+    "stage1_coverage": ("stage-1 range coverage (%)", 100.0),
+    "stage2_coverage": ("stage-2 range coverage (%)", 100.0),
+    "stage1_length": ("stage-1 range length (% of depth)", 100.0),
+    "stage2_length": ("stage-2 range length (% of depth)", 100.0),
+}
+
+
+def panel_datasets(config: PanelConfig) -> dict[str, RealisticMVSDataset]:
+    """One dataset per condition; condition ``k`` has seed ``item_seed(config.seed, k)``."""
+    out = {}
+    for name in config.conditions:
+        index = tuple(CONDITIONS).index(name)
+        out[name] = RealisticMVSDataset(
+            config.scenes,
+            seed=item_seed(config.seed, index),
+            split=config.split,
+            num_views=2 if name == "stereo" else config.views,
+            height=config.height,
+            width=config.width,
+            num_depth=config.num_depth,
+            realism=CONDITIONS[name],
+        )
+    return out
+
+
+def _range_metrics(outputs: Any, batch: dict[str, Any]) -> dict[str, float]:
+    metrics = {}
+    for stage in ("stage1", "stage2"):
+        lo, hi = outputs[stage]["lo"].float().cpu(), outputs[stage]["hi"].float().cpu()
+        gt, mask = batch["depth"][stage], batch["mask"][stage].bool()
+        stats = range_stats(lo, hi, gt, mask)
+        valid = mask & (gt > 0)
+        length = ((hi - lo) / gt.clamp_min(1e-12))[valid]
+        metrics[f"{stage}_coverage"] = stats.coverage
+        metrics[f"{stage}_length"] = float(length.double().mean()) if length.numel() else 0.0
+    return metrics
+
+
+def scene_metrics(depth: torch.Tensor, batch: dict[str, Any], cameras: tuple[torch.Tensor, torch.Tensor]) -> dict:
+    """``relative_mae``, ``mae`` and ``bad_1``/``bad_2`` of ``depth (1, H, W)`` on one batch of size 1."""
+    gt, mask = batch["depth"]["stage3"][0], batch["mask"]["stage3"][0].bool()
+    tolerance = reprojection_tolerance(gt, *cameras)
+    errors = tolerance_errors(depth[0], gt, mask, tolerance, (1.0, 2.0))
+    return {"relative_mae": errors.relative_mae, "mae": errors.mae, "bad_1": errors.bad[0], "bad_2": errors.bad[1]}
+
+
+def _mean(records: list[dict[str, float]]) -> dict[str, float]:
+    keys = records[0].keys()
+    return {key: sum(r[key] for r in records) / len(records) for key in keys}
+
+
+def _evaluate(methods: list[PanelMethod], data: RealisticMVSDataset, device, advance) -> dict[str, dict]:
+    per_method: dict[str, list[dict[str, float]]] = {m.name: [] for m in methods}
+    for index in range(len(data)):
+        sample = data.sample(index, with_points=False)
+        item = sample_to_casmvsnet(sample)
+        batch = {
+            "imgs": item["imgs"][None],
+            "proj_matrices": {k: v[None] for k, v in item["proj_matrices"].items()},
+            "depth_values": item["depth_values"][None],
+            "depth": {k: v[None] for k, v in item["depth"].items()},
+            "mask": {k: v[None] for k, v in item["mask"].items()},
+        }
+        for method in methods:
+            depth, outputs = estimate(method, batch, device)
+            record = scene_metrics(depth, batch, (sample.intrinsics, sample.extrinsics))
+            if outputs is not None:
+                record.update(_range_metrics(outputs, batch))
+            per_method[method.name].append(record)
+        advance()
+    return {name: _mean(records) for name, records in per_method.items()}
+
+
+def run_panel(config: PanelConfig, progress: Optional[Callable[..., Iterable]] = None) -> dict[str, Any]:
+    """Evaluate every method on every condition; write ``config.out`` (JSON) when set.
+
+    Args:
+        config: the :class:`~mvsblocks.panel.PanelConfig`.
+        progress: optional ``tqdm``-like wrapper (``progress(iterable, total=, desc=)``).
+
+    Returns:
+        ``{"config": ..., "methods": [...], "conditions": {condition: {method: {metric: mean}}},
+        "duration_s": ...}``.
+
+    Example:
+        >>> out = run_panel(PanelConfig(weights=(), baselines=("plane-sweep",), conditions=("stereo",),
+        ...                             scenes=1, height=64, width=96))
+        >>> 0.0 <= out["conditions"]["stereo"]["plane-sweep"]["bad_1"] <= 1.0
+        True
+    """
+    if config.out is not None:  # refuse an existing file before the long work
+        if Path(config.out).is_dir():
+            raise IsADirectoryError(f"`out` must be a file, got the folder {config.out}")
+        if Path(config.out).exists() and not config.force:
+            raise FileExistsError(f"{config.out} exists; pass force=True (--force) to replace it (`out`)")
+    started = time.perf_counter()
+    device = resolve_device(config.device)
+    methods = load_methods(config.weights, config.baselines, device)
+    datasets = panel_datasets(config)
+    ticks = iter(range(sum(len(d) for d in datasets.values())))
+    bar = progress(ticks, total=config.scenes * len(datasets), desc="panel") if progress else ticks
+    bar_iter = iter(bar)
+    results = {name: _evaluate(methods, data, device, lambda: next(bar_iter, None)) for name, data in datasets.items()}
+    report = {
+        "config": to_plain(config),
+        "methods": [m.name for m in methods],
+        "conditions": results,
+        "duration_s": round(time.perf_counter() - started, 1),
+    }
+    if config.out is not None:
+        with atomic_file(config.out, overwrite=config.force) as path:
+            path.write_text(json.dumps(report, indent=1) + "\n")
+    return report
+
+
+def panel_table(report: dict[str, Any], metric: str = "bad_1") -> str:
+    """A Markdown table of ``metric`` (rows: conditions, columns: methods; best per row in bold).
+
+    Lower is better except for coverage. Methods without the metric (baselines for coverage) are left out.
+    """
+    if metric not in METRICS:
+        raise ValueError(f"`metric` must be one of {tuple(METRICS)}, got {metric!r}")
+    label, scale = METRICS[metric]
+    methods = [m for m in report["methods"] if all(metric in r[m] for r in report["conditions"].values())]
+    rows = [f"| condition ({label}) | " + " | ".join(methods) + " |", "| --- |" + " --- |" * len(methods)]
+    higher_better = metric.endswith("coverage")
+    for condition, results in report["conditions"].items():
+        values = [results[m][metric] * scale for m in methods]
+        best = max(values) if higher_better else min(values)
+        cells = [f"**{v:.1f}**" if v == best and len(values) > 1 else f"{v:.1f}" for v in values]
+        rows.append(f"| {condition} | " + " | ".join(cells) + " |")
+    return "\n".join(rows) + "\n"
