@@ -7,7 +7,7 @@ import torch
 
 from mvsblocks.cli import main
 from mvsblocks.data.synthetic import CONDITIONS, horizontal_rig
-from mvsblocks.panel import PanelConfig, panel_datasets, panel_table, run_panel, scene_metrics
+from mvsblocks.panel import PanelConfig, merge_reports, panel_datasets, panel_table, run_panel, scene_metrics
 
 
 def _batch(gt):
@@ -94,3 +94,17 @@ def test_run_writes_json_and_refuses_to_overwrite(tmp_path):
 def test_cli_names_the_flag(capsys):
     assert main(["panel", "--conditions", "stereo", "--scenes", "0"]) == 2
     assert "--scenes" in capsys.readouterr().err
+
+
+def test_merge_needs_the_same_scenes_and_distinct_methods():
+    def report(seed, method, value):
+        config = {"seed": seed, "scenes": 2, "weights": [], "baselines": [method]}
+        return {"config": config, "methods": [method], "conditions": {"stereo": {method: {"bad_1": value}}}}
+
+    merged = merge_reports(report(1, "a", 0.5), report(1, "b", 0.25))
+    assert merged["conditions"] == {"stereo": {"a": {"bad_1": 0.5}, "b": {"bad_1": 0.25}}}
+    assert merged["config"]["baselines"] == ["a", "b"]
+    with pytest.raises(ValueError, match="differ in `seed`"):
+        merge_reports(report(1, "a", 0.5), report(2, "b", 0.25))
+    with pytest.raises(ValueError, match="more than one"):
+        merge_reports(report(1, "a", 0.5), report(1, "a", 0.25))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import ClassVar
 
@@ -26,10 +27,13 @@ REALISTIC = {"scenes": "realistic", "mixed_shapes": True, "batch_size": 1}
 @pytest.mark.parametrize(
     ("options", "message"),
     [
-        ({"mixed_shapes": True, "batch_size": 1}, r"`mixed_shapes` needs `scenes` realistic, got `scenes` classic"),
+        (
+            {"mixed_shapes": True, "batch_size": 1},
+            r"`mixed_shapes` needs `scenes` realistic or realistic-wide, got `scenes` classic",
+        ),
         ({"scenes": "realistic", "mixed_shapes": True}, r"`mixed_shapes` needs `batch_size` 1 .*got 2"),
         ({"scenes": "realistic", "data": "some/folder"}, r"`scenes` realistic .* needs `data` synthetic"),
-        ({"scenes": "photos"}, r"`scenes` must be one of \('classic', 'realistic'\)"),
+        ({"scenes": "photos"}, r"`scenes` must be one of \('classic', 'realistic', 'realistic-wide'\)"),
     ],
 )
 def test_inconsistent_scene_options_are_refused(options, message):
@@ -61,14 +65,16 @@ class _Recorder:
         return self.length
 
 
+@pytest.mark.parametrize("scenes", ["realistic", "realistic-wide"])
 @pytest.mark.parametrize("mixed", [False, True])
-def test_realistic_datasets_get_the_run_options(monkeypatch, mixed):
+def test_realistic_datasets_get_the_run_options(monkeypatch, mixed, scenes):
     monkeypatch.setattr(synthetic, "RealisticMVSDataset", _Recorder, raising=False)
     monkeypatch.setattr(_Recorder, "calls", [])
-    config = TrainConfig(scenes="realistic", mixed_shapes=mixed, batch_size=1, train_size=5, val_size=3, data_seed=7)
+    config = TrainConfig(scenes=scenes, mixed_shapes=mixed, batch_size=1, train_size=5, val_size=3, data_seed=7)
     train_set, val_set = build_datasets(config)
     assert isinstance(train_set, CachedDataset) and isinstance(val_set, CachedDataset)  # the same cache as before
-    common = {"split": "train", "num_views": 3, "height": 128, "width": 160, "mixed_shapes": mixed}
+    realism = synthetic.SCENE_PRESETS[scenes]
+    common = {"split": "train", "num_views": 3, "height": 128, "width": 160, "mixed_shapes": mixed, "realism": realism}
     common["num_depth"] = None if mixed else 192  # mixed shapes: each item draws its planes
     assert _Recorder.calls == [{"length": 5, "seed": 7, **common}, {"length": 3, "seed": 8, **common}]
     assert not isinstance(build_datasets(config.replace(cache_mib=0))[0], CachedDataset)
@@ -108,3 +114,13 @@ def test_validation_pools_items_of_different_shapes():
     assert record["count"] == count > 0
     assert record["mae"] == pytest.approx(sum(m["mae"] * m["count"] for m in alone) / count, rel=1e-6)
     assert record["val_loss"] == pytest.approx(sum(m["val_loss"] for m in alone) / 3, rel=1e-6)
+
+
+def test_the_wide_preset_only_widens_the_default_distribution():
+    base, wide = synthetic.SCENE_PRESETS["realistic"], synthetic.SCENE_PRESETS["realistic-wide"]
+    assert base == synthetic.Realism()
+    assert wide.baseline[0] < base.baseline[0] and wide.baseline[1] == base.baseline[1]
+    assert wide.far_background[1] > base.far_background[1] and wide.angle[0] < base.angle[0]
+    assert (
+        dataclasses.replace(wide, baseline=base.baseline, angle=base.angle, far_background=base.far_background) == base
+    )

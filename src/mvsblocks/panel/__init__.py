@@ -8,7 +8,7 @@ reprojection) and, for networks, the range coverage per stage. See ``docs/weight
 
 from mvsblocks.panel.config import BASELINES, PanelConfig
 from mvsblocks.panel.methods import PanelMethod, estimate, load_methods
-from mvsblocks.panel.run import METRICS, panel_datasets, panel_table, run_panel, scene_metrics
+from mvsblocks.panel.run import METRICS, merge_reports, panel_datasets, panel_table, run_panel, scene_metrics
 
 __all__ = [
     "BASELINES",
@@ -17,6 +17,7 @@ __all__ = [
     "PanelMethod",
     "estimate",
     "load_methods",
+    "merge_reports",
     "panel_datasets",
     "panel_table",
     "run_panel",

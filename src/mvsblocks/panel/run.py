@@ -33,7 +33,7 @@ from mvsblocks.panel.methods import PanelMethod, estimate, load_methods
 from mvsblocks.reconstruct.weights import resolve_device
 from mvsblocks.settings import to_plain
 
-__all__ = ["METRICS", "panel_datasets", "panel_table", "run_panel", "scene_metrics"]
+__all__ = ["METRICS", "merge_reports", "panel_datasets", "panel_table", "run_panel", "scene_metrics"]
 
 #: metric -> (label, unit scale for tables)
 METRICS = {
@@ -153,6 +153,46 @@ def run_panel(config: PanelConfig, progress: Optional[Callable[..., Iterable]] =
         with atomic_file(config.out, overwrite=config.force) as path:
             path.write_text(json.dumps(report, indent=1) + "\n")
     return report
+
+
+_SCENE_KEYS = ("conditions", "scenes", "seed", "split", "height", "width", "views", "num_depth")
+
+
+def merge_reports(*reports: dict[str, Any]) -> dict[str, Any]:
+    """One report from panel runs on the same scenes with different methods (e.g. baselines, then networks).
+
+    Raises:
+        ValueError: the runs differ in a setting that picks the scenes (``_SCENE_KEYS``), or share a method.
+
+    Example:
+        >>> a = {"config": {"seed": 1}, "methods": ["x"], "conditions": {"stereo": {"x": {"bad_1": 0.5}}}}
+        >>> b = {"config": {"seed": 1}, "methods": ["y"], "conditions": {"stereo": {"y": {"bad_1": 0.25}}}}
+        >>> merge_reports(a, b)["methods"]
+        ['x', 'y']
+    """
+    if not reports:
+        raise ValueError("`reports` must hold at least one panel report")
+    first = reports[0]
+    merged = {"config": dict(first["config"]), "methods": [], "conditions": {c: {} for c in first["conditions"]}}
+    for report in reports:
+        for key in _SCENE_KEYS:
+            if report["config"].get(key) != first["config"].get(key):
+                raise ValueError(
+                    f"panel reports differ in `{key}`: {first['config'].get(key)!r} vs "
+                    f"{report['config'].get(key)!r}; they were not run on the same scenes"
+                )
+        if set(report["conditions"]) != set(first["conditions"]):
+            raise ValueError("panel reports cover different conditions")
+        for method in report["methods"]:
+            if method in merged["methods"]:
+                raise ValueError(f"method {method!r} is in more than one panel report")
+            merged["methods"].append(method)
+            for condition, results in report["conditions"].items():
+                merged["conditions"][condition][method] = results[method]
+    merged["config"]["weights"] = [w for r in reports for w in r["config"].get("weights", [])]
+    merged["config"]["baselines"] = [b for r in reports for b in r["config"].get("baselines", [])]
+    merged["duration_s"] = sum(r.get("duration_s", 0.0) for r in reports)
+    return merged
 
 
 def panel_table(report: dict[str, Any], metric: str = "bad_1") -> str:

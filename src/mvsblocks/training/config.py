@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any, Optional
 
 from mvsblocks._checks import check_choice, check_positive_int
+from mvsblocks.data.synthetic.realism import SCENE_PRESETS
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.nn.kernels import KERNEL_MODES
 from mvsblocks.option_checks import check_number, check_size_multiple
@@ -173,9 +174,10 @@ class TrainConfig:
     num_depth: int = setting(192, "D0, the planes of depth_values.")
     scenes: str = setting(
         "classic",
-        "Synthetic scene generator: classic (noise textures, DTU-like rig) or realistic (natural textures, hard "
-        "regions, photometric changes, varied rigs; see docs/weights.md).",
-        choices=("classic", "realistic"),
+        "Synthetic scene generator: classic (noise textures, DTU-like rig), realistic (natural textures, hard "
+        "regions, photometric changes, varied rigs; see docs/weights.md) or realistic-wide (also smaller "
+        "baselines and farther backgrounds; mvsblocks.data.synthetic.SCENE_PRESETS).",
+        choices=("classic", *SCENE_PRESETS),
     )
     mixed_shapes: bool = setting(
         False,
@@ -230,8 +232,8 @@ class TrainConfig:
             raise ValueError(
                 f"`scenes` {self.scenes} generates synthetic data: it needs `data` synthetic, got {self.data!r}"
             )
-        if self.mixed_shapes and self.scenes != "realistic":
-            raise ValueError(f"`mixed_shapes` needs `scenes` realistic, got `scenes` {self.scenes}")
+        if self.mixed_shapes and self.scenes not in SCENE_PRESETS:
+            raise ValueError(f"`mixed_shapes` needs `scenes` realistic or realistic-wide, got `scenes` {self.scenes}")
         if self.mixed_shapes and self.batch_size != 1:
             raise ValueError(
                 "`mixed_shapes` needs `batch_size` 1 (items of different shapes cannot be batched), "

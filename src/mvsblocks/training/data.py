@@ -89,13 +89,14 @@ def _folder_datasets(config: TrainConfig) -> tuple[Dataset, Dataset]:
 
 
 def _synthetic_datasets(config: TrainConfig) -> tuple[Dataset, Dataset]:
-    """The generated training and validation scenes (``scenes``: classic or realistic), seeds ``data_seed`` (+1)."""
+    """The generated training and validation scenes (``scenes``: classic or a preset), seeds ``data_seed`` (+1)."""
     size = {"num_views": config.views, "height": config.height, "width": config.width}
-    if config.scenes == "realistic":
-        from mvsblocks.data.synthetic import RealisticMVSDataset
+    if config.scenes != "classic":
+        from mvsblocks.data.synthetic import SCENE_PRESETS, RealisticMVSDataset
 
         num_depth = None if config.mixed_shapes else config.num_depth  # None: each item draws its planes
-        options = {**size, "num_depth": num_depth, "mixed_shapes": config.mixed_shapes}
+        realism = SCENE_PRESETS[config.scenes]
+        options = {**size, "num_depth": num_depth, "mixed_shapes": config.mixed_shapes, "realism": realism}
         train = RealisticMVSDataset(config.train_size, seed=config.data_seed, split="train", **options)
         val = RealisticMVSDataset(config.val_size, seed=config.data_seed + 1, split="train", **options)
         return train, val

@@ -26,7 +26,7 @@ from mvsblocks.data.synthetic.photometric import CameraEffects, apply_camera_eff
 from mvsblocks.data.synthetic.primitives import Box, Plane, Primitive, Sphere
 from mvsblocks.data.synthetic.raster import RasterTexture, mip_pyramid, texel_for_footprint
 from mvsblocks.data.synthetic.raycast import Hits, RayBundle, camera_rays, closest_hit
-from mvsblocks.data.synthetic.realism import CONDITIONS, Realism, condition
+from mvsblocks.data.synthetic.realism import CONDITIONS, SCENE_PRESETS, Realism, condition
 from mvsblocks.data.synthetic.realistic import (
     PLANE_COUNTS,
     RealisticMVSDataset,
@@ -62,6 +62,7 @@ __all__ = [
     "PHOTOS",
     "PLANE_COUNTS",
     "RIG_KINDS",
+    "SCENE_PRESETS",
     "STAGE_SCALES",
     "TEXTURE_SOURCES",
     "TRAIN_RIGS",

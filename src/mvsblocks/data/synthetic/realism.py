@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from mvsblocks._checks import check_positive_int
 from mvsblocks.data.synthetic.capture_rigs import RIG_KINDS, TRAIN_RIGS
 
-__all__ = ["CONDITIONS", "Realism", "condition"]
+__all__ = ["CONDITIONS", "SCENE_PRESETS", "Realism", "condition"]
 
 
 def _check_share(value: float, name: str) -> None:
@@ -101,6 +101,15 @@ CONDITIONS = {
     "far_range": dataclasses.replace(_BASE, baseline=(0.01, 0.03), angle=(2.0, 5.0), far_background=(3.0, 8.0)),
     "low_light": dataclasses.replace(_BASE, low_light=1.0),
     "noise": dataclasses.replace(_BASE, noisy=1.0),
+}
+
+
+#: The training distributions ``mvsblocks train --scenes`` names: ``realistic`` (the defaults) and
+#: ``realistic-wide``, which adds smaller baselines (down to 1 % of the distance), smaller arcs (3°) and farther
+#: backgrounds (up to 6× the distance), i.e. the far-range end of the panel.
+SCENE_PRESETS = {
+    "realistic": _BASE,
+    "realistic-wide": dataclasses.replace(_BASE, baseline=(0.01, 0.2), angle=(3.0, 20.0), far_background=(1.3, 6.0)),
 }
 
 
