@@ -1,11 +1,12 @@
-"""Depth errors of the shipped DDRNet on held-out synthetic scenes, against the same network untrained
-and a no-learning plane sweep.
+"""Depth errors of shipped DDRNet weights on held-out *classic* synthetic scenes (noise textures, DTU-like
+rig), against the same network untrained and a no-learning plane sweep.
 
-    python examples/evaluate_synthetic.py --scenes 24 --seed 7
+    python examples/evaluate_synthetic.py --weights synthetic-v1 --scenes 24 --seed 7
     python examples/evaluate_synthetic.py --checkpoint runs/synthetic/model_000009.ckpt
 
 The scenes come from ``SyntheticMVSDataset`` with a seed that training never used (training used
-data seed 0, its validation seed 1).
+data seed 0, its validation seed 1). For realistic held-out scenes, per condition and against stronger
+classical sweeps, use ``mvsblocks panel`` (docs/weights.md).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from mvsblocks.models import DDRNet, load_checkpoint_file
 
 def _model(args) -> DDRNet:
     if args.checkpoint is None:
-        return DDRNet.pretrained("synthetic")
+        return DDRNet.pretrained(args.weights)
     from mvsblocks.training import model_config_from_dict, read_training_checkpoint
 
     payload = read_training_checkpoint(args.checkpoint)
@@ -39,6 +40,7 @@ def main() -> None:
     parser.add_argument("--height", type=int, default=128)
     parser.add_argument("--width", type=int, default=160)
     parser.add_argument("--views", type=int, default=3)
+    parser.add_argument("--weights", default="synthetic", help="shipped weights (DDRNet.pretrained name)")
     parser.add_argument("--checkpoint", default=None, help="a training checkpoint instead of the shipped weights")
     args = parser.parse_args()
     trained = _model(args)

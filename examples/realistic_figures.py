@@ -1,7 +1,8 @@
 """Figures of docs/weights.md: one realistic scene per panel condition, and the training curve of a run.
 
     python examples/realistic_figures.py --out docs/figures                       # the scenes mosaic
-    python examples/realistic_figures.py --out docs/figures --metrics docs/weights_training.jsonl
+    python examples/realistic_figures.py --out docs/figures --metrics docs/training/realistic.jsonl \
+        docs/training/realistic-wide.jsonl      # the curve of consecutive runs (phase 1, then phase 2)
 
 The scenes are the panel's held-out ones (`mvsblocks panel` with its default seed), first of each condition.
 """
@@ -41,10 +42,12 @@ def scenes_figure(out: Path, height: int, width: int) -> Path:
     return path
 
 
-def curve_figure(out: Path, metrics: Path) -> Path:
-    records = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
-    records = [r for r in records if "val_loss" in r]
-    epochs = [r["epoch"] + 1 for r in records]
+def curve_figure(out: Path, metrics: list[Path]) -> Path:
+    records = []
+    for path in metrics:  # consecutive runs: their epochs follow one another
+        run = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        records += [r for r in run if "val_loss" in r]
+    epochs = list(range(1, len(records) + 1))
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
     left.plot(epochs, [r["train_loss"] for r in records], "o-", label="train loss")
     left.plot(epochs, [r["val_loss"] for r in records], "s-", label="validation loss")
@@ -65,13 +68,13 @@ def curve_figure(out: Path, metrics: Path) -> Path:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("docs/figures"))
-    parser.add_argument("--metrics", type=Path, default=None, help="a run's metrics.jsonl (adds the curve)")
+    parser.add_argument("--metrics", type=Path, nargs="*", default=(), help="runs' metrics.jsonl (adds the curve)")
     parser.add_argument("--height", type=int, default=192)
     parser.add_argument("--width", type=int, default=256)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     print(scenes_figure(args.out, args.height, args.width))
-    if args.metrics is not None:
+    if args.metrics:
         print(curve_figure(args.out, args.metrics))
 
 

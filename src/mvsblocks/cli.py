@@ -153,7 +153,9 @@ def _panel(args: argparse.Namespace) -> int:
 
     report = run_panel(options_from_args(PanelConfig, args), progress=_progress)
     for metric in ("relative_mae", "bad_1", "bad_2", "stage1_coverage", "stage2_coverage"):
-        print(panel_table(report, metric))
+        table = panel_table(report, metric)
+        if table:
+            print(table)
     if report["config"]["out"] is not None:
         print(f"results written to {report['config']['out']}")
     return 0

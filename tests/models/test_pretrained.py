@@ -1,7 +1,7 @@
 """The weights shipped in the package load in one line and beat the untrained net and a plane sweep.
 
-The numbers checked here are those of one version of the weights (``synthetic-v1``); ``synthetic`` names
-the current weights, which may be replaced, so only its loading is checked.
+``synthetic-v1`` is checked on the classic scenes it was trained for; ``synthetic`` (the current weights) on
+held-out realistic scenes, against ``synthetic-v1`` and the no-learning plane sweep.
 """
 
 import pytest
@@ -12,6 +12,7 @@ from mvsblocks.data.synthetic import SyntheticMVSDataset
 from mvsblocks.geometry import casmvsnet_projection_matrices
 from mvsblocks.metrics import depth_errors
 from mvsblocks.models import DDRNet, DDRNetConfig, shipped_weights
+from mvsblocks.panel import PanelConfig, run_panel
 
 
 def test_shipped_weights_load_and_beat_the_baselines():
@@ -50,3 +51,19 @@ def test_the_current_and_the_versioned_weights_are_both_shipped():
 def test_unknown_weights_name_lists_the_available_ones():
     with pytest.raises(ValueError, match=r"available: .*'synthetic'.*'synthetic-v1'"):
         DDRNet.pretrained("imagenet")
+
+
+def test_current_weights_beat_v1_and_the_plane_sweep_on_held_out_realistic_scenes():
+    # two held-out scenes (seeds, textures) of two panel conditions, smaller than the panel's
+    config = PanelConfig(
+        weights=("synthetic", "synthetic-v1"),
+        baselines=("plane-sweep",),
+        conditions=("mixed", "stereo"),
+        scenes=2,
+        height=128,
+        width=160,
+    )
+    report = run_panel(config)
+    for metric in ("bad_1", "bad_2", "relative_mae"):
+        mean = {m: sum(r[m][metric] for r in report["conditions"].values()) / 2 for m in report["methods"]}
+        assert mean["DDRNet synthetic"] < min(mean["DDRNet synthetic-v1"], mean["plane-sweep"]), (metric, mean)

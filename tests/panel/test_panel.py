@@ -65,6 +65,11 @@ def test_table_marks_the_best_and_skips_methods_without_the_metric():
     assert "sweep" not in coverage and "90.0" in coverage
     with pytest.raises(ValueError, match="`metric` must be one of"):
         panel_table(report, "speed")
+    baselines_only = {
+        "methods": ["sweep"],
+        "conditions": {c: {"sweep": r["sweep"]} for c, r in report["conditions"].items()},
+    }
+    assert panel_table(baselines_only, "stage1_coverage") == ""
 
 
 def test_run_writes_json_and_refuses_to_overwrite(tmp_path):

@@ -198,12 +198,15 @@ def merge_reports(*reports: dict[str, Any]) -> dict[str, Any]:
 def panel_table(report: dict[str, Any], metric: str = "bad_1") -> str:
     """A Markdown table of ``metric`` (rows: conditions, columns: methods; best per row in bold).
 
-    Lower is better except for coverage. Methods without the metric (baselines for coverage) are left out.
+    Lower is better except for coverage. Methods without the metric (baselines for coverage) are left out;
+    with none left the table is the empty string.
     """
     if metric not in METRICS:
         raise ValueError(f"`metric` must be one of {tuple(METRICS)}, got {metric!r}")
     label, scale = METRICS[metric]
     methods = [m for m in report["methods"] if all(metric in r[m] for r in report["conditions"].values())]
+    if not methods:
+        return ""  # e.g. range coverage of a report of classical methods only
     rows = [f"| condition ({label}) | " + " | ".join(methods) + " |", "| --- |" + " --- |" * len(methods)]
     higher_better = metric.endswith("coverage")
     for condition, results in report["conditions"].items():
