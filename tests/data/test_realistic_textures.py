@@ -309,10 +309,13 @@ def test_photo_lists_are_disjoint_and_hold_no_stereo_pair():
     train, heldout = set(PHOTOS["train"]), set(PHOTOS["heldout"])
     assert train and heldout and not train & heldout
     assert not {s for s in TEXTURE_SOURCES["train"] if s.startswith("photo:")} & set(TEXTURE_SOURCES["heldout"])
-    for name in (*train, *heldout, *TEXTURE_SOURCES["train"], *TEXTURE_SOURCES["heldout"]):
-        assert "motorcycle" not in name and "stereo" not in name
+    # only single photographs: every name is one of scikit-image's single still images (no image pair)
+    stills = {"astronaut", "chelsea", "coffee", "brick", "grass", "camera", "coins", "moon", "text", "rocket"}
+    assert train | heldout <= stills | {"gravel", "page"}
+    for name in (*TEXTURE_SOURCES["train"], *TEXTURE_SOURCES["heldout"]):
+        assert "stereo" not in name and "_left" not in name and "_right" not in name
     with pytest.raises(ValueError, match="name"):
-        photo_raster("stereo_motorcycle", _gen(0), 16)
+        photo_raster("not_a_photo", _gen(0), 16)  # a name outside PHOTOS is refused before any file is read
     # the procedural families exist in both splits; the photos each in one
     for split in ("train", "heldout"):
         assert set(FAMILIES) <= set(TEXTURE_SOURCES[split])
