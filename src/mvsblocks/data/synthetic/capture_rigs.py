@@ -24,6 +24,7 @@ import math
 import torch
 
 from mvsblocks._checks import check_choice, check_positive_int
+from mvsblocks.data.synthetic.draws import uniform
 from mvsblocks.data.synthetic.rigs import dtu_like_rig, horizontal_rig, look_at, pinhole_intrinsics
 
 __all__ = ["HELDOUT_RIGS", "RIG_KINDS", "TRAIN_RIGS", "capture_rig"]
@@ -33,10 +34,6 @@ TRAIN_RIGS = ("stereo", "arc", "line", "forward")
 HELDOUT_RIGS = ("orbit",)
 
 
-def _uniform(gen: torch.Generator, low: float, high: float) -> float:
-    return low + (high - low) * float(torch.rand((), generator=gen, dtype=torch.float64))
-
-
 def _rebase(extrinsics: torch.Tensor) -> torch.Tensor:
     """World→camera matrices re-expressed so that view 0 is the identity."""
     return extrinsics @ torch.linalg.inv(extrinsics[0])
@@ -44,7 +41,7 @@ def _rebase(extrinsics: torch.Tensor) -> torch.Tensor:
 
 def _small_rotation(gen: torch.Generator, max_degrees: float) -> torch.Tensor:
     axis = torch.nn.functional.normalize(torch.randn(3, generator=gen, dtype=torch.float64), dim=0)
-    angle = math.radians(_uniform(gen, 0.0, max_degrees))
+    angle = math.radians(uniform(gen, 0.0, max_degrees))
     skew = torch.tensor(
         [[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]], dtype=torch.float64
     )
@@ -63,11 +60,11 @@ def _posed(centres: list[torch.Tensor], rotations: list[torch.Tensor]) -> torch.
 
 def _line(num_views: int, distance: float, spread: float, gen: torch.Generator) -> torch.Tensor:
     target = torch.tensor([0.0, 0.0, distance], dtype=torch.float64)
-    verged = _uniform(gen, 0, 1) < 0.6
+    verged = uniform(gen, 0, 1) < 0.6
     centres, rotations = [torch.zeros(3, dtype=torch.float64)], [torch.eye(3, dtype=torch.float64)]
     for i in range(1, num_views):
         side = (-1) ** i * math.ceil(i / 2) / math.ceil((num_views - 1) / 2) * spread * distance
-        centre = torch.tensor([side, _uniform(gen, -0.1, 0.1) * spread * distance, 0.0], dtype=torch.float64)
+        centre = torch.tensor([side, uniform(gen, -0.1, 0.1) * spread * distance, 0.0], dtype=torch.float64)
         rotation = look_at(centre, target)[:3, :3] if verged else _small_rotation(gen, 2.0)
         centres.append(centre)
         rotations.append(rotation)
@@ -78,7 +75,7 @@ def _forward(num_views: int, distance: float, spread: float, gen: torch.Generato
     centres, rotations = [torch.zeros(3, dtype=torch.float64)], [torch.eye(3, dtype=torch.float64)]
     for i in range(1, num_views):
         step = (-1) ** i * math.ceil(i / 2) / math.ceil((num_views - 1) / 2) * spread * distance
-        jitter = torch.tensor([_uniform(gen, -0.2, 0.2), _uniform(gen, -0.2, 0.2), 1.0], dtype=torch.float64)
+        jitter = torch.tensor([uniform(gen, -0.2, 0.2), uniform(gen, -0.2, 0.2), 1.0], dtype=torch.float64)
         centres.append(step * jitter)
         rotations.append(_small_rotation(gen, 2.0))
     return _posed(centres, rotations)
@@ -87,7 +84,7 @@ def _forward(num_views: int, distance: float, spread: float, gen: torch.Generato
 def _orbit(num_views: int, distance: float, spread: float, gen: torch.Generator) -> torch.Tensor:
     """Cameras on a circle of radius ``distance`` around the target, yaws alternating up to ``spread``."""
     target = torch.tensor([0.0, 0.0, distance], dtype=torch.float64)
-    elevation = math.radians(_uniform(gen, -5.0, 5.0))  # one tilt of the circle's plane for the whole rig
+    elevation = math.radians(uniform(gen, -5.0, 5.0))  # one tilt of the circle's plane for the whole rig
     extrinsics = [torch.eye(4, dtype=torch.float64)]
     for i in range(1, num_views):
         yaw = (-1) ** i * math.ceil(i / 2) / math.ceil((num_views - 1) / 2) * math.radians(spread)

@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 import torch
 
+from mvsblocks.data.synthetic.draws import Draws
 from mvsblocks.data.synthetic.patterns import TEXTURE_SOURCES, texture_raster
 from mvsblocks.data.synthetic.primitives import Box, Plane, Primitive, Sphere, plane_axes
 from mvsblocks.data.synthetic.raster import RasterTexture
@@ -41,31 +42,7 @@ class RealisticScene(NamedTuple):
     lighting: Lighting
 
 
-class _Draw:
-    """Random draws over one generator."""
-
-    def __init__(self, gen: torch.Generator) -> None:
-        self.gen = gen
-
-    def uniform(self, low: float, high: float) -> float:
-        return low + (high - low) * float(torch.rand((), generator=self.gen, dtype=torch.float64))
-
-    def log_uniform(self, low: float, high: float) -> float:
-        return math.exp(self.uniform(math.log(low), math.log(high)))
-
-    def chance(self, probability: float) -> bool:
-        return self.uniform(0.0, 1.0) < probability
-
-    def integer(self, low: int, high: int) -> int:
-        """Uniform in ``[low, high]``."""
-        return int(torch.randint(low, high + 1, (), generator=self.gen))
-
-    def pick(self, options, weights=None):
-        weights = torch.ones(len(options)) if weights is None else torch.as_tensor(weights, dtype=torch.float32)
-        return options[int(torch.multinomial(weights, 1, generator=self.gen))]
-
-
-def _source(draw: _Draw, split: str, textureless: bool) -> str:
+def _source(draw: Draws, split: str, textureless: bool) -> str:
     if textureless:
         return "gradient"
     sources = TEXTURE_SOURCES[split]
@@ -75,7 +52,7 @@ def _source(draw: _Draw, split: str, textureless: bool) -> str:
     return draw.pick(names, [*weights.values(), *([0.45 / len(photos)] * len(photos))])
 
 
-def _patch(image: torch.Tensor, draw: _Draw, replacement: torch.Tensor) -> torch.Tensor:
+def _patch(image: torch.Tensor, draw: Draws, replacement: torch.Tensor) -> torch.Tensor:
     """``image`` with a soft ellipse replaced by ``replacement`` (same shape)."""
     size = image.shape[-1]
     coords = torch.arange(size, dtype=torch.float32) + 0.5
@@ -86,7 +63,7 @@ def _patch(image: torch.Tensor, draw: _Draw, replacement: torch.Tensor) -> torch
     return image * (1 - inside) + replacement * inside
 
 
-def _raster(draw: _Draw, realism: Realism, split: str) -> torch.Tensor:
+def _raster(draw: Draws, realism: Realism, split: str) -> torch.Tensor:
     textureless = draw.chance(realism.textureless)
     source = _source(draw, split, textureless)
     count = _RASTERS_PER_SOURCE.get(source, _RASTERS_DEFAULT)
@@ -105,7 +82,7 @@ def _raster(draw: _Draw, realism: Realism, split: str) -> torch.Tensor:
 
 
 class _Builder:
-    def __init__(self, draw: _Draw, realism: Realism, split: str, focal: float) -> None:
+    def __init__(self, draw: Draws, realism: Realism, split: str, focal: float) -> None:
         self.draw, self.realism, self.split, self.focal = draw, realism, split, focal
         self.primitives: list[Primitive] = []
         self.materials: list[Material] = []
@@ -142,7 +119,7 @@ class _Builder:
         self.materials.append(self.material())
 
 
-def _tilted(draw: _Draw, base: tuple[float, float, float], max_degrees: float) -> torch.Tensor:
+def _tilted(draw: Draws, base: tuple[float, float, float], max_degrees: float) -> torch.Tensor:
     base_t = torch.tensor(base, dtype=torch.float64)
     tilt = math.radians(draw.uniform(0.0, max_degrees))
     perp = torch.linalg.cross(base_t, torch.nn.functional.normalize(torch.randn(3, generator=draw.gen).double(), dim=0))
@@ -186,7 +163,7 @@ def _object(builder: _Builder, K0: torch.Tensor, height: int, width: int, near: 
 
 
 def _lighting(
-    draw: _Draw, realism: Realism, K0: torch.Tensor, size: tuple[int, int], near: float, far: float
+    draw: Draws, realism: Realism, K0: torch.Tensor, size: tuple[int, int], near: float, far: float
 ) -> Lighting:
     height, width = size
     direction = (draw.uniform(-1.0, 1.0), draw.uniform(-1.0, -0.2), draw.uniform(-1.0, -0.3))
@@ -243,7 +220,7 @@ def cluttered_scene(
     if split not in TEXTURE_SOURCES:
         raise ValueError(f"`split` must be one of {tuple(TEXTURE_SOURCES)}, got {split!r}")
     K0 = torch.as_tensor(K0, dtype=torch.float64)
-    draw = _Draw(gen)
+    draw = Draws(gen)
     builder = _Builder(draw, realism, split, float(K0[0, 0]))
     _room(builder, K0, height, width, distance, far)
     for _ in range(draw.integer(*realism.objects)):

@@ -22,6 +22,7 @@ from kornia.enhance import jpeg_codec_differentiable
 from kornia.filters import gaussian_blur2d
 
 from mvsblocks._checks import check_shape
+from mvsblocks.data.synthetic.draws import uniform
 
 __all__ = ["CameraEffects", "apply_camera_effects", "random_camera_effects"]
 
@@ -72,10 +73,6 @@ class CameraEffects:
             raise ValueError(f"`jpeg_quality` must be an int in [1, 100] or None, got {self.jpeg_quality!r}")
 
 
-def _uniform(gen: torch.Generator, low: float, high: float) -> float:
-    return low + (high - low) * float(torch.rand((), generator=gen, dtype=torch.float64))
-
-
 def random_camera_effects(gen: torch.Generator, *, low_light: bool = False, noisy: bool = False) -> CameraEffects:
     """Effects drawn for one view: mild by default, dark and amplified (``low_light``) or noisy (``noisy``).
 
@@ -83,26 +80,26 @@ def random_camera_effects(gen: torch.Generator, *, low_light: bool = False, nois
     and low JPEG qualities; the defaults vary exposure by -20/+25 %, white balance by ±8 %, and draw small
     blur, noise, vignetting and JPEG at qualities 60-95 most of the time.
     """
-    exposure = _uniform(gen, 0.15, 0.35) if low_light else _uniform(gen, 0.8, 1.25)
-    white_balance = tuple(_uniform(gen, 0.92, 1.08) for _ in range(3))
-    read = _uniform(gen, 0.0, 0.012)
-    shot = _uniform(gen, 0.0, 0.004)
+    exposure = uniform(gen, 0.15, 0.35) if low_light else uniform(gen, 0.8, 1.25)
+    white_balance = tuple(uniform(gen, 0.92, 1.08) for _ in range(3))
+    read = uniform(gen, 0.0, 0.012)
+    shot = uniform(gen, 0.0, 0.004)
     if low_light:
-        read, shot = read + _uniform(gen, 0.008, 0.02), shot + _uniform(gen, 0.002, 0.006)
+        read, shot = read + uniform(gen, 0.008, 0.02), shot + uniform(gen, 0.002, 0.006)
     if noisy:
-        read, shot = read + _uniform(gen, 0.02, 0.05), shot + _uniform(gen, 0.004, 0.012)
-    blur = _uniform(gen, 0.0, 0.9) if _uniform(gen, 0, 1) < 0.5 else 0.0
+        read, shot = read + uniform(gen, 0.02, 0.05), shot + uniform(gen, 0.004, 0.012)
+    blur = uniform(gen, 0.0, 0.9) if uniform(gen, 0, 1) < 0.5 else 0.0
     jpeg = None
-    if noisy or _uniform(gen, 0, 1) < 0.6:
-        jpeg = round(_uniform(gen, 25, 60) if noisy else _uniform(gen, 60, 95))
+    if noisy or uniform(gen, 0, 1) < 0.6:
+        jpeg = round(uniform(gen, 25, 60) if noisy else uniform(gen, 60, 95))
     return CameraEffects(
         exposure=exposure,
         white_balance=white_balance,  # type: ignore[arg-type]
-        vignetting=_uniform(gen, 0.0, 0.35),
+        vignetting=uniform(gen, 0.0, 0.35),
         blur=blur,
         shot_noise=shot,
         read_noise=read,
-        gamma=_uniform(gen, 0.9, 1.15),
+        gamma=uniform(gen, 0.9, 1.15),
         jpeg_quality=jpeg,
     )
 

@@ -26,6 +26,7 @@ from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.data.synthetic.capture_rigs import capture_rig
 from mvsblocks.data.synthetic.cluttered import cluttered_scene
 from mvsblocks.data.synthetic.dataset import item_seed, sample_to_casmvsnet
+from mvsblocks.data.synthetic.draws import choice, uniform
 from mvsblocks.data.synthetic.patterns import TEXTURE_SOURCES
 from mvsblocks.data.synthetic.photometric import CameraEffects, apply_camera_effects, random_camera_effects
 from mvsblocks.data.synthetic.realism import Realism
@@ -37,14 +38,6 @@ from mvsblocks.geometry import depth_to_points, scale_intrinsics
 __all__ = ["PLANE_COUNTS", "RealisticMVSDataset", "make_realistic_sample", "realistic_shape"]
 
 PLANE_COUNTS = (128, 192, 256)  # initial plane counts drawn when none is given
-
-
-def _uniform(gen: torch.Generator, low: float, high: float) -> float:
-    return low + (high - low) * float(torch.rand((), generator=gen, dtype=torch.float64))
-
-
-def _choice(gen: torch.Generator, options):
-    return options[int(torch.randint(0, len(options), (), generator=gen))]
 
 
 def realistic_shape(seed: int, num_views: int, height: int, width: int) -> tuple[int, int, int]:
@@ -63,22 +56,22 @@ def realistic_shape(seed: int, num_views: int, height: int, width: int) -> tuple
     check_image_size(height, width)
     gen = torch.Generator().manual_seed(int(seed) ^ 0x5EED)
     views = int(torch.randint(2, num_views + 1, (), generator=gen))
-    h = _choice(gen, list(range(max(min(64, height), height - 64), height + 1, 32)))
-    w = _choice(gen, list(range(min(max(h, width - 96), width), width + 1, 32)))
+    h = choice(gen, list(range(max(min(64, height), height - 64), height + 1, 32)))
+    w = choice(gen, list(range(min(max(h, width - 96), width), width + 1, 32)))
     return views, h, w
 
 
 def _depth_values(depth: torch.Tensor, mask: torch.Tensor, num_depth: int, gen: torch.Generator) -> torch.Tensor:
     valid = depth[mask].double()
-    low = float(valid.min()) * _uniform(gen, 0.8, 0.97)
-    high = float(valid.max()) * _uniform(gen, 1.03, 1.25)
+    low = float(valid.min()) * uniform(gen, 0.8, 0.97)
+    high = float(valid.max()) * uniform(gen, 1.03, 1.25)
     return (low + torch.arange(num_depth, dtype=torch.float64) * (high - low) / (num_depth - 1)).to(torch.float32)
 
 
 def _rig_spread(kind: str, realism: Realism, gen: torch.Generator) -> float:
     if kind in ("arc", "orbit"):
-        return _uniform(gen, *realism.angle)
-    return _uniform(gen, *realism.baseline)
+        return uniform(gen, *realism.angle)
+    return uniform(gen, *realism.baseline)
 
 
 def make_realistic_sample(
@@ -119,20 +112,20 @@ def make_realistic_sample(
     check_choice(split, "split", tuple(TEXTURE_SOURCES))
     realism = Realism() if realism is None else realism
     gen = torch.Generator().manual_seed(int(seed))
-    kind = _choice(gen, realism.rigs)
-    focal = (width / 2) / math.tan(math.radians(_uniform(gen, *realism.fov)) / 2)
-    distance = math.exp(_uniform(gen, math.log(realism.distance[0]), math.log(realism.distance[1])))
-    far = distance * _uniform(gen, *realism.far_background)
-    near = distance * _uniform(gen, 0.35, 0.8)
+    kind = choice(gen, realism.rigs)
+    focal = (width / 2) / math.tan(math.radians(uniform(gen, *realism.fov)) / 2)
+    distance = math.exp(uniform(gen, math.log(realism.distance[0]), math.log(realism.distance[1])))
+    far = distance * uniform(gen, *realism.far_background)
+    near = distance * uniform(gen, 0.35, 0.8)
     K, E = capture_rig(kind, num_views, height, width, focal, distance, _rig_spread(kind, realism, gen), gen)
     built = cluttered_scene(
         gen, K[0], height, width, distance=distance, near=near, far=far, realism=realism, split=split
     )
-    low_light, noisy = _uniform(gen, 0, 1) < realism.low_light, _uniform(gen, 0, 1) < realism.noisy
+    low_light, noisy = uniform(gen, 0, 1) < realism.low_light, uniform(gen, 0, 1) < realism.noisy
     views = cast_views(built.scene.primitives, K, E, height, width)
     radiances = [shade_view(built.scene.primitives, built.materials, view, built.lighting) for view in views]
     # auto exposure: the reference's mean brightness lands in [0.3, 0.55] before per-view effects
-    brightness = _uniform(gen, 0.3, 0.55) / float(radiances[0].mean().clamp_min(1e-3))
+    brightness = uniform(gen, 0.3, 0.55) / float(radiances[0].mean().clamp_min(1e-3))
     images, depths = [], []
     for view, radiance in zip(views, radiances):
         effects = random_camera_effects(gen, low_light=low_light, noisy=noisy)
@@ -148,7 +141,7 @@ def make_realistic_sample(
             K_stage = scale_intrinsics(K[:1], scale, mode="stride")
             d, m = render_depth(built.scene, K_stage, E[:1], int(height * scale), int(width * scale))
             depth_ms[stage], mask_ms[stage] = d[0], m[0]
-    planes = _choice(gen, PLANE_COUNTS) if num_depth is None else num_depth
+    planes = choice(gen, PLANE_COUNTS) if num_depth is None else num_depth
     depth_values = _depth_values(depth[0], mask[0], planes, gen)
     K32, E32 = K.to(torch.float32), E.to(torch.float32)
     points = depth_to_points(depth, K32, E32)[mask].contiguous() if with_points else torch.zeros(0, 3)
