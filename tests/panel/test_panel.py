@@ -7,6 +7,7 @@ import torch
 
 from mvsblocks.cli import main
 from mvsblocks.data.synthetic import CONDITIONS, horizontal_rig
+from mvsblocks.metrics import reprojection_tolerance
 from mvsblocks.panel import PanelConfig, merge_reports, panel_datasets, panel_table, run_panel, scene_metrics
 
 
@@ -40,13 +41,15 @@ def test_datasets_are_held_out_and_stereo_has_two_views():
 def test_scene_metrics_on_hand_made_depths():
     K, E = horizontal_rig(2, 4, 6, focal=100.0, baseline=10.0)
     gt = torch.full((4, 6), 500.0)  # tolerance z^2 / (f b) = 250 mm per pixel of disparity
-    perfect = scene_metrics(gt[None], _batch(gt), (K.float(), E.float()))
+    tolerance = reprojection_tolerance(gt, K, E)
+    assert torch.allclose(tolerance, torch.full_like(tolerance, 250.0))
+    perfect = scene_metrics(gt[None], _batch(gt), tolerance)
     assert perfect == {"relative_mae": 0.0, "mae": 0.0, "bad_1": 0.0, "bad_2": 0.0}
     off = gt.clone()
     off[0, :3] += 300.0  # 3 pixels beyond 1 px, within 2 px
     off[1, 0] += 600.0  # beyond 2 px
     off[2, 0] = float("nan")  # a non-finite prediction is bad at every threshold
-    record = scene_metrics(off[None], _batch(gt), (K.float(), E.float()))
+    record = scene_metrics(off[None], _batch(gt), tolerance)
     assert record["bad_1"] == pytest.approx(5 / 24) and record["bad_2"] == pytest.approx(2 / 24)
     assert record["relative_mae"] == float("inf")
 

@@ -24,9 +24,10 @@ from pathlib import Path
 from typing import Any, Callable, Optional
 
 import torch
+from torch.utils.data import default_collate
 
 from mvsblocks.data.io import atomic_file
-from mvsblocks.data.synthetic import CONDITIONS, RealisticMVSDataset, item_seed, sample_to_casmvsnet
+from mvsblocks.data.synthetic import CONDITIONS, RealisticMVSDataset, SyntheticSample, item_seed, sample_to_casmvsnet
 from mvsblocks.metrics import range_stats, reprojection_tolerance, tolerance_errors
 from mvsblocks.panel.config import PanelConfig
 from mvsblocks.panel.methods import PanelMethod, estimate, load_methods
@@ -78,10 +79,12 @@ def _range_metrics(outputs: Any, batch: dict[str, Any]) -> dict[str, float]:
     return metrics
 
 
-def scene_metrics(depth: torch.Tensor, batch: dict[str, Any], cameras: tuple[torch.Tensor, torch.Tensor]) -> dict:
-    """``relative_mae``, ``mae`` and ``bad_1``/``bad_2`` of ``depth (1, H, W)`` on one batch of size 1."""
+def scene_metrics(depth: torch.Tensor, batch: dict[str, Any], tolerance: torch.Tensor) -> dict[str, float]:
+    """``relative_mae``, ``mae`` and ``bad_1``/``bad_2`` of ``depth (1, H, W)`` on one batch of size 1.
+
+    ``tolerance (H, W)`` is τ, e.g. :func:`~mvsblocks.metrics.reprojection_tolerance` of the true depth.
+    """
     gt, mask = batch["depth"]["stage3"][0], batch["mask"]["stage3"][0].bool()
-    tolerance = reprojection_tolerance(gt, *cameras)
     errors = tolerance_errors(depth[0], gt, mask, tolerance, (1.0, 2.0))
     return {"relative_mae": errors.relative_mae, "mae": errors.mae, "bad_1": errors.bad[0], "bad_2": errors.bad[1]}
 
@@ -91,26 +94,17 @@ def _mean(records: list[dict[str, float]]) -> dict[str, float]:
     return {key: sum(r[key] for r in records) / len(records) for key in keys}
 
 
-def _evaluate(methods: list[PanelMethod], data: RealisticMVSDataset, device, advance) -> dict[str, dict]:
-    per_method: dict[str, list[dict[str, float]]] = {m.name: [] for m in methods}
-    for index in range(len(data)):
-        sample = data.sample(index, with_points=False)
-        item = sample_to_casmvsnet(sample)
-        batch = {
-            "imgs": item["imgs"][None],
-            "proj_matrices": {k: v[None] for k, v in item["proj_matrices"].items()},
-            "depth_values": item["depth_values"][None],
-            "depth": {k: v[None] for k, v in item["depth"].items()},
-            "mask": {k: v[None] for k, v in item["mask"].items()},
-        }
-        for method in methods:
-            depth, outputs = estimate(method, batch, device)
-            record = scene_metrics(depth, batch, (sample.intrinsics, sample.extrinsics))
-            if outputs is not None:
-                record.update(_range_metrics(outputs, batch))
-            per_method[method.name].append(record)
-        advance()
-    return {name: _mean(records) for name, records in per_method.items()}
+def _scene_records(methods: list[PanelMethod], sample: SyntheticSample, device) -> dict[str, dict[str, float]]:
+    """Every method's metrics on one scene (τ is computed once per scene)."""
+    batch = default_collate([sample_to_casmvsnet(sample)])
+    tolerance = reprojection_tolerance(batch["depth"]["stage3"][0], sample.intrinsics, sample.extrinsics)
+    records = {}
+    for method in methods:
+        depth, outputs = estimate(method, batch, device)
+        records[method.name] = scene_metrics(depth, batch, tolerance)
+        if outputs is not None:
+            records[method.name].update(_range_metrics(outputs, batch))
+    return records
 
 
 def run_panel(config: PanelConfig, progress: Optional[Callable[..., Iterable]] = None) -> dict[str, Any]:
@@ -139,10 +133,12 @@ def run_panel(config: PanelConfig, progress: Optional[Callable[..., Iterable]] =
     device = resolve_device(config.device)
     methods = load_methods(config.weights, config.baselines, device)
     datasets = panel_datasets(config)
-    ticks = iter(range(sum(len(d) for d in datasets.values())))
-    bar = progress(ticks, total=config.scenes * len(datasets), desc="panel") if progress else ticks
-    bar_iter = iter(bar)
-    results = {name: _evaluate(methods, data, device, lambda: next(bar_iter, None)) for name, data in datasets.items()}
+    scenes = [(name, index) for name, data in datasets.items() for index in range(len(data))]
+    records: dict[str, dict[str, list]] = {name: {m.name: [] for m in methods} for name in datasets}
+    for name, index in progress(scenes, total=len(scenes), desc="panel") if progress else scenes:
+        for method, record in _scene_records(methods, datasets[name].sample(index, with_points=False), device).items():
+            records[name][method].append(record)
+    results = {name: {m: _mean(r) for m, r in per_method.items()} for name, per_method in records.items()}
     report = {
         "config": to_plain(config),
         "methods": [m.name for m in methods],
