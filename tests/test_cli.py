@@ -85,7 +85,7 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict:
 def test_every_flag_of_every_subcommand_has_help_and_shows_its_default():
     parser = _build_parser()
     commands = _subparsers(parser)
-    assert set(commands) == {"demo", "generate", "reconstruct", "evaluate", "panel", "train"}
+    assert set(commands) == {"demo", "generate", "reconstruct", "evaluate", "panel", "study", "train"}
     for name, sub in [("mvsblocks", parser), *commands.items()]:
         for action in sub._actions:
             if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
@@ -107,6 +107,8 @@ def test_every_flag_of_every_subcommand_has_help_and_shows_its_default():
         (["train", "--workers", "-1"], "--workers must be an integer >= 0", "num_workers"),
         (["train", "--num-depth", "1"], "--num-depth must be an integer >= 2", "num_depth"),
         (["generate", "OUT", "--scenes", "0"], "--scenes must be an integer >= 1, got 0", "num_scenes"),
+        (["study", "--out", "x", "--steps", "3", "--epochs", "2"], "--steps (3) must be a multiple of --epochs", None),
+        (["study", "--out", "x", "--eval-height", "50"], "--eval-height must be a multiple of 32", None),
         (["generate", "OUT", "--height", "100"], "--height must be a multiple of 32, e.g. 96 or 128", None),
         (["generate", "OUT", "--width", "20"], "--width must be a multiple of 32, e.g. 32; got 20", None),
         (["generate", "OUT", "--planes", "1"], "--planes must be an integer >= 2", "num_depth"),

@@ -1,4 +1,4 @@
-"""The ``mvsblocks`` command: ``demo``, ``generate``, ``reconstruct``, ``evaluate``, ``train``.
+"""The ``mvsblocks`` command: ``demo``, ``generate``, ``reconstruct``, ``evaluate``, ``panel``, ``study``, ``train``.
 
 Run ``mvsblocks --help`` or ``python -m mvsblocks --help``. Every option is a settings field
 (:mod:`mvsblocks.cli_options`, :class:`~mvsblocks.training.TrainConfig`), checked where the options are
@@ -13,6 +13,7 @@ import dataclasses
 import logging
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Optional
 
 from mvsblocks import settings
@@ -77,6 +78,7 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_reconstruct(sub)
     _add_evaluate(sub)
     _add_panel(sub)
+    _add_study(sub)
 
     text = "train DDRNet (or the fixed/variance baselines)"
     train = _subcommand(sub, "train", text, _train, {**settings.flag_names(TrainConfig), "config": "--config"})
@@ -158,6 +160,33 @@ def _panel(args: argparse.Namespace) -> int:
             print(table)
     if report["config"]["out"] is not None:
         print(f"results written to {report['config']['out']}")
+    return 0
+
+
+def _add_study(sub) -> None:
+    from mvsblocks.study import StudyConfig
+
+    text = (
+        "the range study: CasMVSNet's fixed, UCSNet's variance and DDR-Net's learned ranges (with and without the "
+        "clamp-refined loss), each trained at several seeds under one budget and scored on exact ground truth; "
+        "resumable; writes study.json, figures/ and tables.md to --out"
+    )
+    parser = _subcommand(sub, "study", text, _study, settings.flag_names(StudyConfig))
+    settings.add_arguments(parser, StudyConfig)
+
+
+def _study(args: argparse.Namespace) -> int:
+    from mvsblocks.study import StudyConfig, run_study
+    from mvsblocks.study.report import study_tables, write_figures
+
+    config = options_from_args(StudyConfig, args)
+    report = run_study(config, progress=_progress)
+    root = Path(str(config.out))
+    write_figures(report, root / "figures")
+    tables = study_tables(report)
+    (root / "tables.md").write_text(tables, encoding="utf-8")
+    print(tables)
+    print(f"results written to {root / 'study.json'}; figures in {root / 'figures'}")
     return 0
 
 

@@ -11,7 +11,7 @@ from mvsblocks.metrics.dtu_files import (
 from mvsblocks.metrics.nearest import nearest_distances
 from mvsblocks.metrics.pointcloud import DTUResult, FScoreResult, downsample_points, dtu_metrics, fscore
 from mvsblocks.metrics.reprojection import ToleranceErrors, reprojection_tolerance, tolerance_errors
-from mvsblocks.metrics.stages import stage_range_stats
+from mvsblocks.metrics.stages import hypothesis_bounds, stage_range_stats
 
 __all__ = [
     "DTUResult",
@@ -24,6 +24,7 @@ __all__ = [
     "downsample_points",
     "dtu_metrics",
     "fscore",
+    "hypothesis_bounds",
     "load_dtu_observation_mask",
     "load_dtu_plane",
     "nearest_distances",
