@@ -25,7 +25,7 @@ import pytest
 from mvsblocks.cli import _build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 FENCE = re.compile(r"^```\s*([\w+-]*)\s*$")
 NOT_RUN = re.compile(r"#\s*not run:\s*(\S.*)$")
 SETUP_DEMO = 'pip install torch==2.13.0 && pip install -e ".[cli]" && mvsblocks demo'
@@ -134,7 +134,7 @@ def parse_errors(commands: list[tuple[str, list[str]]]) -> list[str]:
     return errors
 
 
-@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
 def test_python_snippets_run(path, tmp_path):
     blocks = python_blocks(path)
     for block in blocks:
@@ -146,7 +146,7 @@ def test_python_snippets_run(path, tmp_path):
         assert not failures, "documentation snippets failed:\n" + "\n".join(failures)
 
 
-@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
 def test_mvsblocks_commands_parse(path):
     errors = parse_errors(mvsblocks_commands(path))
     assert not errors, "\n".join(errors)

@@ -102,7 +102,9 @@ class DepthRangeSampler(nn.Module, abc.ABC):
         """Sample ``D_k`` hypotheses per pixel at ``size = (H, W)``.
 
         Args:
-            prev: the previous stage (detached by the caller), or ``None`` at the first stage.
+            prev: the previous stage, or ``None`` at the first stage. Callers detach its depth and
+                probability (as DDRNet does) but keep ``uncertainty`` attached, so that REM learns through
+                the hypotheses.
             scene: per-item scene bounds and ``Δ0``.
             size: this stage's ``(H, W)``.
         """

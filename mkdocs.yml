@@ -1,0 +1,104 @@
+site_name: mvsblocks
+site_description: Composable PyTorch building blocks for learning-based multi-view stereo (DDR-Net, ICCV 2021)
+repo_name: mvsblocks
+docs_dir: docs
+exclude_docs: |
+  _hooks/
+site_dir: site
+
+theme:
+  name: material
+  font: false  # the system fonts: the site works offline
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+  palette:
+    - scheme: default
+      primary: indigo
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            extensions:
+              - docs/_hooks/griffe_rst.py:RstTouches
+            docstring_options:
+              warn_unknown_params: false
+              warn_missing_types: false
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            members_order: source
+            show_signature_annotations: true
+            separate_signature: true
+            merge_init_into_class: true
+            filters: ["!^_"]
+            heading_level: 2
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+
+extra_javascript:
+  - javascripts/mathjax.js
+  # rendered in the browser when online; offline the TeX source shows, next to each equation in words
+  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+
+nav:
+  - Getting started: index.md
+  - Conventions: conventions.md
+  - Blocks:
+      - Overview: blocks.md
+      - Homography warp: blocks/homography.md
+      - Cost volume: blocks/cost_volume.md
+      - Soft-argmin: blocks/soft_argmin.md
+      - REM: blocks/rem.md
+      - Next-stage ranges: blocks/ranges.md
+      - Clamp-refined loss: blocks/clamp_loss.md
+      - DDRNet: blocks/ddrnet.md
+  - Guides:
+      - REM in your own network: guides/rem_in_your_net.md
+      - The loss in CasMVSNet-style training: guides/loss_dropin.md
+      - Official checkpoints: guides/official_checkpoints.md
+      - Reconstructing your data: reconstruction.md
+      - Training: training.md
+  - Results:
+      - Shipped weights: weights.md
+      - The range study: study.md
+      - Benchmarks: benchmarks.md
+  - What the library fixes: fixes.md
+  - API reference:
+      - Top level: api/index.md
+      - geometry: api/geometry.md
+      - cost: api/cost.md
+      - regression: api/regression.md
+      - ranges: api/ranges.md
+      - losses: api/losses.md
+      - nn: api/nn.md
+      - models: api/models.md
+      - data: api/data.md
+      - fusion: api/fusion.md
+      - metrics: api/metrics.md
+      - baselines: api/baselines.md
+      - training: api/training.md
+      - reconstruct: api/reconstruct.md
+      - panel and study: api/evaluation.md
+      - report: api/report.md
+  - Changelog: changelog.md
