@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from mvsblocks.study import aggregate_runs, coverage_curve, difference, length_histogram, mean_spread
-from mvsblocks.study.aggregate import CURVE_FACTORS, LENGTH_BINS
+from mvsblocks.study.aggregate import CURVE_FACTORS, LENGTH_BINS, coverage_at_length
 
 
 def test_mean_spread_matches_statistics_module():
@@ -84,3 +84,16 @@ def test_difference_uses_welch_standard_error():
     close = difference(mean_spread([1.0, 2.0, 3.0]), mean_spread([1.5, 2.5, 3.5]))
     assert close["exceeds"] is False
     assert difference(mean_spread([None]), a) == {"delta": None, "se": None, "exceeds": False}
+
+
+def test_coverage_at_length_interpolates_in_log_length():
+    curve = {"length": [1.0, 10.0, 100.0], "coverage": [0.1, 0.5, 0.9]}
+    assert coverage_at_length(curve, 10.0) == pytest.approx(0.5)
+    assert coverage_at_length(curve, math.sqrt(10.0)) == pytest.approx(0.3)  # halfway in log(length)
+    assert coverage_at_length(curve, 0.5) == 0.1 and coverage_at_length(curve, 1e4) == 0.9
+    with pytest.raises(ValueError, match="`length`"):
+        coverage_at_length(curve, 0.0)
+    # on a real curve, factor 1 reads back the plain coverage
+    lo, hi, gt = torch.zeros(50), torch.ones(50) * 2, torch.linspace(-1.0, 3.0, 50)
+    real = coverage_curve(lo, hi, gt)
+    assert coverage_at_length(real, 2.0) == pytest.approx(real["coverage"][real["factor"].index(1.0)])

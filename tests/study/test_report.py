@@ -1,10 +1,20 @@
 """Tables, claims, figures and the generated doc section of a hand-made study report."""
 
+import statistics
+
 import pytest
 
 from mvsblocks.study import aggregate_runs
-from mvsblocks.study.aggregate import CURVE_FACTORS, LENGTH_BINS
-from mvsblocks.study.report import PAPER, claim_rows, format_stat, study_tables, update_doc, write_figures
+from mvsblocks.study.aggregate import CURVE_FACTORS, LENGTH_BINS, coverage_at_length
+from mvsblocks.study.report import (
+    PAPER,
+    claim_rows,
+    equal_length_rows,
+    format_stat,
+    study_tables,
+    update_doc,
+    write_figures,
+)
 
 
 def _metrics(length3, coverage3, mae):
@@ -78,3 +88,16 @@ def test_figures_and_doc_section(tmp_path):
     (tmp_path / "plain.md").write_text("no markers")
     with pytest.raises(ValueError, match="no <!-- study:begin -->"):
         update_doc(_report(), tmp_path / "plain.md")
+
+
+def test_equal_length_rows_read_the_reference_curves_at_the_variants_length():
+    report = _report()
+    rows = {r["metric"]: r for r in equal_length_rows(report)}
+    # the fixed runs' curves cover min(1, c · f) at length 8 f; rem-clamp's mean stage-3 length is 6.1
+    factor = 6.1 / 8.0
+    expected = statistics.fmean(
+        coverage_at_length(run["metrics"]["stage3_curve"], 6.1) for run in report["variants"]["fixed"]["runs"]
+    )
+    assert expected == pytest.approx(statistics.fmean([0.84 * factor, 0.86 * factor]), rel=0.05)
+    assert rows["stage3_coverage"]["delta"] == pytest.approx(0.805 - expected)
+    assert equal_length_rows({"variants": {"rem": report["variants"]["rem-clamp"]}}) == []

@@ -31,6 +31,7 @@ __all__ = [
     "CURVE_FACTORS",
     "LENGTH_BINS",
     "aggregate_runs",
+    "coverage_at_length",
     "coverage_curve",
     "difference",
     "length_histogram",
@@ -89,6 +90,27 @@ def coverage_curve(
         length.append(float(2 * factor * half.mean()))
         coverage.append(float((offset <= factor * half).double().mean()))
     return {"factor": [float(f) for f in factors], "length": length, "coverage": coverage}
+
+
+def coverage_at_length(curve: Mapping[str, Sequence[float]], length: float) -> float:
+    """The coverage a :func:`coverage_curve` reaches at mean length ``length``: linear in ``log(length)``
+    between the two nearest points, clamped to the curve's ends.
+
+    Example:
+        >>> curve = {"length": [1.0, 4.0], "coverage": [0.2, 0.6]}
+        >>> coverage_at_length(curve, 2.0), coverage_at_length(curve, 100.0)
+        (0.4, 0.6)
+    """
+    lengths, coverages = list(curve["length"]), list(curve["coverage"])
+    if not lengths or not math.isfinite(length) or length <= 0:
+        raise ValueError(f"`length` must be a finite number > 0 and `curve` non-empty, got {length!r}")
+    if length <= lengths[0]:
+        return float(coverages[0])
+    for (l0, c0), (l1, c1) in zip(zip(lengths, coverages), zip(lengths[1:], coverages[1:])):
+        if l0 <= length <= l1:
+            t = 0.0 if l1 == l0 else (math.log(length) - math.log(l0)) / (math.log(l1) - math.log(l0))
+            return float(c0 + t * (c1 - c0))
+    return float(coverages[-1])
 
 
 def mean_spread(values: Sequence[Optional[float]]) -> dict[str, Any]:

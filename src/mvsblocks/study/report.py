@@ -25,7 +25,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Optional
 
-from mvsblocks.study.aggregate import LENGTH_BINS, difference
+from mvsblocks.study.aggregate import LENGTH_BINS, coverage_at_length, difference, mean_spread
 
 __all__ = ["PAPER", "format_stat", "study_tables", "update_doc", "write_figures"]
 
@@ -122,9 +122,35 @@ def claim_rows(report: Mapping[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def equal_length_rows(report: Mapping[str, Any], reference: str = "fixed") -> list[dict[str, Any]]:
+    """Each variant's stage-2/3 coverage against ``reference``'s ranges scaled to the variant's mean length.
+
+    For every run of ``reference`` its coverage curve is read at the variant's mean length
+    (:func:`~mvsblocks.study.aggregate.coverage_at_length`); the difference of the variant's coverages and
+    those is the gain at equal length (positive: better-placed ranges), with its Welch standard error.
+    """
+    variants, rows = report["variants"], []
+    if reference not in variants:
+        return rows
+    for name, variant in variants.items():
+        if name == reference:
+            continue
+        for stage in ("stage2", "stage3"):
+            length = variant["summary"][f"{stage}_length_d0"]["mean"]
+            ref_runs = variants[reference]["runs"]
+            at_length = [coverage_at_length(r["metrics"][f"{stage}_curve"], length) for r in ref_runs]
+            own = [r["metrics"][f"{stage}_coverage"] for r in variant["runs"]]
+            result = difference(mean_spread(own), mean_spread(at_length))
+            claim = f"{stage} coverage at equal length: {name} vs {reference} scaled to {length:.2f} Δ0"
+            rows.append({"claim": claim, "a": name, "b": reference, "metric": f"{stage}_coverage", **result})
+    for row in rows:
+        row.update(scale=100, digits=1)
+    return rows
+
+
 def _claims_table(report: Mapping[str, Any]) -> str:
     rows = []
-    for row in claim_rows(report):
+    for row in claim_rows(report) + equal_length_rows(report):
         if row["delta"] is None:
             shown = "n/a"
         else:
@@ -191,6 +217,15 @@ def write_figures(report: Mapping[str, Any], folder: Path) -> list[Path]:
                     ax.set_xlabel("mean range length (Δ0), ranges scaled about their centres")
                     ax.set_ylabel("coverage (%)")
             ax.set_xscale("log")
+            if draw == "histogram":  # the bins some variant fills, with a margin
+                filled = [
+                    i
+                    for v in report["variants"].values()
+                    for i, h in enumerate(v["summary"][f"{stage}_histogram"])
+                    if h
+                ]
+                if filled:
+                    ax.set_xlim(LENGTH_BINS[min(filled)] / 1.5, LENGTH_BINS[max(filled) + 1] * 1.5)
             ax.set_title(f"{stage}: {'range lengths' if draw == 'histogram' else 'coverage vs length (+: as sampled)'}")
             ax.grid(alpha=0.3)
         axes[1].legend(fontsize=8)
