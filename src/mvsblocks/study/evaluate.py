@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Optional
 
 import torch
 
@@ -29,7 +29,7 @@ from mvsblocks.geometry import Cameras
 from mvsblocks.metrics import dtu_metrics, hypothesis_bounds, reprojection_tolerance, tolerance_errors
 from mvsblocks.models import DDRNet
 from mvsblocks.study.aggregate import coverage_curve, length_histogram
-from mvsblocks.study.scenes import EvalScene, batch_cameras
+from mvsblocks.study.scenes import EvalScene, batch_cameras, scene_inputs
 
 __all__ = ["FUSION_CONF", "RANGE_STAGES", "evaluate_model"]
 
@@ -119,16 +119,24 @@ def _fused_cloud(model: DDRNet, scene: EvalScene, first: Any, device) -> torch.T
     return fuse_depth_maps(views, pairs, config).points
 
 
+def _finite_or_none(value: float) -> Optional[float]:
+    return value if math.isfinite(value) else None
+
+
 def _cloud_metrics(points: list[torch.Tensor], gts: list[torch.Tensor], max_distance: float) -> dict[str, Any]:
-    accuracy, completeness, fused = [], [], 0
+    """Scene means of accuracy and completeness (``None`` when a scene has no cloud), and the points fused."""
+    accuracy, completeness = 0.0, 0.0
     for pred, gt in zip(points, gts):
-        fused += int(pred.shape[0])
         result = dtu_metrics(pred, gt, density=0.0, max_distance=max_distance)
-        accuracy.append(result.accuracy if pred.shape[0] else math.inf)
-        completeness.append(result.completeness)
-    mean = lambda values: sum(values) / len(values)  # noqa: E731 - inf when one scene has no cloud
-    finite = lambda value: value if math.isfinite(value) else None  # noqa: E731
-    return {"accuracy": finite(mean(accuracy)), "completeness": finite(mean(completeness)), "fused_points": fused}
+        accuracy += result.accuracy if pred.shape[0] else math.inf
+        completeness += result.completeness
+    fused = sum(int(pred.shape[0]) for pred in points)
+    count = len(points)
+    return {
+        "accuracy": _finite_or_none(accuracy / count),
+        "completeness": _finite_or_none(completeness / count),
+        "fused_points": fused,
+    }
 
 
 def evaluate_model(model: DDRNet, scenes: Sequence[EvalScene], device, max_distance: float) -> dict[str, Any]:
@@ -136,8 +144,8 @@ def evaluate_model(model: DDRNet, scenes: Sequence[EvalScene], device, max_dista
     pixels, sums, clouds, gts = _Pixels(), torch.zeros(4, dtype=torch.float64), [], []
     for scene in scenes:
         batch = scene.batch
-        K, E = batch_cameras(batch)
-        outputs = _forward(model, batch["imgs"][0], K, E, batch["depth_values"], device)
+        with torch.inference_mode():
+            outputs = model(*scene_inputs(batch, device))
         pixels.add(outputs, batch)
         sums += _depth_sums(outputs, scene)
         if scene.sample is not None:

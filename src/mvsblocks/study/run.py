@@ -48,9 +48,9 @@ def command_line(config: StudyConfig) -> str:
         >>> command_line(StudyConfig(out="s", steps=40, seeds=(0, 1)))
         'mvsblocks study --out s --seeds 0 1 --steps 40'
     """
-    default, parts = StudyConfig(), ["mvsblocks study"]
+    default, parts = to_plain(StudyConfig()), ["mvsblocks study"]
     for key, value in to_plain(config).items():
-        if value == to_plain(default)[key]:
+        if value == default[key]:
             continue
         flag = "--" + key.replace("_", "-")
         if isinstance(value, bool):

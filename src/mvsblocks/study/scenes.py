@@ -16,9 +16,10 @@ import torch
 from torch.utils.data import default_collate
 
 from mvsblocks.data.synthetic import CONDITIONS, RealisticMVSDataset, SyntheticSample, sample_to_casmvsnet
+from mvsblocks.geometry import Cameras
 from mvsblocks.study.config import StudyConfig
 
-__all__ = ["EvalScene", "batch_cameras", "study_scenes"]
+__all__ = ["EvalScene", "batch_cameras", "scene_inputs", "study_scenes"]
 
 
 class EvalScene(NamedTuple):
@@ -38,6 +39,13 @@ def batch_cameras(batch: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor]:
     """``K (V, 3, 3)`` and world→camera ``E (V, 4, 4)`` at full resolution, from a batch of size 1."""
     proj = batch["proj_matrices"]["stage3"][0]
     return proj[:, 1, :3, :3].clone(), proj[:, 0].clone()
+
+
+def scene_inputs(batch: dict[str, Any], device: torch.device) -> tuple[torch.Tensor, Cameras, torch.Tensor]:
+    """The network's inputs of a batch of size 1 on ``device``: ``imgs (1, V, 3, H, W)``, cameras, ``(1, D0)``."""
+    K, E = batch_cameras(batch)
+    cameras = Cameras(K[None].to(device), E[None].to(device))
+    return batch["imgs"].to(device), cameras, batch["depth_values"].to(device)
 
 
 def _synthetic(config: StudyConfig) -> list[EvalScene]:

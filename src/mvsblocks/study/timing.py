@@ -26,20 +26,16 @@ from typing import Any, Optional
 
 import torch
 
-from mvsblocks.geometry import Cameras
 from mvsblocks.models import DDRNet
 from mvsblocks.profiling import configure_malloc, peak_memory
 from mvsblocks.settings import from_plain, to_plain
-from mvsblocks.study.scenes import EvalScene, batch_cameras
+from mvsblocks.study.scenes import EvalScene, scene_inputs
 
 __all__ = ["measure_study", "measure_variants"]
 
 
 def _runner(model: DDRNet, scene: EvalScene, device: torch.device):
-    K, E = batch_cameras(scene.batch)
-    images = scene.batch["imgs"].to(device)
-    cameras = Cameras(K[None].to(device), E[None].to(device))
-    planes = scene.batch["depth_values"].to(device)
+    images, cameras, planes = scene_inputs(scene.batch, device)
 
     def run() -> None:
         with torch.inference_mode():
