@@ -54,12 +54,23 @@ def test_every_model_and_input_dtype(reference, model_dtype, input_dtype):
 
 @pytest.mark.parametrize("model_dtype", [torch.float64, torch.float16, torch.bfloat16])
 def test_training_step_in_each_dtype(reference, model_dtype):
+    """Gradients in the model's dtype, finite, and of the float32 gradients' size.
+
+    The half types' gradients differ from float32's (depth ranges move with rounding), so the oracle is
+    loose: no entry beyond 20× the float32 gradient's largest magnitude (PyTorch's broken bfloat16 3D
+    weight gradient gave 1e35 here; see :mod:`mvsblocks.nn.kernels`).
+    """
     model, (imgs, cams, dv), _ = reference
-    net = _cast(model, model_dtype).train()
-    out = net(imgs.to(model_dtype), cams, dv)
-    out.depth.float().mean().backward()
-    grads = [p.grad for p in net.parameters() if p.grad is not None]
-    assert grads and all(g.dtype == model_dtype and torch.isfinite(g).all() for g in grads)
+    grads = {}
+    for dtype in (torch.float32, model_dtype):
+        net = _cast(model, dtype).train()
+        net(imgs.to(dtype), cams, dv).depth.float().mean().backward()
+        grads[dtype] = {name: p.grad for name, p in net.named_parameters() if p.grad is not None}
+    assert grads[model_dtype].keys() == grads[torch.float32].keys()
+    for name, grad in grads[model_dtype].items():
+        assert grad.dtype == model_dtype and torch.isfinite(grad).all(), name
+        bound = 20 * grads[torch.float32][name].abs().max().item() + 1e-6
+        assert grad.abs().max().item() <= bound, name
 
 
 def test_cameras_and_depth_values_are_cast_to_the_geometry_dtype(reference):

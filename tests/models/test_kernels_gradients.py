@@ -1,4 +1,4 @@
-"""A whole training step on the fast kernels gives the plain path's gradients (float32, 1e-4 relative)."""
+"""A whole training step on the fast kernels gives the float64 step's gradients as closely as the plain path does."""
 
 import copy
 
@@ -40,18 +40,35 @@ def _step_gradients(model, mode, batch):
     return {name: p.grad.clone() for name, p in model.named_parameters() if p.grad is not None}
 
 
+def _as_float64(value):
+    if isinstance(value, dict):
+        return {key: _as_float64(item) for key, item in value.items()}
+    return value.double() if torch.is_tensor(value) and value.is_floating_point() else value
+
+
+def _worst_relative(grads, ref) -> float:
+    return max(((grads[k].double() - ref[k]).abs().max() / ref[k].abs().max()).item() for k in ref)
+
+
 @pytest.mark.parametrize("batch_size, sampler", [(1, "learned"), (2, "learned"), (2, "fixed")])
 def test_fast_step_gradients_equal_plain(batch_size, sampler):
+    """Oracle: the float64 step. The fast kernels' float32 error stays within 4× the plain path's.
+
+    Two float32 paths differ by their rounding, and the plain path's own error against float64 reaches
+    2.4e-4 (relative) for the batch-2 learned step, so a fixed 1e-4 between them would depend on the
+    thread count; the bound is relative to what the plain kernels achieve (at least 1e-4).
+    """
     dataset = SyntheticMVSDataset(batch_size, seed=3, num_views=3, height=64, width=96, num_depth=192)
     batch = default_collate([dataset[i] for i in range(batch_size)])
     torch.manual_seed(0)
     model = _smooth_ddrnet(DDRNetConfig(num_hypotheses=(16, 8, 8), sampler=sampler)).train()
     fast_model = copy.deepcopy(model)  # the same weights and BN statistics before the step
+    reference = _step_gradients(copy.deepcopy(model).double(), "plain", _as_float64(batch))
     plain = _step_gradients(model, "plain", batch)
     fast = _step_gradients(fast_model, "fast", batch)
-    assert plain.keys() == fast.keys() and len(plain) == len(list(model.parameters()))
-    worst = max(((fast[k] - plain[k]).abs().max() / plain[k].abs().max()).item() for k in plain)
-    assert worst <= 1e-4, worst
+    assert plain.keys() == fast.keys() == reference.keys() and len(plain) == len(list(model.parameters()))
+    plain_error, fast_error = _worst_relative(plain, reference), _worst_relative(fast, reference)
+    assert fast_error <= max(1e-4, 4 * plain_error), (fast_error, plain_error)
     for a, b in zip(model.buffers(), fast_model.buffers()):  # train-mode BatchNorm statistics stay exact
         assert torch.allclose(a.float(), b.float(), rtol=1e-5, atol=1e-6)
 

@@ -1,5 +1,6 @@
 import pytest
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from mvsblocks.nn import (
@@ -94,6 +95,32 @@ def test_grad_path_uses_onednn_with_autograd():
     out = block(x)
     out.sum().backward()
     assert block.conv.weight.grad is not None and x.grad is not None
+
+
+@pytest.mark.parametrize("mode", ["fast", "plain"])
+@pytest.mark.parametrize("cls", [ConvNormAct3d, ConvTransposeNormAct3d])
+def test_bfloat16_3d_weight_gradients_equal_float32_ones(cls, mode):
+    """Depth 2 with 32 channels: a shape where PyTorch's own bfloat16 weight gradient is wrong (1e35).
+
+    Oracle: the same bfloat16 values convolved in float32 by ``torch.nn.functional`` directly.
+    """
+    torch.manual_seed(0)
+    block = cls(32, 32, norm_layer=None, act_layer=None).bfloat16()
+    x = torch.randn(1, 32, 2, 8, 8).bfloat16()
+    with use_kernels(mode):
+        assert conv_backend(x, block.conv.weight) == "float32_upcast"
+        y = block(x)
+    grad = (torch.randn(y.shape) * 1e-3).bfloat16()
+    y.backward(grad)
+    weight = block.conv.weight.detach().float().requires_grad_()
+    fn = F.conv_transpose3d if cls is ConvTransposeNormAct3d else F.conv3d
+    ref = fn(x.float(), weight, block.conv.bias.float(), padding=1)
+    ref.backward(grad.float())
+    assert y.dtype == torch.bfloat16 and torch.allclose(y.float(), ref, atol=1e-2, rtol=1e-2)
+    scale = weight.grad.abs().max()
+    assert (block.conv.weight.grad.float() - weight.grad).abs().max() <= 1e-2 * scale
+    with torch.no_grad():  # no gradient wanted: PyTorch's kernel
+        assert conv_backend(x, block.conv.weight) == "default"
 
 
 @pytest.mark.parametrize("height", [1, 2, 5])

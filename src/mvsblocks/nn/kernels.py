@@ -10,7 +10,12 @@ Two modes:
 - ``"plain"``: PyTorch's default choices everywhere, which is what the official code runs.
 
 Whatever the mode, the policy leaves PyTorch's choice alone on CUDA (cuDNN), for non-float32 dtypes,
-under ``torch.autocast`` and inside ``torch.compile`` (inductor picks its own kernels).
+under ``torch.autocast`` and inside ``torch.compile`` (inductor picks its own kernels), with one
+correctness exception in both modes: a CPU bfloat16 3D convolution (regular or transposed) whose weight
+needs a gradient runs in float32 and rounds its output to bfloat16 (backend ``"float32_upcast"``).
+PyTorch's oneDNN bfloat16 3D weight gradient is wrong for some shapes (e.g. depth 2 with 32 channels
+in torch 2.13: values of order 1e35 where the true gradient is about 0.05), which a 3D U-Net meets at
+its coarsest level.
 
 The mode is a context variable: :func:`use_kernels` sets it for a block of code, and
 :meth:`mvsblocks.models.DDRNet.set_kernels` pins it for one model.
@@ -97,11 +102,33 @@ def conv_backend(x: torch.Tensor, weight: torch.Tensor) -> str:
 
     Returns:
         ``"onednn"`` (no autograd: direct oneDNN call), ``"onednn_autograd"``
-        (:class:`~mvsblocks.nn.onednn.OneDnnConvolution`) or ``"default"`` (PyTorch's choice).
+        (:class:`~mvsblocks.nn.onednn.OneDnnConvolution`), ``"float32_upcast"`` (a CPU bfloat16 3D
+        convolution whose weight needs a gradient; see the module docstring) or ``"default"``
+        (PyTorch's choice).
     """
+    if _bfloat16_3d_weight_grad(x, weight):
+        return "float32_upcast"
     if not (_fast_cpu(x) and weight.dtype == torch.float32):
         return "default"
     return "onednn_autograd" if torch.is_grad_enabled() else "onednn"
+
+
+def _bfloat16_3d_weight_grad(x: torch.Tensor, weight: torch.Tensor) -> bool:
+    """A CPU 3D convolution that would run in bfloat16 and must give ``weight`` a gradient."""
+    if weight.dim() != 5 or x.device.type != "cpu" or torch.compiler.is_compiling():
+        return False
+    if not (torch.is_grad_enabled() and weight.requires_grad):
+        return False
+    autocast_bf16 = torch.is_autocast_enabled("cpu") and torch.get_autocast_dtype("cpu") == torch.bfloat16
+    return weight.dtype == torch.bfloat16 or autocast_bf16
+
+
+def _float32_upcast(conv: nn.Module, x, weight, bias, padding) -> torch.Tensor:
+    """The convolution in float32 (autocast off), rounded to bfloat16: exact gradients for every shape."""
+    with torch.autocast("cpu", enabled=False):
+        bias = None if bias is None else bias.float()
+        y = _default(conv, x.float(), weight.float(), bias, padding)
+    return y.to(torch.bfloat16)
 
 
 def preferred_memory_format(x: torch.Tensor) -> torch.memory_format:
@@ -156,6 +183,8 @@ def conv_forward(
         y = onednn_convolution(conv, x, weight, bias, padding)
     elif backend == "onednn_autograd" and padding is None:
         y = OneDnnConvolution.apply(x, weight, bias, conv)
+    elif backend == "float32_upcast":
+        y = _float32_upcast(conv, x, weight, bias, padding)
     else:
         y = _default(conv, x, weight, bias, padding)
     if relu:
