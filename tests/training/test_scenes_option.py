@@ -29,11 +29,15 @@ REALISTIC = {"scenes": "realistic", "mixed_shapes": True, "batch_size": 1}
     [
         (
             {"mixed_shapes": True, "batch_size": 1},
-            r"`mixed_shapes` needs `scenes` realistic or realistic-wide, got `scenes` classic",
+            r"`mixed_shapes` needs `scenes` one of \('realistic', 'realistic-wide', 'realistic-full'\), "
+            r"got `scenes` classic",
         ),
         ({"scenes": "realistic", "mixed_shapes": True}, r"`mixed_shapes` needs `batch_size` 1 .*got 2"),
         ({"scenes": "realistic", "data": "some/folder"}, r"`scenes` realistic .* needs `data` synthetic"),
-        ({"scenes": "photos"}, r"`scenes` must be one of \('classic', 'realistic', 'realistic-wide'\)"),
+        (
+            {"scenes": "photos"},
+            r"`scenes` must be one of \('classic', 'realistic', 'realistic-wide', 'realistic-full'\)",
+        ),
     ],
 )
 def test_inconsistent_scene_options_are_refused(options, message):
@@ -44,7 +48,7 @@ def test_inconsistent_scene_options_are_refused(options, message):
 def test_the_command_names_the_flags(tmp_path, capsys):
     args = ["train", "--out", str(tmp_path / "run"), "--mixed-shapes"]
     assert main(args) == 2
-    assert "--mixed-shapes needs --scenes realistic" in capsys.readouterr().err
+    assert "--mixed-shapes needs --scenes one of ('realistic'" in capsys.readouterr().err
     assert main([*args, "--scenes", "realistic"]) == 2
     assert "--mixed-shapes needs --batch-size 1" in capsys.readouterr().err
     assert main(["train", "--out", str(tmp_path / "run"), "--scenes", "realistic", "--data", str(tmp_path)]) == 2
@@ -65,7 +69,7 @@ class _Recorder:
         return self.length
 
 
-@pytest.mark.parametrize("scenes", ["realistic", "realistic-wide"])
+@pytest.mark.parametrize("scenes", ["realistic", "realistic-wide", "realistic-full"])
 @pytest.mark.parametrize("mixed", [False, True])
 def test_realistic_datasets_get_the_run_options(monkeypatch, mixed, scenes):
     monkeypatch.setattr(synthetic, "RealisticMVSDataset", _Recorder, raising=False)
@@ -116,11 +120,13 @@ def test_validation_pools_items_of_different_shapes():
     assert record["val_loss"] == pytest.approx(sum(m["val_loss"] for m in alone) / 3, rel=1e-6)
 
 
-def test_the_wide_preset_only_widens_the_default_distribution():
-    base, wide = synthetic.SCENE_PRESETS["realistic"], synthetic.SCENE_PRESETS["realistic-wide"]
-    assert base == synthetic.Realism()
-    assert wide.baseline[0] < base.baseline[0] and wide.baseline[1] == base.baseline[1]
-    assert wide.far_background[1] > base.far_background[1] and wide.angle[0] < base.angle[0]
+@pytest.mark.parametrize("preset", ["realistic-wide", "realistic-full"])
+def test_the_wide_presets_only_widen_the_default_distribution(preset):
+    base, wide = synthetic.SCENE_PRESETS["realistic"], synthetic.SCENE_PRESETS[preset]
+    assert base == synthetic.Realism() and "orbit" not in wide.rigs  # the panel's held-out rig
+    assert wide.baseline[0] < base.baseline[0] and wide.baseline[1] >= base.baseline[1]
+    assert wide.far_background[1] > base.far_background[1] and wide.far_background[0] == base.far_background[0]
+    assert wide.angle[0] < base.angle[0] and wide.angle[1] >= base.angle[1]
     assert (
         dataclasses.replace(wide, baseline=base.baseline, angle=base.angle, far_background=base.far_background) == base
     )

@@ -175,8 +175,9 @@ class TrainConfig:
     scenes: str = setting(
         "classic",
         "Synthetic scene generator: classic (noise textures, DTU-like rig), realistic (natural textures, hard "
-        "regions, photometric changes, varied rigs; see docs/weights.md) or realistic-wide (also smaller "
-        "baselines and farther backgrounds; mvsblocks.data.synthetic.SCENE_PRESETS).",
+        "regions, photometric changes, varied rigs; see docs/weights.md), realistic-wide (also smaller "
+        "baselines and farther backgrounds) or realistic-full (also arcs up to 40°); "
+        "mvsblocks.data.synthetic.SCENE_PRESETS.",
         choices=("classic", *SCENE_PRESETS),
     )
     mixed_shapes: bool = setting(
@@ -233,7 +234,7 @@ class TrainConfig:
                 f"`scenes` {self.scenes} generates synthetic data: it needs `data` synthetic, got {self.data!r}"
             )
         if self.mixed_shapes and self.scenes not in SCENE_PRESETS:
-            raise ValueError(f"`mixed_shapes` needs `scenes` realistic or realistic-wide, got `scenes` {self.scenes}")
+            raise ValueError(f"`mixed_shapes` needs `scenes` one of {tuple(SCENE_PRESETS)}, got `scenes` {self.scenes}")
         if self.mixed_shapes and self.batch_size != 1:
             raise ValueError(
                 "`mixed_shapes` needs `batch_size` 1 (items of different shapes cannot be batched), "

@@ -104,12 +104,14 @@ CONDITIONS = {
 }
 
 
-#: The training distributions ``mvsblocks train --scenes`` names: ``realistic`` (the defaults) and
+#: The training distributions ``mvsblocks train --scenes`` names: ``realistic`` (the defaults);
 #: ``realistic-wide``, which adds smaller baselines (down to 1 % of the distance), smaller arcs (3°) and farther
-#: backgrounds (up to 6× the distance), i.e. the far-range end of the panel.
+#: backgrounds (up to 6× the distance), i.e. the far-range end of the panel; and ``realistic-full``, which also
+#: takes arcs up to 40° and backgrounds up to 8× the distance (the orbit rig stays held out).
 SCENE_PRESETS = {
     "realistic": _BASE,
     "realistic-wide": dataclasses.replace(_BASE, baseline=(0.01, 0.2), angle=(3.0, 20.0), far_background=(1.3, 6.0)),
+    "realistic-full": dataclasses.replace(_BASE, baseline=(0.01, 0.3), angle=(3.0, 40.0), far_background=(1.3, 8.0)),
 }
 
 
