@@ -3,6 +3,8 @@
     python examples/realistic_figures.py --out docs/figures                       # the scenes mosaic
     python examples/realistic_figures.py --out docs/figures --metrics docs/training/realistic.jsonl \
         docs/training/realistic-wide.jsonl      # the curve of consecutive runs (phase 1, then phase 2)
+    python examples/realistic_figures.py --out docs/figures --compare docs/training/full-inverse.jsonl \
+        docs/training/full-uniform.jsonl        # runs side by side (validation curves of each)
 
 The scenes are the panel's held-out ones (`mvsblocks panel` with its default seed), first of each condition.
 """
@@ -65,10 +67,32 @@ def curve_figure(out: Path, metrics: list[Path]) -> Path:
     return path
 
 
+def compare_figure(out: Path, metrics: list[Path]) -> Path:
+    """The validation curves of independent runs side by side, one line per run (named by its file)."""
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
+    for path in metrics:
+        records = [r for r in map(json.loads, filter(str.strip, path.read_text().splitlines())) if "val_loss" in r]
+        epochs = list(range(1, len(records) + 1))
+        left.plot(epochs, [r["mae"] for r in records], "o-", label=path.stem)
+        right.plot(epochs, [100 * r["within_1"] for r in records], "o-", label=f"{path.stem}: ≤ 1 interval")
+        right.plot(epochs, [100 * r["stage2_coverage"] for r in records], "s--", label=f"{path.stem}: stage-2 cov.")
+    left.set_xlabel("epoch")
+    left.set_ylabel("validation MAE (mm)")
+    left.legend(fontsize=8)
+    right.set_xlabel("epoch")
+    right.set_ylabel("%")
+    right.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "realistic_compare.png"
+    fig.savefig(path, dpi=80)
+    return path
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("docs/figures"))
     parser.add_argument("--metrics", type=Path, nargs="*", default=(), help="runs' metrics.jsonl (adds the curve)")
+    parser.add_argument("--compare", type=Path, nargs="*", default=(), help="independent runs' metrics.jsonl")
     parser.add_argument("--height", type=int, default=192)
     parser.add_argument("--width", type=int, default=256)
     args = parser.parse_args()
@@ -76,6 +100,8 @@ def main() -> None:
     print(scenes_figure(args.out, args.height, args.width))
     if args.metrics:
         print(curve_figure(args.out, args.metrics))
+    if args.compare:
+        print(compare_figure(args.out, args.compare))
 
 
 if __name__ == "__main__":

@@ -28,13 +28,18 @@ def test_casmvsnet_loss_dropin_example_runs():
 
 def test_realistic_figures_at_toy_size(tmp_path):
     metrics = tmp_path / "metrics.jsonl"
-    record = {"epoch": 0, "train_loss": 2.0, "val_loss": 3.0, "within_1": 0.5, "within_4": 0.8, "stage2_coverage": 0.9}
+    record = {"epoch": 0, "train_loss": 2.0, "val_loss": 3.0, "mae": 4.0}
+    record.update({"within_1": 0.5, "within_4": 0.8, "stage2_coverage": 0.9})
     metrics.write_text(json.dumps(record) + "\n" + json.dumps({**record, "epoch": 1, "val_loss": 2.5}) + "\n")
+    other = tmp_path / "other.jsonl"  # a run whose last record has no validation (skipped in the curves)
+    other.write_text(json.dumps({**record, "mae": 3.0}) + "\n" + json.dumps({"epoch": 1, "step": 3}) + "\n")
     script = ROOT / "examples" / "realistic_figures.py"
     args = ["--out", str(tmp_path), "--metrics", str(metrics), "--height", "64", "--width", "96"]
+    args += ["--compare", str(metrics), str(other)]
     subprocess.run([sys.executable, str(script), *args], check=True, capture_output=True, timeout=300)
     assert (tmp_path / "realistic_scenes.jpg").stat().st_size > 0
     assert (tmp_path / "realistic_training.png").stat().st_size > 0
+    assert (tmp_path / "realistic_compare.png").stat().st_size > 0
 
 
 def test_rem_in_your_net_example_trains_and_reports_coverage():
