@@ -44,11 +44,25 @@ def scenes_figure(out: Path, height: int, width: int) -> Path:
     return path
 
 
+def _validation_records(path: Path) -> list[dict]:
+    """A run's ``metrics.jsonl`` records that carry validation metrics."""
+    return [r for r in map(json.loads, filter(str.strip, path.read_text().splitlines())) if "val_loss" in r]
+
+
+def _save(fig, right, out: Path, name: str, legend_size: int) -> Path:
+    """Label the right panel (epochs, %), lay out and save the figure as ``out / name``."""
+    right.set_xlabel("epoch")
+    right.set_ylabel("%")
+    right.legend(fontsize=legend_size)
+    fig.tight_layout()
+    path = out / name
+    fig.savefig(path, dpi=80)
+    return path
+
+
 def curve_figure(out: Path, metrics: list[Path]) -> Path:
-    records = []
-    for path in metrics:  # consecutive runs: their epochs follow one another
-        run = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-        records += [r for r in run if "val_loss" in r]
+    """The curve of consecutive runs (their epochs follow one another): losses and validation accuracy."""
+    records = [r for path in metrics for r in _validation_records(path)]
     epochs = list(range(1, len(records) + 1))
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
     left.plot(epochs, [r["train_loss"] for r in records], "o-", label="train loss")
@@ -58,34 +72,30 @@ def curve_figure(out: Path, metrics: list[Path]) -> Path:
     for key, label in (("within_1", "≤ 1 interval"), ("within_4", "≤ 4 intervals")):
         right.plot(epochs, [100 * r[key] for r in records], "o-", label=f"validation {label}")
     right.plot(epochs, [100 * r["stage2_coverage"] for r in records], "s--", label="stage-2 coverage")
-    right.set_xlabel("epoch")
-    right.set_ylabel("%")
-    right.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / "realistic_training.png"
-    fig.savefig(path, dpi=80)
-    return path
+    return _save(fig, right, out, "realistic_training.png", 8)
 
 
 def compare_figure(out: Path, metrics: list[Path]) -> Path:
-    """The validation curves of independent runs side by side, one line per run (named by its file)."""
+    """The validation curves of independent runs side by side, one colour per run (named by its file)."""
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
-    for path in metrics:
-        records = [r for r in map(json.loads, filter(str.strip, path.read_text().splitlines())) if "val_loss" in r]
+    for index, path in enumerate(metrics):
+        records, colour = _validation_records(path), f"C{index}"
         epochs = list(range(1, len(records) + 1))
-        left.plot(epochs, [r["mae"] for r in records], "o-", label=path.stem)
-        right.plot(epochs, [100 * r["within_1"] for r in records], "o-", label=f"{path.stem}: ≤ 1 interval")
-        right.plot(epochs, [100 * r["stage2_coverage"] for r in records], "s--", label=f"{path.stem}: stage-2 cov.")
+        left.plot(epochs, [r["mae"] for r in records], "o-", color=colour, label=path.stem)
+        right.plot(
+            epochs, [100 * r["within_1"] for r in records], "o-", color=colour, label=f"{path.stem}: ≤ 1 interval"
+        )
+        right.plot(
+            epochs,
+            [100 * r["stage2_coverage"] for r in records],
+            "s--",
+            color=colour,
+            label=f"{path.stem}: stage-2 cov.",
+        )
     left.set_xlabel("epoch")
     left.set_ylabel("validation MAE (mm)")
     left.legend(fontsize=8)
-    right.set_xlabel("epoch")
-    right.set_ylabel("%")
-    right.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "realistic_compare.png"
-    fig.savefig(path, dpi=80)
-    return path
+    return _save(fig, right, out, "realistic_compare.png", 7)
 
 
 def main() -> None:
