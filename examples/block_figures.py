@@ -173,9 +173,22 @@ def _network_run():
     return sample, out
 
 
-def _plane_spacing(hypotheses: torch.Tensor) -> torch.Tensor:
-    """``(H, W)`` spacing of a stage's per-pixel hypotheses ``(D, H, W)``."""
-    return (hypotheses[-1] - hypotheses[0]) / (hypotheses.shape[0] - 1)
+def _plane_index(hypotheses: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+    """``(H, W)`` fractional index of ``depth (H, W)`` among ascending per-pixel hypotheses ``(D, H, W)``.
+
+    Linear between neighbouring planes (extrapolated beyond the ends), so it also counts planes that are not
+    evenly spaced in depth, e.g. a first stage sampled uniformly in inverse depth.
+    """
+    upper = (hypotheses < depth[None]).sum(0).clamp(1, hypotheses.shape[0] - 1)
+    below = hypotheses.gather(0, (upper - 1)[None])[0]
+    above = hypotheses.gather(0, upper[None])[0]
+    return (upper - 1) + (depth - below) / (above - below)
+
+
+def _bar_widths(L: torch.Tensor) -> torch.Tensor:
+    """Widths of bars centred on the hypotheses ``L (D,)``: 0.8 of each plane's distance to its neighbours."""
+    gaps = L[1:] - L[:-1]
+    return 0.8 * torch.cat([gaps[:1], torch.minimum(gaps[1:], gaps[:-1]), gaps[-1:]])
 
 
 # ---------------------------------------------------------------- soft-argmin (Eq. 3)
@@ -187,22 +200,23 @@ def soft_argmin_figure(out: Path) -> Path:
     gt = sample.depth_ms["stage1"]
     confidence = stage.photometric_confidence[0]
     wta = hypotheses.gather(0, probability.argmax(0, keepdim=True))[0]
-    gap = (wta - stage.depth[0]).abs() / _plane_spacing(hypotheses)
+    gap = (probability.argmax(0).to(hypotheses.dtype) - _plane_index(hypotheses, stage.depth[0])).abs()  # planes
     confident = int(torch.where(confidence > 0.99, (stage.depth[0] - gt).abs(), torch.inf).flatten().argmin())
     ambiguous = int(torch.where(confidence < 0.5, gap, -torch.inf).flatten().argmax())
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.2), sharey=True)
     for ax, index, name in zip(axes, (confident, ambiguous), ("confident", "ambiguous")):
         v, u = divmod(index, gt.shape[1])
         p, L = probability[:, v, u], hypotheses[:, v, u]
-        spacing = float(L[1] - L[0])
         expected = float(stage.depth[0, v, u])
         j = int((p * torch.arange(len(p))).sum())  # the confidence's window: P_{j-1} ... P_{j+2}
         window = [i for i in range(j - 1, j + 3) if 0 <= i < len(p)]
-        ax.bar(L.numpy(), p.numpy(), width=0.8 * spacing, color="0.65", label="P_j (stage 1, D = 48)")
+        spacing = float(L[min(j + 1, len(L) - 1)] - L[min(j + 1, len(L) - 1) - 1])  # the spacing at the expectation
+        widths = _bar_widths(L)
+        ax.bar(L.numpy(), p.numpy(), width=widths.numpy(), color="0.65", label="P_j (stage 1, D = 48)")
         ax.bar(
             L[window].numpy(),
             p[window].numpy(),
-            width=0.8 * spacing,
+            width=widths[window].numpy(),
             color="C0",
             alpha=0.8,
             label=f"confidence mass = {float(confidence[v, u]):.2f}",
@@ -212,7 +226,7 @@ def soft_argmin_figure(out: Path) -> Path:
             float(wta[v, u]), color="C2", lw=2, ls=":", zorder=3, label=f"winner-take-all = {float(wta[v, u]):.0f}"
         )
         ax.axvline(float(gt[v, u]), color="k", lw=1, ls="--", zorder=3, label=f"exact depth = {float(gt[v, u]):.0f}")
-        ax.set_title(f"{name} pixel (u, v) = ({u}, {v}), plane spacing {spacing:.0f} mm", fontsize=9)
+        ax.set_title(f"{name} pixel (u, v) = ({u}, {v}), planes {spacing:.0f} mm apart there", fontsize=9)
         ax.set_xlabel("depth hypothesis L_j (mm)")
         handles, labels = ax.get_legend_handles_labels()
         ax.legend(handles[-2:] + handles[:-2], labels[-2:] + labels[:-2], fontsize=7, loc="upper right")
@@ -229,7 +243,7 @@ def rem_figure(out: Path) -> Path:
     sample, result = _network_run()
     stage = result.stages[0]
     gt, mask = sample.depth_ms["stage1"], sample.mask_ms["stage1"]
-    error = (stage.depth[0] - gt).abs() / _plane_spacing(stage.hypotheses[0])
+    error = (_plane_index(stage.hypotheses[0], stage.depth[0]) - _plane_index(stage.hypotheses[0], gt)).abs()
     C = stage.uncertainty[0]
     at_floor = float((C <= 0.5 + 1e-6).float().mean())
     fig, axes = plt.subplots(
@@ -331,7 +345,7 @@ def clamp_loss_figure(out: Path) -> Path:
     clamped = L.clamp(lo, hi)  # what Eqs. 5-7 average (the official clamp); the library computes the same
     assert abs(float((hard_p / hard_p.sum() * clamped).sum()) - hard) < 1e-2 * (hi - lo)
     assert abs(float((soft_p / soft_p.sum() * clamped).sum()) - soft) < 1e-2 * (hi - lo)
-    spacing = float(L[1] - L[0])
+    widths = _bar_widths(L).numpy()
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.2), sharex=True)
     panels = [
         (p, "stage-1 probability and the next range", float(stage.depth[0, v, u]), "soft-argmin"),
@@ -340,7 +354,7 @@ def clamp_loss_figure(out: Path) -> Path:
     ]
     for ax, (values, title, depth, name) in zip(axes, panels):
         ax.axvspan(lo, hi, color="C1", alpha=0.2, label=f"[lo, hi] = [{lo:.0f}, {hi:.0f}]")
-        ax.bar(L.numpy(), values.numpy(), width=0.8 * spacing, color="C0")
+        ax.bar(L.numpy(), values.numpy(), width=widths, color="C0")
         ax.axvline(depth, color="C3", lw=1.5, zorder=3, label=f"{name} = {depth:.0f}")
         ax.axvline(float(gt[v, u]), color="k", ls="--", lw=1, zorder=3, label=f"exact = {float(gt[v, u]):.0f}")
         ax.set_ylim(0, 1.5 * float(values.max()))

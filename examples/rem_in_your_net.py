@@ -7,7 +7,7 @@ sampler (``make_sampler("learned", ...)``, paper Eq. 4) turns it into per-pixel 
 ``[L - λC, L + λC]`` around stage 1's depth ``L``, and stage 2 builds its cost volume on them.
 
 It trains for a few steps on analytic synthetic scenes with the library's multi-stage loss (smooth-L1 per
-stage plus the clamp-refined term of stage 1, paper Eq. 9), printing ``step k: loss ...``, then reports
+stage plus the clamp-refined term of stage 1, paper Eq. 8), printing ``step k: loss ...``, then reports
 how often stage 2's range covers the exact ground truth on a held-out scene (``range_stats``). A few
 dozen steps show the wiring and a first rise of the coverage, not a trained model.
 

@@ -29,14 +29,15 @@ REALISTIC = {"scenes": "realistic", "mixed_shapes": True, "batch_size": 1}
     [
         (
             {"mixed_shapes": True, "batch_size": 1},
-            r"`mixed_shapes` needs `scenes` one of \('realistic', 'realistic-wide', 'realistic-full'\), "
-            r"got `scenes` classic",
+            r"`mixed_shapes` needs `scenes` one of \('realistic', 'realistic-wide', 'realistic-full', "
+            r"'realistic-broad'\), got `scenes` classic",
         ),
         ({"scenes": "realistic", "mixed_shapes": True}, r"`mixed_shapes` needs `batch_size` 1 .*got 2"),
         ({"scenes": "realistic", "data": "some/folder"}, r"`scenes` realistic .* needs `data` synthetic"),
         (
             {"scenes": "photos"},
-            r"`scenes` must be one of \('classic', 'realistic', 'realistic-wide', 'realistic-full'\)",
+            r"`scenes` must be one of \('classic', 'realistic', 'realistic-wide', 'realistic-full', "
+            r"'realistic-broad'\)",
         ),
     ],
 )
@@ -69,7 +70,7 @@ class _Recorder:
         return self.length
 
 
-@pytest.mark.parametrize("scenes", ["realistic", "realistic-wide", "realistic-full"])
+@pytest.mark.parametrize("scenes", ["realistic", "realistic-wide", "realistic-full", "realistic-broad"])
 @pytest.mark.parametrize("mixed", [False, True])
 def test_realistic_datasets_get_the_run_options(monkeypatch, mixed, scenes):
     monkeypatch.setattr(synthetic, "RealisticMVSDataset", _Recorder, raising=False)
@@ -120,13 +121,27 @@ def test_validation_pools_items_of_different_shapes():
     assert record["val_loss"] == pytest.approx(sum(m["val_loss"] for m in alone) / 3, rel=1e-6)
 
 
-@pytest.mark.parametrize("preset", ["realistic-wide", "realistic-full"])
+@pytest.mark.parametrize("preset", ["realistic-wide", "realistic-full", "realistic-broad"])
 def test_the_wide_presets_only_widen_the_default_distribution(preset):
     base, wide = synthetic.SCENE_PRESETS["realistic"], synthetic.SCENE_PRESETS[preset]
     assert base == synthetic.Realism() and "orbit" not in wide.rigs  # the panel's held-out rig
     assert wide.baseline[0] < base.baseline[0] and wide.baseline[1] >= base.baseline[1]
     assert wide.far_background[1] > base.far_background[1] and wide.far_background[0] == base.far_background[0]
     assert wide.angle[0] < base.angle[0] and wide.angle[1] >= base.angle[1]
+    assert wide.specular >= base.specular
     assert (
-        dataclasses.replace(wide, baseline=base.baseline, angle=base.angle, far_background=base.far_background) == base
+        wide.specular_strength[0] == base.specular_strength[0]
+        and wide.specular_strength[1] >= base.specular_strength[1]
     )
+    widened = ("baseline", "angle", "far_background", "specular", "specular_strength")
+    assert dataclasses.replace(wide, **{name: getattr(base, name) for name in widened}) == base
+
+
+def test_the_broad_preset_reaches_the_panels_widest_rigs_and_strongest_highlights():
+    broad = synthetic.SCENE_PRESETS["realistic-broad"]
+    for name in ("wide_baseline", "far_range", "specular"):
+        condition = synthetic.CONDITIONS[name]
+        for span in ("baseline", "angle", "far_background", "specular_strength"):
+            assert getattr(condition, span)[1] <= getattr(broad, span)[1], (name, span)
+    assert broad.baseline[0] <= synthetic.CONDITIONS["far_range"].baseline[0]
+    assert broad.specular > synthetic.SCENE_PRESETS["realistic-full"].specular

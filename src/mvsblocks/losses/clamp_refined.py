@@ -1,4 +1,4 @@
-"""DDR-Net's clamp-refined depth and loss (paper Eqs. 5-8).
+"""DDR-Net's clamp-refined depth and loss (paper Eqs. 5-7, and the refined term of Eq. 8).
 
 Stage ``k``'s probability volume is cut to the next stage's range ``[lo, hi]`` (at stage ``k``'s
 resolution), renormalised and soft-argmined. When ``[lo, hi]`` misses the ground truth the refined
@@ -141,7 +141,7 @@ def clamp_refined_depth(
 
 
 class ClampRefinedDepthLoss(nn.Module):
-    """Smooth-L1 between the clamp-refined depth and the ground truth over a mask (Eq. 8).
+    """Smooth-L1 between the clamp-refined depth and the ground truth over a mask (Eq. 8's refined term).
 
     Args:
         eps: see :func:`clamp_refined_depth`.

@@ -1,4 +1,4 @@
-"""The multi-stage depth loss (paper Eq. 9), a drop-in for CasMVSNet's ``cas_mvsnet_loss``.
+"""The multi-stage depth loss (paper Eq. 8), a drop-in for CasMVSNet's ``cas_mvsnet_loss``.
 
 ``Loss = Σ_k α_k L_k + Σ_k β_k L_k^refined`` with smooth-L1 ``L_k`` on each stage's depth and
 ``L_k^refined`` on its clamp-refined depth.

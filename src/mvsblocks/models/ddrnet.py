@@ -277,7 +277,7 @@ class DDRNet(nn.Module):
         return self.set_kernels("fast" if enabled else "plain")
 
     def loss(self) -> MultiStageDepthLoss:
-        """The paper's loss (Eq. 9) with this config's weights: ``loss(out, depth_gt_ms, mask_ms)``."""
+        """The paper's loss (Eq. 8) with this config's weights: ``loss(out, depth_gt_ms, mask_ms)``."""
         return MultiStageDepthLoss(
             self.config.depth_loss_weights,
             self.config.refined_loss_weights,

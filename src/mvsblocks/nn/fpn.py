@@ -32,7 +32,8 @@ class FeaturePyramid(nn.Module, FeatureNet):
         base_channels: channels of the full-resolution level (8 in the paper).
         num_stages: pyramid levels ``N``; the coarsest is at stride ``2^(N-1)``.
         in_channels: image channels.
-        norm_layer, act_layer: injectable layers of the encoder blocks.
+        norm_layer: injectable normalisation layer factory of the encoder blocks.
+        act_layer: injectable activation layer factory of the encoder blocks.
 
     Attributes:
         out_channels: per-level channels, coarse to fine (``[32, 16, 8]``).

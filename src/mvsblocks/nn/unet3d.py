@@ -25,7 +25,8 @@ class CostRegularizer3d(nn.Module, StreamableRegularizer):
     Args:
         in_channels: cost-volume channels ``C``.
         base_channels: width of the first level (8 in the paper).
-        norm_layer, act_layer: injectable layers (default BatchNorm3d, ReLU).
+        norm_layer: injectable normalisation layer factory (``nn.BatchNorm3d`` by default).
+        act_layer: injectable activation layer factory (``nn.ReLU`` by default).
 
     Shape:
         - input: ``(B, C, D, H, W)`` with ``D``, ``H`` and ``W`` divisible by 8

@@ -28,7 +28,8 @@ class RangeEstimationModule(nn.Module):
             so ``C`` lies in ``[0.5, 1)``. ``True`` makes the last layer a plain conv with bias, so
             ``C`` spans ``(0, 1)``; its ``conv4`` weights then do not load from official checkpoints.
         detach: detach the input probability volume (the official behaviour).
-        norm_layer, act_layer: injectable layers of the conv blocks.
+        norm_layer: injectable normalisation layer factory of the conv blocks.
+        act_layer: injectable activation layer factory of the conv blocks.
 
     Shape:
         - input: ``(B, D_prev, H, W)``

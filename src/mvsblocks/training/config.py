@@ -176,7 +176,8 @@ class TrainConfig:
         "classic",
         "Synthetic scene generator: classic (noise textures, DTU-like rig), realistic (natural textures, hard "
         "regions, photometric changes, varied rigs; see docs/weights.md), realistic-wide (also smaller "
-        "baselines and farther backgrounds) or realistic-full (also arcs up to 40°); "
+        "baselines and farther backgrounds), realistic-full (also arcs up to 40°) or realistic-broad (also "
+        "baselines up to 50 % and more, stronger highlights); "
         "mvsblocks.data.synthetic.SCENE_PRESETS.",
         choices=("classic", *SCENE_PRESETS),
     )

@@ -107,11 +107,21 @@ CONDITIONS = {
 #: The training distributions ``mvsblocks train --scenes`` names: ``realistic`` (the defaults);
 #: ``realistic-wide``, which adds smaller baselines (down to 1 % of the distance), smaller arcs (3°) and farther
 #: backgrounds (up to 6× the distance), i.e. the far-range end of the panel; and ``realistic-full``, which also
-#: takes arcs up to 40° and backgrounds up to 8× the distance (the orbit rig stays held out).
+#: takes arcs up to 40° and backgrounds up to 8× the distance (the orbit rig stays held out); and
+#: ``realistic-broad``, which also takes line baselines up to 50 % of the distance and more glossy surfaces
+#: (45 %) with highlights up to full strength, so that its draws span the panel's ranges.
 SCENE_PRESETS = {
     "realistic": _BASE,
     "realistic-wide": dataclasses.replace(_BASE, baseline=(0.01, 0.2), angle=(3.0, 20.0), far_background=(1.3, 6.0)),
     "realistic-full": dataclasses.replace(_BASE, baseline=(0.01, 0.3), angle=(3.0, 40.0), far_background=(1.3, 8.0)),
+    "realistic-broad": dataclasses.replace(
+        _BASE,
+        baseline=(0.01, 0.5),
+        angle=(3.0, 40.0),
+        far_background=(1.3, 8.0),
+        specular=0.45,
+        specular_strength=(0.15, 1.0),
+    ),
 }
 
 
