@@ -9,9 +9,10 @@ from mvsblocks.nn import (
     ConvTransposeNormAct3d,
     CostRegularizer3d,
     FeaturePyramid,
+    layers,
     use_kernels,
 )
-from mvsblocks.nn.kernels import conv_backend
+from mvsblocks.nn.kernels import apply_conv, conv_backend
 from tests.data.reference import official_shapes
 
 
@@ -121,6 +122,39 @@ def test_bfloat16_3d_weight_gradients_equal_float32_ones(cls, mode):
     assert (block.conv.weight.grad.float() - weight.grad).abs().max() <= 1e-2 * scale
     with torch.no_grad():  # no gradient wanted: PyTorch's kernel
         assert conv_backend(x, block.conv.weight) == "default"
+
+
+@pytest.mark.parametrize("padding_mode", ["reflect", "replicate", "circular"])
+def test_padded_modes_take_the_kernel_policy(padding_mode, monkeypatch):
+    """A reflect/replicate/circular block pads by ``F.pad`` and then follows the policy (the bfloat16 fix too).
+
+    Oracle: ``F.pad`` in the mode, then ``F.conv3d`` in float32 on the same bfloat16 values.
+    """
+    torch.manual_seed(0)
+    block = ConvNormAct3d(32, 32, norm_layer=None, act_layer=None, padding_mode=padding_mode).bfloat16()
+    x = torch.randn(1, 32, 2, 8, 8).bfloat16()
+    backends = []
+    policy = layers.conv_forward
+
+    def recording(conv, x, *args, **kwargs):
+        backends.append(conv_backend(x, conv.weight))
+        return policy(conv, x, *args, **kwargs)
+
+    monkeypatch.setattr(layers, "conv_forward", recording)
+    y = block(x)
+    assert backends == ["float32_upcast"]  # PyTorch's own bfloat16 weight gradient is wrong for some shapes
+    grad = (torch.randn(y.shape) * 1e-3).bfloat16()
+    y.backward(grad)
+    weight = block.conv.weight.detach().float().requires_grad_()
+    ref = F.conv3d(F.pad(x.float(), (1,) * 6, mode=padding_mode), weight, block.conv.bias.float())
+    ref.backward(grad.float())
+    assert y.dtype == torch.bfloat16 and torch.allclose(y.float(), ref, atol=1e-2, rtol=1e-2)
+    assert (block.conv.weight.grad.float() - weight.grad).abs().max() <= 1e-2 * weight.grad.abs().max()
+    conv = torch.nn.Conv2d(3, 4, 3, padding="same", padding_mode=padding_mode)  # float32: nn.Conv2d is the oracle
+    image = torch.rand(2, 3, 7, 9)
+    for mode in ("fast", "plain"):
+        with use_kernels(mode), torch.no_grad():
+            assert torch.allclose(apply_conv(conv, image), conv(image), atol=1e-5)
 
 
 @pytest.mark.parametrize("height", [1, 2, 5])

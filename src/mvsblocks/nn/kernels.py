@@ -51,6 +51,7 @@ __all__ = [
     "apply_conv",
     "conv_backend",
     "conv_forward",
+    "explicit_padding",
     "kernel_mode",
     "preferred_memory_format",
     "streams_cost_volumes",
@@ -192,6 +193,33 @@ def conv_forward(
     return y
 
 
+def explicit_padding(conv: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, Optional[tuple[int, ...]]]:
+    """``(x, padding)`` for :func:`conv_forward`: a non-zero ``padding_mode`` applied to ``x`` by ``F.pad``.
+
+    For ``padding_mode="zeros"`` it returns ``(x, None)`` (the convolution pads); for ``"reflect"``,
+    ``"replicate"`` or ``"circular"`` it returns ``x`` padded as ``conv`` would pad it, and zero padding, so
+    such convolutions also run on the policy's backend.
+
+    Example:
+        >>> conv = nn.Conv2d(1, 1, 3, padding=1, padding_mode="replicate")
+        >>> x, padding = explicit_padding(conv, torch.rand(1, 1, 4, 5))
+        >>> tuple(x.shape), padding
+        ((1, 1, 6, 7), (0, 0))
+    """
+    if conv.padding_mode == "zeros":
+        return x, None
+    spatial = len(conv.kernel_size)
+    if conv.padding == "valid":
+        return x, (0,) * spatial
+    if conv.padding == "same":
+        totals = [d * (k - 1) for d, k in zip(conv.dilation, conv.kernel_size)]
+        pairs = [(total // 2, total - total // 2) for total in totals]
+    else:
+        pairs = [(p, p) for p in conv.padding]
+    pad = [side for pair in reversed(pairs) for side in pair]  # F.pad: last dimension first
+    return F.pad(x, pad, mode=conv.padding_mode), (0,) * spatial
+
+
 def apply_conv(conv: nn.Module, x: torch.Tensor) -> torch.Tensor:
     """``conv(x)`` on the policy's backend (for bare ``nn.ConvNd`` layers inside the library's blocks).
 
@@ -200,6 +228,5 @@ def apply_conv(conv: nn.Module, x: torch.Tensor) -> torch.Tensor:
         >>> apply_conv(conv, torch.rand(2, 3, 8, 8)).shape
         torch.Size([2, 4, 8, 8])
     """
-    if conv.padding_mode != "zeros":
-        return conv(x)
-    return conv_forward(conv, x, conv.weight, conv.bias)
+    x, padding = explicit_padding(conv, x)
+    return conv_forward(conv, x, conv.weight, conv.bias, padding=padding)

@@ -14,7 +14,7 @@ from torch import nn
 from torch.nn.modules.batchnorm import _BatchNorm
 
 from mvsblocks.interfaces import DepthLocalBlock
-from mvsblocks.nn.kernels import conv_backend, conv_forward
+from mvsblocks.nn.kernels import conv_backend, conv_forward, explicit_padding
 
 __all__ = [
     "ConvNormAct2d",
@@ -83,8 +83,8 @@ class ConvNormActNd(nn.Module):
 
         The convolution's backend and layout come from the kernel policy (:mod:`mvsblocks.nn.kernels`).
         """
-        if padding is None and self.conv.padding_mode != "zeros":
-            return self.act(self.bn(self.conv(x)))
+        if padding is None:
+            x, padding = explicit_padding(self.conv, x)
         if self.can_fold(x):
             weight, bias = self.folded_parameters()
             relu = isinstance(self.act, nn.ReLU)
