@@ -46,17 +46,19 @@ def _as_float64(value):
     return value.double() if torch.is_tensor(value) and value.is_floating_point() else value
 
 
-def _worst_relative(grads, ref) -> float:
-    return max(((grads[k].double() - ref[k]).abs().max() / ref[k].abs().max()).item() for k in ref)
+def _errors(grads, ref) -> dict:
+    return {k: (grads[k].double() - ref[k]).abs().max().item() for k in ref}
 
 
 @pytest.mark.parametrize("batch_size, sampler", [(1, "learned"), (2, "learned"), (2, "fixed")])
 def test_fast_step_gradients_equal_plain(batch_size, sampler):
-    """Oracle: the float64 step. The fast kernels' float32 error stays within 4× the plain path's.
+    """Oracle: the float64 step. Each gradient's float32 error on the fast kernels stays within 4× the plain path's.
 
-    Two float32 paths differ by their rounding, and the plain path's own error against float64 reaches
-    2.4e-4 (relative) for the batch-2 learned step, so a fixed 1e-4 between them would depend on the
-    thread count; the bound is relative to what the plain kernels achieve (at least 1e-4).
+    Two float32 paths differ by their rounding: the plain path's own error against float64 reaches 2.4e-4
+    (relative) for the batch-2 learned step, so a fixed 1e-4 between them would depend on the thread count. The
+    bound per parameter is ``4 × max(plain error, 1e-4 × |gradient|) + 1e-5 × the largest gradient of the step``:
+    a gradient that is a small sum of large, cancelling terms (REM's last BatchNorm weight, about 5e-4 where the
+    largest gradient is 0.16) keeps an absolute error of the step's rounding, not one relative to itself.
     """
     dataset = SyntheticMVSDataset(batch_size, seed=3, num_views=3, height=64, width=96, num_depth=192)
     batch = default_collate([dataset[i] for i in range(batch_size)])
@@ -67,8 +69,11 @@ def test_fast_step_gradients_equal_plain(batch_size, sampler):
     plain = _step_gradients(model, "plain", batch)
     fast = _step_gradients(fast_model, "fast", batch)
     assert plain.keys() == fast.keys() == reference.keys() and len(plain) == len(list(model.parameters()))
-    plain_error, fast_error = _worst_relative(plain, reference), _worst_relative(fast, reference)
-    assert fast_error <= max(1e-4, 4 * plain_error), (fast_error, plain_error)
+    plain_error, fast_error = _errors(plain, reference), _errors(fast, reference)
+    largest = max(g.abs().max().item() for g in reference.values())
+    for name, g in reference.items():
+        bound = 4 * max(plain_error[name], 1e-4 * g.abs().max().item()) + 1e-5 * largest
+        assert fast_error[name] <= bound, (name, fast_error[name], plain_error[name], bound)
     for a, b in zip(model.buffers(), fast_model.buffers()):  # train-mode BatchNorm statistics stay exact
         assert torch.allclose(a.float(), b.float(), rtol=1e-5, atol=1e-6)
 
