@@ -210,7 +210,8 @@ def soft_argmin_figure(out: Path) -> Path:
         expected = float(stage.depth[0, v, u])
         j = int((p * torch.arange(len(p))).sum())  # the confidence's window: P_{j-1} ... P_{j+2}
         window = [i for i in range(j - 1, j + 3) if 0 <= i < len(p)]
-        spacing = float(L[min(j + 1, len(L) - 1)] - L[min(j + 1, len(L) - 1) - 1])  # the spacing at the expectation
+        above = min(j + 1, len(L) - 1)
+        spacing = float(L[above] - L[above - 1])  # the planes' distance at the expectation
         widths = _bar_widths(L)
         ax.bar(L.numpy(), p.numpy(), width=widths.numpy(), color="0.65", label="P_j (stage 1, D = 48)")
         ax.bar(

@@ -106,7 +106,7 @@ CONDITIONS = {
 
 #: The training distributions ``mvsblocks train --scenes`` names: ``realistic`` (the defaults);
 #: ``realistic-wide``, which adds smaller baselines (down to 1 % of the distance), smaller arcs (3°) and farther
-#: backgrounds (up to 6× the distance), i.e. the far-range end of the panel; and ``realistic-full``, which also
+#: backgrounds (up to 6× the distance), i.e. the far-range end of the panel; ``realistic-full``, which also
 #: takes arcs up to 40° and backgrounds up to 8× the distance (the orbit rig stays held out); and
 #: ``realistic-broad``, which also takes line baselines up to 50 % of the distance and more glossy surfaces
 #: (45 %) with highlights up to full strength, so that its draws span the panel's ranges.
