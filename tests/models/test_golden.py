@@ -49,11 +49,10 @@ def test_auto_detects_kind(run):
     assert model.config.sampler == ("learned" if kind == "ddrnet" else "fixed")
 
 
-# The photometric confidence sums the four probabilities P_{k-1} ... P_{k+2} around k = floor(Σ_j P_j j): four
-# times their error (the plain kernels' stage-3 probabilities move by up to 1.3e-4 on some CPUs, against 8e-5
-# on others: 2e-4 allowed), and it jumps
-# where Σ_j P_j j lies within rounding of an integer, so that its floor may flip. There the oracle is either
-# window's sum of the library's own probabilities.
+# The photometric confidence sums the four probabilities P_{k-1} ... P_{k+2} around k = floor(Σ_j P_j j), so it
+# carries four times their error (the plain kernels' stage-3 probabilities move by up to 1.3e-4 on some CPUs,
+# against 8e-5 on others: 2e-4 allowed), and it jumps where Σ_j P_j j lies within rounding of an integer, so
+# that its floor may flip. There the oracle is either window's sum of the library's own probabilities.
 _PLAIN_TOLERANCE = {"prob_volume": 2e-4, "photometric_confidence": 4e-4}
 _FLOOR_MARGIN = 1e-4
 
