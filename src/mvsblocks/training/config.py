@@ -176,8 +176,9 @@ class TrainConfig:
         "classic",
         "Synthetic scene generator: classic (noise textures, DTU-like rig), realistic (natural textures, hard "
         "regions, photometric changes, varied rigs; see docs/weights.md), realistic-wide (also smaller "
-        "baselines and farther backgrounds), realistic-full (also arcs up to 40°) or realistic-broad (also "
-        "baselines up to 50 % and more, stronger highlights); "
+        "baselines and farther backgrounds), realistic-full (also arcs up to 40°), realistic-broad (also "
+        "baselines up to 50 % and more, stronger highlights) or realistic-hard (realistic-broad for 40 % of the "
+        "scenes, its wide, far and glossy ends for 20 % each); "
         "mvsblocks.data.synthetic.SCENE_PRESETS.",
         choices=("classic", *SCENE_PRESETS),
     )

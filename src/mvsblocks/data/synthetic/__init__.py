@@ -26,7 +26,7 @@ from mvsblocks.data.synthetic.photometric import CameraEffects, apply_camera_eff
 from mvsblocks.data.synthetic.primitives import Box, Plane, Primitive, Sphere
 from mvsblocks.data.synthetic.raster import RasterTexture, mip_pyramid, texel_for_footprint
 from mvsblocks.data.synthetic.raycast import Hits, RayBundle, camera_rays, closest_hit
-from mvsblocks.data.synthetic.realism import CONDITIONS, SCENE_PRESETS, Realism, condition
+from mvsblocks.data.synthetic.realism import CONDITIONS, SCENE_PRESETS, Realism, RealismMix, condition
 from mvsblocks.data.synthetic.realistic import (
     PLANE_COUNTS,
     RealisticMVSDataset,
@@ -79,6 +79,7 @@ __all__ = [
     "RasterTexture",
     "RayBundle",
     "Realism",
+    "RealismMix",
     "RealisticMVSDataset",
     "RealisticScene",
     "RenderedViews",

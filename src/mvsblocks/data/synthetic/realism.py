@@ -1,18 +1,24 @@
 """Knobs of the realistic generator and the named conditions of the evaluation panel.
 
 :class:`Realism` holds every probability and range the realistic generator draws from;
+:class:`RealismMix` draws, per scene, one of several :class:`Realism` by weight;
 :data:`CONDITIONS` names the panel's conditions, each a :class:`Realism` that stresses one difficulty.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
+from itertools import accumulate
+from typing import Union
+
+import torch
 
 from mvsblocks._checks import check_positive_int
 from mvsblocks.data.synthetic.capture_rigs import RIG_KINDS, TRAIN_RIGS
 
-__all__ = ["CONDITIONS", "SCENE_PRESETS", "Realism", "condition"]
+__all__ = ["CONDITIONS", "SCENE_PRESETS", "Realism", "RealismMix", "condition"]
 
 
 def _check_share(value: float, name: str) -> None:
@@ -89,6 +95,55 @@ class Realism:
         if float(self.far_background[0]) < 1.0:
             raise ValueError(f"`far_background` must be >= 1 (behind the target), got {self.far_background!r}")
 
+    def pick(self, seed: int) -> Realism:
+        """The knobs of the scene of ``seed``: always ``self`` (see :meth:`RealismMix.pick`)."""
+        return self
+
+
+@dataclass(frozen=True)
+class RealismMix:
+    """A mixture of :class:`Realism`: each scene draws one part with probability proportional to its weight.
+
+    Args:
+        parts: the :class:`Realism` to draw from (at least one).
+        weights: one positive weight per part.
+
+    The draw depends only on the scene's seed (through its own generator), so a scene of a mix equals the
+    scene of the same seed made with the part it drew.
+
+    Example:
+        >>> mix = RealismMix((Realism(), Realism(specular=1.0)), (3.0, 1.0))
+        >>> mix.pick(5) == mix.pick(5), mix.pick(5) in mix.parts
+        (True, True)
+    """
+
+    parts: tuple[Realism, ...]
+    weights: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "parts", tuple(self.parts))
+        object.__setattr__(self, "weights", tuple(float(w) for w in self.weights))
+        if not self.parts or not all(isinstance(part, Realism) for part in self.parts):
+            raise ValueError(f"`parts` must be a non-empty tuple of Realism, got {self.parts!r}")
+        if len(self.weights) != len(self.parts):
+            raise ValueError(f"`weights` must hold one weight per part ({len(self.parts)}), got {len(self.weights)}")
+        if not all(math.isfinite(w) and w > 0 for w in self.weights):
+            raise ValueError(f"`weights` must be finite and positive, got {self.weights!r}")
+
+    @property
+    def rigs(self) -> tuple[str, ...]:
+        """Every rig kind some part draws from, in first-seen order."""
+        return tuple(dict.fromkeys(kind for part in self.parts for kind in part.rigs))
+
+    def pick(self, seed: int) -> Realism:
+        """The part that the scene of ``seed`` draws (deterministic in ``seed``)."""
+        gen = torch.Generator().manual_seed(int(seed) ^ 0x31C5)
+        u = float(torch.rand((), generator=gen, dtype=torch.float64)) * sum(self.weights)
+        for part, cumulative in zip(self.parts, accumulate(self.weights)):
+            if u < cumulative:
+                return part
+        return self.parts[-1]
+
 
 _BASE = Realism()
 #: The panel's conditions: one difficulty each, on otherwise mixed scenes.
@@ -104,23 +159,38 @@ CONDITIONS = {
 }
 
 
+_BROAD = dataclasses.replace(
+    _BASE,
+    baseline=(0.01, 0.5),
+    angle=(3.0, 40.0),
+    far_background=(1.3, 8.0),
+    specular=0.45,
+    specular_strength=(0.15, 1.0),
+)
+
 #: The training distributions ``mvsblocks train --scenes`` names: ``realistic`` (the defaults);
 #: ``realistic-wide``, which adds smaller baselines (down to 1 % of the distance), smaller arcs (3°) and farther
 #: backgrounds (up to 6× the distance), i.e. the far-range end of the panel; ``realistic-full``, which also
-#: takes arcs up to 40° and backgrounds up to 8× the distance (the orbit rig stays held out); and
+#: takes arcs up to 40° and backgrounds up to 8× the distance (the orbit rig stays held out);
 #: ``realistic-broad``, which also takes line baselines up to 50 % of the distance and more glossy surfaces
-#: (45 %) with highlights up to full strength, so that its draws span the panel's ranges.
-SCENE_PRESETS = {
+#: (45 %) with highlights up to full strength, so that its draws span the panel's ranges; and
+#: ``realistic-hard``, a :class:`RealismMix` that draws ``realistic-broad`` for 40 % of the scenes and, for
+#: 20 % each, the hard ends of its spans: wide arcs and lines (20-40°, 25-50 % of the distance), far ranges
+#: (1-4 % baselines, 2-6° arcs, i.e. below broad's 3°, backgrounds 3-8× the distance) and glossy scenes
+#: (every surface, highlights 0.4-1).
+SCENE_PRESETS: dict[str, Union[Realism, RealismMix]] = {
     "realistic": _BASE,
     "realistic-wide": dataclasses.replace(_BASE, baseline=(0.01, 0.2), angle=(3.0, 20.0), far_background=(1.3, 6.0)),
     "realistic-full": dataclasses.replace(_BASE, baseline=(0.01, 0.3), angle=(3.0, 40.0), far_background=(1.3, 8.0)),
-    "realistic-broad": dataclasses.replace(
-        _BASE,
-        baseline=(0.01, 0.5),
-        angle=(3.0, 40.0),
-        far_background=(1.3, 8.0),
-        specular=0.45,
-        specular_strength=(0.15, 1.0),
+    "realistic-broad": _BROAD,
+    "realistic-hard": RealismMix(
+        (
+            _BROAD,
+            dataclasses.replace(_BROAD, rigs=("arc", "line"), angle=(20.0, 40.0), baseline=(0.25, 0.5)),
+            dataclasses.replace(_BROAD, baseline=(0.01, 0.04), angle=(2.0, 6.0), far_background=(3.0, 8.0)),
+            dataclasses.replace(_BROAD, specular=1.0, specular_strength=(0.4, 1.0)),
+        ),
+        (0.4, 0.2, 0.2, 0.2),
     ),
 }
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import operator
-from typing import Optional
+from typing import Optional, Union
 
 import torch
 from torch.utils.data import Dataset
@@ -29,7 +29,7 @@ from mvsblocks.data.synthetic.dataset import item_seed, sample_to_casmvsnet
 from mvsblocks.data.synthetic.draws import choice, uniform
 from mvsblocks.data.synthetic.patterns import TEXTURE_SOURCES
 from mvsblocks.data.synthetic.photometric import CameraEffects, apply_camera_effects, random_camera_effects
-from mvsblocks.data.synthetic.realism import Realism
+from mvsblocks.data.synthetic.realism import Realism, RealismMix
 from mvsblocks.data.synthetic.render import cast_views, render_depth
 from mvsblocks.data.synthetic.sample import STAGE_SCALES, SyntheticSample, check_image_size
 from mvsblocks.data.synthetic.shading import shade_view
@@ -82,7 +82,7 @@ def make_realistic_sample(
     num_depth: Optional[int] = 192,
     *,
     split: str = "train",
-    realism: Optional[Realism] = None,
+    realism: Union[Realism, RealismMix, None] = None,
     with_points: bool = False,
 ) -> SyntheticSample:
     """A realistic scene seen by a random rig, with exact multi-stage ground truth; deterministic in ``seed``.
@@ -94,7 +94,8 @@ def make_realistic_sample(
         width: ``W``, a multiple of 32.
         num_depth: ``D``, the initial planes; ``None`` draws one of :data:`PLANE_COUNTS`.
         split: texture sources, ``"train"`` or ``"heldout"`` (see :data:`~.patterns.TEXTURE_SOURCES`).
-        realism: the :class:`~.realism.Realism` knobs (rigs, difficulties); ``Realism()`` if ``None``.
+        realism: the :class:`~.realism.Realism` knobs (rigs, difficulties); ``Realism()`` if ``None``; a
+            :class:`~.realism.RealismMix` draws its part from ``seed`` (:meth:`~.realism.RealismMix.pick`).
         with_points: also compute ``points`` (all views' exact surface points); else ``(0, 3)``.
 
     Returns:
@@ -110,7 +111,7 @@ def make_realistic_sample(
     if num_depth is not None:
         check_positive_int(num_depth, "num_depth", 2)
     check_choice(split, "split", tuple(TEXTURE_SOURCES))
-    realism = Realism() if realism is None else realism
+    realism = Realism() if realism is None else realism.pick(seed)
     gen = torch.Generator().manual_seed(int(seed))
     kind = choice(gen, realism.rigs)
     focal = (width / 2) / math.tan(math.radians(uniform(gen, *realism.fov)) / 2)
@@ -163,7 +164,7 @@ class RealisticMVSDataset(Dataset):
         num_depth: initial planes, or ``None`` to draw them per item from :data:`PLANE_COUNTS`.
         mixed_shapes: each item draws ``(V, H, W)`` with :func:`realistic_shape`; such items batch only
             with batch size 1.
-        realism: the :class:`~.realism.Realism` knobs.
+        realism: the :class:`~.realism.Realism` knobs, or a :class:`~.realism.RealismMix` (each item draws its part).
 
     Example:
         >>> ds = RealisticMVSDataset(2, seed=0, num_views=2, height=64, width=64, num_depth=32)
@@ -182,7 +183,7 @@ class RealisticMVSDataset(Dataset):
         width: int = 160,
         num_depth: Optional[int] = None,
         mixed_shapes: bool = False,
-        realism: Optional[Realism] = None,
+        realism: Union[Realism, RealismMix, None] = None,
     ) -> None:
         check_positive_int(length, "length", minimum=0)
         check_positive_int(num_views, "num_views", 2)
