@@ -24,15 +24,21 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from kornia.geometry.conversions import rotation_matrix_to_quaternion
 
-from mvsblocks.data.io import ColmapCamera, ColmapImage, ColmapModel, ColmapPoint3D, write_image
+from mvsblocks.data.io import (
+    ColmapCamera,
+    ColmapImage,
+    ColmapModel,
+    ColmapPoint3D,
+    rotmat_to_qvec,
+    write_colmap_text,
+    write_image,
+)
 from mvsblocks.data.synthetic import SyntheticSample, make_sample, render_depth
 from mvsblocks.fusion import FusionConfig, read_ply
 from mvsblocks.geometry import depth_to_points, project_points
 from mvsblocks.metrics import dtu_metrics
 from mvsblocks.reconstruct import ReconstructConfig, reconstruct
-from mvsblocks.reconstruct.colmap_input import write_colmap_text
 from mvsblocks.reconstruct.config import METHODS, NETWORK
 from mvsblocks.report import orbit_extrinsics, render_points
 
@@ -66,7 +72,6 @@ def colmap_model(sample: SyntheticSample, xyz: torch.Tensor, visible: torch.Tens
     """The sparse model: one PINHOLE camera per view, poses, keypoints and tracks."""
     V, _, H, W = sample.images.shape
     uv, _ = project_points(xyz.expand(V, -1, -1), sample.intrinsics, sample.extrinsics)
-    qvecs = rotation_matrix_to_quaternion(sample.extrinsics[:, :3, :3].double())  # (V, 4) as (w, x, y, z)
     cameras, images, tracks = {}, {}, [[] for _ in range(xyz.shape[0])]
     for view in range(V):
         K = sample.intrinsics[view].double().numpy()
@@ -77,7 +82,7 @@ def colmap_model(sample: SyntheticSample, xyz: torch.Tensor, visible: torch.Tens
             tracks[point].append((view + 1, index))
         images[view + 1] = ColmapImage(
             view + 1,
-            qvecs[view].numpy(),
+            rotmat_to_qvec(sample.extrinsics[view, :3, :3].double().numpy()),  # (qw, qx, qy, qz)
             sample.extrinsics[view, :3, 3].double().numpy(),
             view + 1,
             image_name(view),
@@ -104,7 +109,7 @@ def write_workspace(sample: SyntheticSample, root: Path, step: int) -> Path:
     for view, image in enumerate(sample.images):
         write_image(root / "images" / image_name(view), image.permute(1, 2, 0))
     model = colmap_model(sample, xyz, visible)
-    write_colmap_text(model, root / "sparse")
+    write_colmap_text(root / "sparse", model)
     print(f"COLMAP workspace {root}: {len(model.images)} images, {len(model.points3d)} sparse points")
     return root
 

@@ -9,6 +9,7 @@ with its images undistorted by kornia (:mod:`mvsblocks.data.io.undistort`) and s
 from __future__ import annotations
 
 import logging
+import warnings
 from pathlib import Path, PurePosixPath
 from typing import Dict
 
@@ -20,6 +21,7 @@ from mvsblocks.data.io import (
     write_image,
 )
 from mvsblocks.data.io.colmap_binary import read_sparse_model
+from mvsblocks.data.io.colmap_write import write_colmap_text as write_text_model
 from mvsblocks.data.io.undistort import has_distortion, pinhole_camera, undistort_colmap_image, undistort_keypoints
 
 __all__ = ["SCENE_NAME", "colmap_scene", "write_colmap_text"]
@@ -30,29 +32,18 @@ logger = logging.getLogger(__name__)
 SCENE_NAME = "scene"
 
 
-def _numbers(values) -> str:
-    return " ".join(repr(float(v)) for v in values)
-
-
 def write_colmap_text(model: ColmapModel, folder: Path) -> Path:
-    """Write ``model`` as COLMAP's ``cameras.txt``, ``images.txt`` and ``points3D.txt`` in ``folder``.
+    """Deprecated: use :func:`mvsblocks.data.io.write_colmap_text` (``sparse_dir`` first, refuses to overwrite).
 
-    Floats are written with :func:`repr`, so they read back exactly.
+    This form keeps its old behaviour: it replaces the model files in ``folder``.
     """
-    folder.mkdir(parents=True, exist_ok=True)
-    cameras = [f"{c.camera_id} {c.model} {c.width} {c.height} {_numbers(c.params)}\n" for c in model.cameras.values()]
-    (folder / "cameras.txt").write_text("".join(cameras), encoding="utf-8")
-    lines = []
-    for im in model.images.values():
-        lines.append(f"{im.image_id} {_numbers(im.qvec)} {_numbers(im.tvec)} {im.camera_id} {im.name}\n")
-        lines.append(" ".join(f"{_numbers(xy)} {pid}" for xy, pid in zip(im.xys, im.point3d_ids.tolist())) + "\n")
-    (folder / "images.txt").write_text("".join(lines), encoding="utf-8")
-    points = []
-    for p in model.points3d.values():
-        track = " ".join(f"{i} {j}" for i, j in zip(p.image_ids.tolist(), p.point2d_idxs.tolist()))
-        points.append(f"{p.point3d_id} {_numbers(p.xyz)} {' '.join(str(int(c)) for c in p.rgb)} {p.error!r} {track}\n")
-    (folder / "points3D.txt").write_text("".join(points), encoding="utf-8")
-    return folder
+    warnings.warn(
+        "mvsblocks.reconstruct.colmap_input.write_colmap_text(model, folder) is deprecated; use "
+        "mvsblocks.data.io.write_colmap_text(folder, model, overwrite=True)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return write_text_model(Path(folder), model, overwrite=True)
 
 
 def _check_model(model: ColmapModel, sparse_dir: Path) -> None:
@@ -111,5 +102,5 @@ def colmap_scene(sparse_dir: Path, image_dir: Path, work: Path, num_src: int, nu
         model = _undistort(model, sparse_dir, image_dir, work)
         images = work / "images"
     if distorted or not (sparse_dir / "cameras.txt").is_file():
-        text_dir = write_colmap_text(model, work / "sparse")
+        text_dir = write_text_model(work / "sparse", model, overwrite=True)
     return import_colmap(text_dir, images, work, SCENE_NAME, num_src=num_src, num_depth=num_depth)

@@ -10,6 +10,7 @@
 - :mod:`~mvsblocks.data.io.layout`: the DTU-training and evaluation folder layouts, and a writer.
 - :mod:`~mvsblocks.data.io.colmap_model`: COLMAP sparse-model types, quaternions and intrinsics.
 - :mod:`~mvsblocks.data.io.colmap_text`: readers for the COLMAP TEXT model files.
+- :mod:`~mvsblocks.data.io.colmap_write`: a writer of COLMAP TEXT models, and models from the library's cameras.
 - :mod:`~mvsblocks.data.io.view_selection`: default source-view selection (camera angles, MVSNet score).
 - :mod:`~mvsblocks.data.io.colmap`: the COLMAP importer into the evaluation layout.
 - :mod:`~mvsblocks.data.io.colmap_binary`: readers for the COLMAP BINARY model files.
@@ -35,6 +36,12 @@ from mvsblocks.data.io.colmap_model import (
     qvec_to_rotmat,
 )
 from mvsblocks.data.io.colmap_text import read_cameras_text, read_colmap_model, read_images_text, read_points3d_text
+from mvsblocks.data.io.colmap_write import (
+    COLMAP_TEXT_FILES,
+    colmap_model_from_cameras,
+    rotmat_to_qvec,
+    write_colmap_text,
+)
 from mvsblocks.data.io.errors import DataFormatError
 from mvsblocks.data.io.images import MAX_IMAGE_PIXELS, read_image, read_image_size, read_mask, write_image, write_mask
 from mvsblocks.data.io.layout import (
@@ -54,6 +61,7 @@ from mvsblocks.data.io.pfm import read_pfm, write_pfm
 from mvsblocks.data.io.undistort import colmap_distortion, has_distortion, pinhole_camera, undistort_colmap_image
 
 __all__ = [
+    "COLMAP_TEXT_FILES",
     "MAX_IMAGE_PIXELS",
     "SCAN_ENTRIES",
     "CamFile",
@@ -70,6 +78,7 @@ __all__ = [
     "check_relative",
     "colmap_distortion",
     "colmap_intrinsics",
+    "colmap_model_from_cameras",
     "confined_path",
     "dtu_pair_file",
     "dtu_view_files",
@@ -94,11 +103,13 @@ __all__ = [
     "read_points3d_binary",
     "read_points3d_text",
     "read_sparse_model",
+    "rotmat_to_qvec",
     "scan_writer",
     "staged_dir",
     "undistort_colmap_image",
     "view_selection_scores",
     "write_cam",
+    "write_colmap_text",
     "write_eval_layout",
     "write_image",
     "write_mask",
