@@ -109,3 +109,17 @@ def test_cas_mvsnet_loss_takes_the_ddrnet_call_form_and_ddr_loss_is_its_deprecat
     with pytest.warns(DeprecationWarning, match="cas_mvsnet_loss"):
         alias = ddr_loss(outputs, refined, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
     assert torch.equal(alias[0], total) and torch.equal(alias[1], last)
+
+
+def test_default_stage_weights_of_the_function_and_the_module():
+    """cas_mvsnet_loss without dlossw weighs every stage 1 (CasMVSNet's function); the module uses α = (0.5, 1, 2)."""
+    gen = torch.Generator().manual_seed(0)
+    gt = {f"stage{i}": torch.rand(2, 4, 5, generator=gen) + 1.0 for i in (1, 2, 3)}
+    mask = {k: (torch.rand(2, 4, 5, generator=gen) > 0.3).float() for k in gt}
+    outputs = {k: {"depth": v + torch.randn(v.shape, generator=gen)} for k, v in gt.items()}
+    per_stage = [F.smooth_l1_loss(outputs[k]["depth"][mask[k] > 0.5], gt[k][mask[k] > 0.5]) for k in gt]
+    total, last = cas_mvsnet_loss(outputs, gt, mask)
+    torch.testing.assert_close(total, sum(per_stage))
+    torch.testing.assert_close(last, per_stage[-1])
+    total, _ = MultiStageDepthLoss()(outputs, gt, mask)
+    torch.testing.assert_close(total, 0.5 * per_stage[0] + per_stage[1] + 2.0 * per_stage[2])

@@ -185,6 +185,8 @@ def cas_mvsnet_loss(inputs: Mapping[str, Any], *args: Any, **kwargs: Any) -> tup
     Also takes DDR-Net's official form ``(inputs, refine_depth_map, depth_gt_ms, mask_ms, dlossw=...)``.
     Plain CasMVSNet outputs give exactly the CasMVSNet loss; DDR-Net outputs that carry the keys listed
     in this module's docstring also get the refined terms with ``β = refined_weights`` (default (3, 0)).
+    Without ``dlossw`` every stage weighs 1, as in CasMVSNet's function; :class:`MultiStageDepthLoss`
+    instead defaults to the paper's ``α = (0.5, 1, 2)`` (CasMVSNet's training scripts pass that too).
 
     Example:
         >>> gt = {f"stage{i}": torch.full((1, 2, 2), 2.0) for i in (1, 2, 3)}
