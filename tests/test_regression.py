@@ -100,3 +100,61 @@ def test_errors():
         soft_argmin(torch.rand(1, 4, 3, 2), torch.rand(1, 3))
     with pytest.raises(ValueError, match="must share"):
         soft_argmin(torch.rand(1, 4, 3, 2), torch.rand(1, 4, 2, 2))
+
+
+def _naive_expectation(scores: torch.Tensor, hyp: torch.Tensor) -> torch.Tensor:
+    """Σ_j exp(s_j) L_j / Σ_j exp(s_j), pixel by pixel, with the maximum subtracted."""
+    B, D, H, W = scores.shape
+    out = torch.zeros(B, H, W, dtype=torch.float64)
+    for b in range(B):
+        for y in range(H):
+            for x in range(W):
+                s = [float(scores[b, j, y, x]) for j in range(D)]
+                weights = [torch.exp(torch.tensor(v - max(s), dtype=torch.float64)) for v in s]
+                out[b, y, x] = sum(w * float(hyp[b, j]) for j, w in enumerate(weights)) / sum(weights)
+    return out
+
+
+@pytest.mark.parametrize("temperature", [0.05, 0.5, 3.0])
+def test_temperature_divides_the_scores_before_the_softmax(temperature):
+    cost = torch.rand(2, 6, 3, 2, dtype=torch.float64) * 40  # e.g. SAD in grey levels
+    hyp = torch.linspace(500.0, 800.0, 6, dtype=torch.float64).expand(2, 6)
+    expected = _naive_expectation(-cost / temperature, hyp)
+    for out in (
+        depth_regression(cost, hyp, "cost", temperature=temperature),
+        SoftArgmin("cost", temperature=temperature)(cost, hyp),
+        depth_regression(-cost, hyp, "logits", temperature=temperature),
+    ):
+        torch.testing.assert_close(out.depth, expected, rtol=1e-12, atol=1e-9)
+        torch.testing.assert_close(out.probability.sum(1), torch.ones(2, 3, 2, dtype=torch.float64))
+
+
+def test_temperature_limits_and_the_default():
+    cost = torch.rand(1, 5, 4, 4, dtype=torch.float64)
+    hyp = torch.arange(1.0, 6.0, dtype=torch.float64)[None]
+    cold = depth_regression(cost, hyp, "cost", temperature=1e-6).depth
+    torch.testing.assert_close(cold, hyp[0][cost.argmin(1)], rtol=0, atol=1e-9)  # the arg-min
+    hot = depth_regression(cost, hyp, "cost", temperature=1e6).depth
+    torch.testing.assert_close(hot, torch.full_like(hot, 3.0), rtol=0, atol=1e-5)  # the hypotheses' mean
+    assert torch.equal(
+        depth_regression(cost, hyp, "cost", temperature=1.0).depth, depth_regression(cost, hyp, "cost").depth
+    )
+    assert "temperature=0.5" in repr(SoftArgmin("cost", temperature=0.5)) and "temperature" not in repr(SoftArgmin())
+
+
+@pytest.mark.parametrize("temperature", [0, -1.0, float("nan"), float("inf"), True, "1"])
+def test_bad_temperatures_are_refused(temperature):
+    volume, hyp = torch.rand(1, 4, 2, 2), torch.rand(1, 4)
+    with pytest.raises(ValueError, match="`temperature` must be a finite number > 0"):
+        depth_regression(volume, hyp, "cost", temperature=temperature)
+    with pytest.raises(ValueError, match="`temperature` must be a finite number > 0"):
+        SoftArgmin(temperature=temperature)
+
+
+def test_probability_input_takes_no_temperature():
+    p = torch.softmax(torch.rand(1, 4, 2, 2), 1)
+    with pytest.raises(ValueError, match='`temperature` must be 1 with input="probability"'):
+        depth_regression(p, torch.rand(1, 4), "probability", temperature=2.0)
+    with pytest.raises(ValueError, match='`temperature` must be 1 with input="probability"'):
+        SoftArgmin("probability", temperature=0.5)
+    assert torch.equal(SoftArgmin("probability", temperature=1.0)(p, torch.ones(1, 4)).probability, p)

@@ -15,6 +15,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from mvsblocks._checks import check_choice, check_dim_size, check_floating, check_shape
+from mvsblocks.option_checks import check_number
 from mvsblocks.regression.confidence import photometric_confidence
 
 __all__ = ["INPUTS", "SoftArgmin", "SoftArgminOutput", "depth_regression", "soft_argmin", "soft_argmin_from_cost"]
@@ -73,7 +74,9 @@ def soft_argmin(probability: torch.Tensor, hypotheses: torch.Tensor) -> torch.Te
     return _expected(probability, hypotheses)
 
 
-def depth_regression(volume: torch.Tensor, hypotheses: torch.Tensor, input: str = "logits") -> SoftArgminOutput:
+def depth_regression(
+    volume: torch.Tensor, hypotheses: torch.Tensor, input: str = "logits", *, temperature: float = 1.0
+) -> SoftArgminOutput:
     """Probability volume, soft-argmin depth and photometric confidence from a regularised volume.
 
     Args:
@@ -81,22 +84,36 @@ def depth_regression(volume: torch.Tensor, hypotheses: torch.Tensor, input: str 
             softmaxes it over ``D``; ``"cost"`` softmaxes ``-volume``; ``"probability"`` uses it as is.
         hypotheses: ``(B, D)`` or ``(B, D, H, W)``.
         input: one of :data:`INPUTS`.
+        temperature: ``T > 0``; the softmax takes ``volume / T`` (logits) or ``-volume / T`` (cost), so a
+            raw matching cost (e.g. SAD in grey levels) can be given its scale: small ``T`` tends to the
+            arg-min, large ``T`` to the mean of the hypotheses. ``"probability"`` input takes only ``T = 1``.
 
     Returns:
         :class:`SoftArgminOutput`; the probability is in at least float32.
+
+    Raises:
+        ValueError: ``temperature`` is not a finite number > 0, or is not 1 with ``input="probability"``.
 
     Example:
         >>> out = depth_regression(torch.tensor([[[[0.0]], [[9.0]]]]), torch.tensor([[1.0, 2.0]]))
         >>> round(float(out.depth), 3)
         2.0
+        >>> cost = torch.tensor([[[[1.0]], [[2.0]]]])  # plane 1 is cheaper by one unit of cost
+        >>> [round(float(depth_regression(cost, torch.tensor([[1.0, 2.0]]), "cost", temperature=t).depth), 3)
+        ...  for t in (0.1, 1.0, 10.0)]
+        [1.0, 1.269, 1.475]
     """
     check_choice(input, "input", INPUTS)
+    check_number(temperature, "temperature", low=0.0)
+    if input == "probability" and temperature != 1:
+        raise ValueError(f'`temperature` must be 1 with input="probability" (it is used as is), got {temperature!r}')
     _validate(volume, hypotheses, "volume")
     if input == "probability":
         probability = volume
     else:
         volume = volume.to(torch.promote_types(volume.dtype, torch.float32))
-        probability = F.softmax(volume if input == "logits" else -volume, dim=1)
+        scores = volume if input == "logits" else -volume
+        probability = F.softmax(scores if temperature == 1 else scores / temperature, dim=1)
     return SoftArgminOutput(_expected(probability, hypotheses), photometric_confidence(probability), probability)
 
 
@@ -128,6 +145,8 @@ class SoftArgmin(nn.Module):
     Args:
         input: what the input volume holds: ``"logits"`` (default, softmax over ``D``), ``"cost"``
             (softmax of the negated volume) or ``"probability"`` (used as is).
+        temperature: ``T > 0`` dividing the logits or the negated cost before the softmax (see
+            :func:`depth_regression`); 1 for ``"probability"``.
 
     Shape:
         - input: ``(B, D, H, W)``; hypotheses ``(B, D)`` or ``(B, D, H, W)``
@@ -145,6 +164,7 @@ class SoftArgmin(nn.Module):
         *,
         from_logits: Optional[bool] = None,
         logits: Optional[bool] = None,
+        temperature: float = 1.0,
     ) -> None:
         super().__init__()
         if isinstance(input, bool):  # the 0.1 positional form SoftArgmin(from_logits)
@@ -152,10 +172,14 @@ class SoftArgmin(nn.Module):
         if from_logits is not None or logits is not None:
             input = _legacy_input(from_logits, logits)
         check_choice(input, "input", INPUTS)
+        check_number(temperature, "temperature", low=0.0)
+        if input == "probability" and temperature != 1:
+            raise ValueError(f'`temperature` must be 1 with input="probability", got {temperature!r}')
         self.input = input
+        self.temperature = float(temperature)
 
     def forward(self, volume: torch.Tensor, hypotheses: torch.Tensor) -> SoftArgminOutput:
-        return depth_regression(volume, hypotheses, self.input)
+        return depth_regression(volume, hypotheses, self.input, temperature=self.temperature)
 
     def extra_repr(self) -> str:
-        return f"input={self.input!r}"
+        return f"input={self.input!r}" + ("" if self.temperature == 1 else f", temperature={self.temperature:g}")
