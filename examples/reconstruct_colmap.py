@@ -26,11 +26,9 @@ import numpy as np
 import torch
 
 from mvsblocks.data.io import (
-    ColmapCamera,
-    ColmapImage,
     ColmapModel,
     ColmapPoint3D,
-    rotmat_to_qvec,
+    colmap_model_from_cameras,
     write_colmap_text,
     write_image,
 )
@@ -42,7 +40,7 @@ from mvsblocks.reconstruct import ReconstructConfig, reconstruct
 from mvsblocks.reconstruct.config import METHODS, NETWORK
 from mvsblocks.report import orbit_extrinsics, render_points
 
-#: COLMAP puts the centre of the top-left pixel at (0.5, 0.5), the library at (0, 0)
+#: COLMAP puts the centre of the top-left pixel at (0.5, 0.5), the library at (0, 0) (keypoints shift by it)
 COLMAP_OFFSET = 0.5
 
 
@@ -71,23 +69,17 @@ def sparse_points(sample: SyntheticSample, depth: torch.Tensor, step: int) -> tu
 def colmap_model(sample: SyntheticSample, xyz: torch.Tensor, visible: torch.Tensor) -> ColmapModel:
     """The sparse model: one PINHOLE camera per view, poses, keypoints and tracks."""
     V, _, H, W = sample.images.shape
+    K, E = sample.intrinsics.double().numpy(), sample.extrinsics.double().numpy()
+    posed = colmap_model_from_cameras(K, E, W, H, [image_name(view) for view in range(V)])
     uv, _ = project_points(xyz.expand(V, -1, -1), sample.intrinsics, sample.extrinsics)
-    cameras, images, tracks = {}, {}, [[] for _ in range(xyz.shape[0])]
+    images, tracks = {}, [[] for _ in range(xyz.shape[0])]
     for view in range(V):
-        K = sample.intrinsics[view].double().numpy()
-        params = np.array([K[0, 0], K[1, 1], K[0, 2] + COLMAP_OFFSET, K[1, 2] + COLMAP_OFFSET])
-        cameras[view + 1] = ColmapCamera(view + 1, "PINHOLE", W, H, params)
         seen = torch.nonzero(visible[view]).squeeze(1)
         for index, point in enumerate(seen.tolist()):
             tracks[point].append((view + 1, index))
-        images[view + 1] = ColmapImage(
-            view + 1,
-            rotmat_to_qvec(sample.extrinsics[view, :3, :3].double().numpy()),  # (qw, qx, qy, qz)
-            sample.extrinsics[view, :3, 3].double().numpy(),
-            view + 1,
-            image_name(view),
-            (uv[view, seen].double() + COLMAP_OFFSET).numpy(),
-            (seen + 1).numpy().astype(np.int64),
+        keypoints = (uv[view, seen].double() + COLMAP_OFFSET).numpy()
+        images[view + 1] = posed.images[view + 1]._replace(
+            xys=keypoints, point3d_ids=(seen + 1).numpy().astype(np.int64)
         )
     points = {}
     for point, track in enumerate(tracks):
@@ -95,7 +87,7 @@ def colmap_model(sample: SyntheticSample, xyz: torch.Tensor, visible: torch.Tens
             image_ids, indices = (np.array(column, dtype=np.int64) for column in zip(*track))
             rgb = np.array([128, 128, 128], dtype=np.uint8)
             points[point + 1] = ColmapPoint3D(point + 1, xyz[point].double().numpy(), rgb, 0.5, image_ids, indices)
-    return ColmapModel(cameras, images, points)
+    return ColmapModel(posed.cameras, images, points)
 
 
 def image_name(view: int) -> str:

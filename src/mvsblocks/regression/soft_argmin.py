@@ -49,6 +49,13 @@ def _validate(volume: torch.Tensor, hypotheses: torch.Tensor, name: str = "proba
         raise ValueError(f"`hypotheses` {tuple(hypotheses.shape)} and `{name}` {tuple(volume.shape)} must share (H, W)")
 
 
+def _check_input(input: str, temperature: float) -> None:
+    check_choice(input, "input", INPUTS)
+    check_number(temperature, "temperature", low=0.0)
+    if input == "probability" and temperature != 1:
+        raise ValueError(f'`temperature` must be 1 with input="probability" (it is used as is), got {temperature!r}')
+
+
 def _expected(probability: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:
     values = hypotheses.view(*hypotheses.shape, 1, 1) if hypotheses.dim() == 2 else hypotheses
     return torch.sum(probability * values, dim=1)
@@ -103,10 +110,7 @@ def depth_regression(
         ...  for t in (0.1, 1.0, 10.0)]
         [1.0, 1.269, 1.475]
     """
-    check_choice(input, "input", INPUTS)
-    check_number(temperature, "temperature", low=0.0)
-    if input == "probability" and temperature != 1:
-        raise ValueError(f'`temperature` must be 1 with input="probability" (it is used as is), got {temperature!r}')
+    _check_input(input, temperature)
     _validate(volume, hypotheses, "volume")
     if input == "probability":
         probability = volume
@@ -171,10 +175,7 @@ class SoftArgmin(nn.Module):
             from_logits, input = input, "logits"
         if from_logits is not None or logits is not None:
             input = _legacy_input(from_logits, logits)
-        check_choice(input, "input", INPUTS)
-        check_number(temperature, "temperature", low=0.0)
-        if input == "probability" and temperature != 1:
-            raise ValueError(f'`temperature` must be 1 with input="probability", got {temperature!r}')
+        _check_input(input, temperature)
         self.input = input
         self.temperature = float(temperature)
 

@@ -110,14 +110,12 @@ def colmap_model_from_cameras(
         params = np.array([K[v, 0, 0], K[v, 1, 1], K[v, 0, 2] + pixel_offset, K[v, 1, 2] + pixel_offset])
         cameras[v + 1] = ColmapCamera(v + 1, "PINHOLE", int(width), int(height), params)
         qvec = rotmat_to_qvec(E[v, :3, :3])
-        images[v + 1] = ColmapImage(v + 1, qvec, E[v, :3, 3].copy(), v + 1, str(names[v]), np.zeros((0, 2)), _no_ids())
+        images[v + 1] = ColmapImage(
+            v + 1, qvec, E[v, :3, 3].copy(), v + 1, str(names[v]), np.zeros((0, 2)), np.zeros(0, np.int64)
+        )
     model = ColmapModel(cameras, images, {})
     _check_model(model)
     return model
-
-
-def _no_ids() -> np.ndarray:
-    return np.zeros(0, dtype=np.int64)
 
 
 def _number(value: float) -> str:
