@@ -1,11 +1,12 @@
-"""Cost volumes: variance and group-wise correlation aggregation over any number of views."""
+"""Cost volumes: variance, visible-view variance and group-wise correlation over any number of views."""
 
-from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation
+from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation, visible_variance_aggregation
 from mvsblocks.cost.fused import can_fuse_first_block, fused_cost_volume_block
 from mvsblocks.cost.module import CostVolume
 from mvsblocks.cost.variance_function import VarianceCostFunction, variance_cost_volume_autograd
 from mvsblocks.cost.volume import (
     AGGREGATIONS,
+    PER_CHANNEL_AGGREGATIONS,
     PreparedCostVolume,
     cost_volume,
     prepare_cost_volume,
@@ -14,6 +15,7 @@ from mvsblocks.cost.volume import (
 
 __all__ = [
     "AGGREGATIONS",
+    "PER_CHANNEL_AGGREGATIONS",
     "CostVolume",
     "PreparedCostVolume",
     "VarianceCostFunction",
@@ -25,4 +27,5 @@ __all__ = [
     "validate_cost_inputs",
     "variance_aggregation",
     "variance_cost_volume_autograd",
+    "visible_variance_aggregation",
 ]

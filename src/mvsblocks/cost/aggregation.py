@@ -18,7 +18,7 @@ from typing import Optional
 import torch
 from einops import reduce
 
-__all__ = ["groupwise_correlation", "variance_aggregation"]
+__all__ = ["groupwise_correlation", "variance_aggregation", "visible_variance_aggregation"]
 
 
 def variance_aggregation(
@@ -61,6 +61,66 @@ def variance_aggregation(
         total = total + volume
         square_sum = square_sum + volume.square()
     variance = (square_sum / num_views - (total / num_views).square()).clamp(min=0.0)
+    if out is not None:
+        out.copy_(variance)
+        return out
+    return variance
+
+
+def visible_variance_aggregation(
+    ref: torch.Tensor,
+    warped: Iterator[tuple[torch.Tensor, torch.Tensor]],
+    num_views: int,
+    out: Optional[torch.Tensor] = None,
+) -> torch.Tensor:
+    """Per-channel variance over the reference and the source views that see each sample.
+
+    A source view sees the sample of a hypothesis when the hypothesis' point lies in front of it and
+    projects inside its image. With ``w_v`` that indicator (``w_0 = 1`` for the reference) and
+    ``n = Σ w_v``::
+
+        Var = Σ w_v x_v² / n - (Σ w_v x_v / n)²        where n >= 2,
+        Var = the plain variance (zero-padded samples)  where no source view sees the sample (n = 1),
+
+    clamped at 0. Unlike the plain variance, zero padding never enters a sample that some source view
+    sees, so pixels near the image border of a wide-baseline source are scored by the views that see
+    them. With two views, or where every source view sees every sample, it equals the plain variance.
+
+    Args:
+        ref: reference features ``(B, C, 1, H, W)``.
+        warped: iterator over ``(volume, seen)`` for each of the ``V - 1`` source views: the warped
+            volume ``(B, C, D, H, W)`` and ``seen`` ``(B, 1, D, H, W)`` (bool).
+        num_views: ``V``, reference included.
+        out: optional ``(B, C, D, H, W)`` buffer (may be a view) that receives the result.
+
+    Returns:
+        The variance volume ``(B, C, D, H, W)``; differentiable with respect to the features (the
+        indicators are not).
+
+    Example:
+        >>> ref = torch.ones(1, 2, 1, 3, 4)
+        >>> seen = torch.ones(1, 1, 1, 3, 4, dtype=torch.bool)
+        >>> unseen = torch.zeros_like(seen)
+        >>> pairs = iter([(torch.ones(1, 2, 1, 3, 4), seen), (torch.zeros(1, 2, 1, 3, 4), unseen)])
+        >>> visible_variance_aggregation(ref, pairs, 3).abs().max().item()  # the unseen view is left out
+        0.0
+    """
+    total = square_sum = seen_total = seen_square_sum = None
+    count = ref.new_ones(())
+    for volume, seen in warped:
+        weight = seen.to(volume.dtype)
+        masked = volume * weight
+        if total is None:
+            total, square_sum = ref + volume, ref.square() + volume.square()
+            seen_total, seen_square_sum = ref + masked, ref.square() + masked * volume
+        else:
+            total, square_sum = total + volume, square_sum + volume.square()
+            seen_total, seen_square_sum = seen_total + masked, seen_square_sum + masked * volume
+        count = count + weight
+    assert total is not None  # num_views >= 2 is validated by the caller
+    plain = square_sum / num_views - (total / num_views).square()
+    visible = seen_square_sum / count - (seen_total / count).square()
+    variance = torch.where(count > 1.5, visible, plain).clamp(min=0.0)
     if out is not None:
         out.copy_(variance)
         return out

@@ -9,7 +9,7 @@ from torch import nn
 
 from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.cost.fused import can_fuse_first_block, fused_cost_volume_block
-from mvsblocks.cost.volume import AGGREGATIONS, cost_volume, validate_cost_inputs
+from mvsblocks.cost.volume import AGGREGATIONS, PER_CHANNEL_AGGREGATIONS, cost_volume, validate_cost_inputs
 from mvsblocks.interfaces import DepthLocalBlock
 
 __all__ = ["CostVolume"]
@@ -19,7 +19,9 @@ class CostVolume(nn.Module):
     """Module form of :func:`~mvsblocks.cost.cost_volume`; holds the aggregation settings.
 
     Args:
-        aggregation: ``"variance"`` or ``"groupwise_correlation"``.
+        aggregation: ``"variance"``, ``"groupwise_correlation"`` or ``"visible_variance"`` (the
+            variance over the views that see each sample, see
+            :func:`~mvsblocks.cost.visible_variance_aggregation`).
         groups: number of groups ``G`` for group-wise correlation.
         depth_chunk: hypotheses per chunk in inference (``None``: automatic).
         align_corners: integer pixel centres (default).
@@ -59,7 +61,7 @@ class CostVolume(nn.Module):
 
     def out_channels(self, in_channels: int) -> int:
         """Channels of the cost volume built from ``in_channels``-channel features."""
-        return in_channels if self.aggregation == "variance" else int(self.groups)
+        return in_channels if self.aggregation in PER_CHANNEL_AGGREGATIONS else int(self.groups)
 
     def forward(
         self,
@@ -104,5 +106,5 @@ class CostVolume(nn.Module):
         )
 
     def extra_repr(self) -> str:
-        extra = f", groups={self.groups}" if self.aggregation != "variance" else ""
+        extra = f", groups={self.groups}" if self.aggregation == "groupwise_correlation" else ""
         return f"aggregation={self.aggregation!r}{extra}"

@@ -19,7 +19,7 @@ from typing import NamedTuple, Optional
 import torch
 
 from mvsblocks._checks import check_choice, check_positive_int, check_rules
-from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation
+from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation, visible_variance_aggregation
 from mvsblocks.cost.variance_function import variance_cost_volume_autograd
 from mvsblocks.geometry.homography import sample_source_view
 from mvsblocks.geometry.homography_grid import (
@@ -27,14 +27,25 @@ from mvsblocks.geometry.homography_grid import (
     grid_from_maps,
     homogeneous_pixels,
     homography_grid_maps,
+    inside_mask,
     relative_projection,
     sampling_dtype,
 )
 from mvsblocks.geometry.validation import validate_sweep_inputs
 
-__all__ = ["AGGREGATIONS", "PreparedCostVolume", "cost_volume", "prepare_cost_volume", "validate_cost_inputs"]
+__all__ = [
+    "AGGREGATIONS",
+    "PER_CHANNEL_AGGREGATIONS",
+    "PreparedCostVolume",
+    "cost_volume",
+    "prepare_cost_volume",
+    "validate_cost_inputs",
+]
 
-AGGREGATIONS = ("variance", "groupwise_correlation")
+AGGREGATIONS = ("variance", "groupwise_correlation", "visible_variance")
+
+#: the aggregations whose volume has the features' ``C`` channels (the others have ``G``)
+PER_CHANNEL_AGGREGATIONS = ("variance", "visible_variance")
 
 # Inference builds the volume in depth chunks of about this many elements (sum/square/warp temporaries).
 _CHUNK_ELEMENTS = 1 << 23
@@ -92,7 +103,7 @@ class PreparedCostVolume(NamedTuple):
         ref: ``(B, C, 1, H, W)``, the reference broadcast over depth (never repeated).
         ref_square: ``ref * ref`` for the in-place variance (autograd off), else ``None``.
         pixels: ``(1, 3, H*W)`` homogeneous reference pixels.
-        aggregation: ``"variance"`` or ``"groupwise_correlation"``.
+        aggregation: one of :data:`AGGREGATIONS`.
         groups: ``G`` of the group-wise correlation.
         align_corners: the warp's pixel-centre convention.
         maps: the :class:`mvsblocks.geometry.homography_grid.GridMaps` of each source view (``V - 1``),
@@ -112,7 +123,7 @@ class PreparedCostVolume(NamedTuple):
     @property
     def out_channels(self) -> int:
         """``C`` for variance, ``G`` for group-wise correlation."""
-        return self.features.shape[2] if self.aggregation == "variance" else int(self.groups)
+        return self.features.shape[2] if self.aggregation in PER_CHANNEL_AGGREGATIONS else int(self.groups)
 
     @property
     def dtype(self) -> torch.dtype:
@@ -136,6 +147,15 @@ class PreparedCostVolume(NamedTuple):
         for view, grid in enumerate(self.grids(hypotheses), start=1):
             yield sample_source_view(self.features[:, view], grid, self.align_corners)
 
+    def _seen_warped_views(self, hypotheses: torch.Tensor) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        """Yield ``(warped volume (B, C, D, H, W), seen (B, 1, D, H, W))`` of each source view in turn."""
+        all_maps = self.maps or _source_maps(self.features, self.src_T_ref, self.pixels)
+        for view, maps in enumerate(all_maps, start=1):
+            with torch.no_grad():  # never around the yield: the consumer keeps its own grad mode
+                grid, in_front = grid_from_maps(maps, hypotheses)
+                seen = inside_mask(grid, in_front)[:, None]
+            yield sample_source_view(self.features[:, view], grid, self.align_corners), seen
+
     def _variance_autograd(self, hypotheses: torch.Tensor, memory_format: torch.memory_format) -> torch.Tensor:
         sources = [self.features[:, view] for view in range(1, self.features.shape[1])]
         grids = list(self.grids(hypotheses))
@@ -154,10 +174,12 @@ class PreparedCostVolume(NamedTuple):
         if not inplace and self._uses_function():
             volume = self._variance_autograd(hypotheses, torch.contiguous_format)
             return out.copy_(volume) if out is not None else volume
-        views = self._warped_views(hypotheses)
         V = self.features.shape[1]
+        views = self._warped_views(hypotheses)
         if self.aggregation == "variance":
             return variance_aggregation(self.ref, views, V, out=out, inplace=inplace, ref_square=self.ref_square)
+        if self.aggregation == "visible_variance":
+            return visible_variance_aggregation(self.ref, self._seen_warped_views(hypotheses), V, out=out)
         return groupwise_correlation(self.ref, views, V, self.groups, out=out, inplace=inplace)
 
     def fill_(self, hypotheses: torch.Tensor, out: torch.Tensor, depth_chunk: Optional[int] = None) -> torch.Tensor:
@@ -257,7 +279,9 @@ def cost_volume(
         features: ``(B, V, C, H, W)``; view 0 is the reference.
         proj: ``(B, V, 4, 4)`` projection matrices at the features' resolution.
         hypotheses: ``(B, D)`` planes or ``(B, D, H, W)`` per-pixel depth hypotheses.
-        aggregation: ``"variance"`` (the paper's default) or ``"groupwise_correlation"``.
+        aggregation: ``"variance"`` (the paper's default), ``"groupwise_correlation"`` or
+            ``"visible_variance"`` (the variance over the views that see each sample:
+            :func:`mvsblocks.cost.visible_variance_aggregation`).
         groups: ``G`` for group-wise correlation; must divide ``C``.
         depth_chunk: hypotheses per chunk in inference (default: automatic, about 1/8 of ``D``).
         align_corners: see :func:`mvsblocks.geometry.homography_warp`.
@@ -268,7 +292,7 @@ def cost_volume(
             (what oneDNN convolves; written directly in that layout).
 
     Returns:
-        ``(B, C, D, H, W)`` for variance, ``(B, G, D, H, W)`` for group-wise correlation (float32
+        ``(B, C, D, H, W)`` for the variances, ``(B, G, D, H, W)`` for group-wise correlation (float32
         for half-precision features).
 
     Example:
