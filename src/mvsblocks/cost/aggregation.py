@@ -72,6 +72,7 @@ def visible_variance_aggregation(
     warped: Iterator[tuple[torch.Tensor, torch.Tensor]],
     num_views: int,
     out: Optional[torch.Tensor] = None,
+    inplace: bool = False,
 ) -> torch.Tensor:
     """Per-channel variance over the reference and the source views that see each sample.
 
@@ -92,6 +93,7 @@ def visible_variance_aggregation(
             volume ``(B, C, D, H, W)`` and ``seen`` ``(B, 1, D, H, W)`` (bool).
         num_views: ``V``, reference included.
         out: optional ``(B, C, D, H, W)`` buffer (may be a view) that receives the result.
+        inplace: accumulate in place (only when autograd is off; the warped volumes are left as they are).
 
     Returns:
         The variance volume ``(B, C, D, H, W)``; differentiable with respect to the features (the
@@ -105,6 +107,8 @@ def visible_variance_aggregation(
         >>> visible_variance_aggregation(ref, pairs, 3).abs().max().item()  # the unseen view is left out
         0.0
     """
+    if inplace:
+        return _visible_variance_inplace(ref, warped, num_views, out)
     total = square_sum = seen_total = seen_square_sum = None
     count = ref.new_ones(())
     for volume, seen in warped:
@@ -125,6 +129,31 @@ def visible_variance_aggregation(
         out.copy_(variance)
         return out
     return variance
+
+
+def _visible_variance_inplace(
+    ref: torch.Tensor, warped: Iterator[tuple[torch.Tensor, torch.Tensor]], num_views: int, out: Optional[torch.Tensor]
+) -> torch.Tensor:
+    """:func:`visible_variance_aggregation` with autograd off: five accumulators, updated in place."""
+    volume, seen = next(warped)
+    count = seen.to(volume.dtype)
+    square = volume * volume
+    square_sum, seen_square_sum = square + ref * ref, torch.addcmul(ref * ref, square, count)
+    total, seen_total = volume + ref, torch.addcmul(ref.expand_as(volume), volume, count)
+    count += 1.0
+    for volume, seen in warped:
+        weight = seen.to(volume.dtype)
+        torch.mul(volume, volume, out=square)
+        square_sum += square
+        seen_square_sum.addcmul_(square, weight)
+        total += volume
+        seen_total.addcmul_(volume, weight)
+        count += weight
+    plain = square_sum.addcmul_(total, total, value=-1.0 / num_views).div_(num_views)
+    visible = seen_square_sum.div_(count).sub_(seen_total.div_(count).square_())
+    if out is None:
+        return torch.where(count > 1.5, visible, plain).clamp_(min=0.0)
+    return torch.where(count > 1.5, visible, plain, out=out).clamp_(min=0.0)
 
 
 def groupwise_correlation(

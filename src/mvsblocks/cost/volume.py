@@ -179,14 +179,16 @@ class PreparedCostVolume(NamedTuple):
         if self.aggregation == "variance":
             return variance_aggregation(self.ref, views, V, out=out, inplace=inplace, ref_square=self.ref_square)
         if self.aggregation == "visible_variance":
-            return visible_variance_aggregation(self.ref, self._seen_warped_views(hypotheses), V, out=out)
+            return visible_variance_aggregation(self.ref, self._seen_warped_views(hypotheses), V, out, inplace)
         return groupwise_correlation(self.ref, views, V, self.groups, out=out, inplace=inplace)
 
     def fill_(self, hypotheses: torch.Tensor, out: torch.Tensor, depth_chunk: Optional[int] = None) -> torch.Tensor:
         """Write the volume of ``hypotheses`` into ``out`` (any layout) chunk by chunk, in place (autograd off)."""
         B, _, C, H, W = self.features.shape
         D = hypotheses.shape[1]
-        step = _depth_chunk(B, C, D, H, W, depth_chunk)
+        # the visible-view variance keeps five accumulators (the plain variance two): smaller chunks
+        per_plane = 3 * C if self.aggregation == "visible_variance" else C
+        step = _depth_chunk(B, per_plane, D, H, W, depth_chunk)
         for start in range(0, D, step):
             stop = min(start + step, D)
             self.aggregate(hypotheses[:, start:stop], out[:, :, start:stop], inplace=True)

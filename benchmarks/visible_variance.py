@@ -1,0 +1,112 @@
+"""Time and peak memory of the visible-view variance in inference against a naive reference and the plain variance.
+
+The naive reference materialises every view's warped volume and its in-view mask, then takes the
+variance over the views that see each sample (the plain variance where none does). The library's
+``CostVolume("visible_variance")`` streams the views and builds the volume in depth chunks;
+``CostVolume("variance")`` (the plain variance, in place) is the cost the shipped weights had before.
+
+    python benchmarks/visible_variance.py            # the shipped model's stage sizes at 192x256, V = 3 and 5
+    python benchmarks/visible_variance.py --small    # a quick smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import torch
+from _common import configure_malloc, dtu_like_projections, median_time, mib, peak_memory
+
+from mvsblocks import CostVolume
+from mvsblocks.geometry import homography_warp_with_mask
+
+
+def naive_visible_variance(features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:
+    """Every warped volume and mask held at once; the masked variance, the plain one where no source sees."""
+    V = features.shape[1]
+    D = hypotheses.shape[1]
+    ref = features[:, 0].unsqueeze(2).expand(-1, -1, D, -1, -1)
+    warped, masks = [ref], [torch.ones_like(ref[:, :1])]
+    for v in range(1, V):
+        volume, mask = homography_warp_with_mask(features[:, v], proj[:, v], proj[:, 0], hypotheses)
+        warped.append(volume)
+        masks.append(mask.unsqueeze(1).to(volume.dtype))
+    stack, weight = torch.stack(warped), torch.stack(masks)
+    count = weight.sum(0)
+    mean = (stack * weight).sum(0) / count
+    visible = ((stack - mean).square() * weight).sum(0) / count
+    plain = stack.var(0, unbiased=False)
+    return torch.where(count > 1.5, visible, plain)
+
+
+def make_case(C, D, H, W, V):
+    torch.manual_seed(0)
+    features = torch.rand(1, V, C, H, W)
+    proj = dtu_like_projections(V, H, W, focal=1.45 * W)
+    ramp = torch.linspace(-20.0, 20.0, W).view(1, 1, 1, W)
+    hypotheses = (torch.linspace(450.0, 850.0, D).view(1, D, 1, 1) + ramp).expand(1, D, H, W).contiguous()
+    return features, proj, hypotheses
+
+
+def run_case(case, repeats):
+    features, proj, hypotheses = case
+    visible, plain = CostVolume("visible_variance"), CostVolume("variance")
+    calls = {
+        "naive": lambda: naive_visible_variance(features, proj, hypotheses),
+        "visible": lambda: visible(features, proj, hypotheses),
+        "plain": lambda: plain(features, proj, hypotheses),
+    }
+    with torch.inference_mode():
+        expected, out = calls["naive"](), calls["visible"]()
+        rel = ((out - expected).abs().max() / expected.abs().max()).item()
+        del expected, out
+        times = {name: median_time(call, repeats, "cpu") for name, call in calls.items()}
+    return times, rel
+
+
+def memory_case(case):
+    features, proj, hypotheses = case
+    peaks = {}
+    with torch.inference_mode():
+        for name, call in (
+            ("naive", lambda: naive_visible_variance(features, proj, hypotheses)),
+            ("visible", lambda: CostVolume("visible_variance")(features, proj, hypotheses)),
+            ("plain", lambda: CostVolume("variance")(features, proj, hypotheses)),
+        ):
+            peaks[name], out = peak_memory(call, "cpu")
+            del out
+    return peaks
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--small", action="store_true", help="small sizes for a smoke run")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=None)
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    div = 4 if args.small else 1
+    cases = [  # (label, C, D, H, W, V): the shipped model's three stages at 192x256
+        ("stage 1, V=3", 32, 48, 48 // div, 64 // div, 3),
+        ("stage 2, V=3", 16, 32, 96 // div, 128 // div, 3),
+        ("stage 3, V=3", 8, 8, 192 // div, 256 // div, 3),
+        ("stage 2, V=5", 16, 32, 96 // div, 128 // div, 5),
+    ]
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU, B=1")
+    timings = [run_case(make_case(*case[1:]), args.repeats) for case in cases]
+    configure_malloc()  # memory is measured after all timings, with freed memory returned to the OS
+    memories = [memory_case(make_case(*case[1:])) for case in cases]
+    print(
+        f"\n{'case':14s} {'naive peak / time':>22s} {'visible peak / time':>24s} {'plain peak / time':>22s}"
+        "  vis/naive peak, time  vis/plain time  max rel"
+    )
+    for (label, *_), (t, rel), m in zip(cases, timings, memories):
+        print(
+            f"{label:14s} {mib(m['naive'])} {t['naive']:6.3f} s  {mib(m['visible'])} {t['visible']:6.3f} s  "
+            f"{mib(m['plain'])} {t['plain']:6.3f} s  {m['visible'] / m['naive']:6.3f} {t['visible'] / t['naive']:6.3f}"
+            f"  {t['visible'] / t['plain']:10.3f}  {rel:.1e}"
+        )
+
+
+if __name__ == "__main__":
+    main()
