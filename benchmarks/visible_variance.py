@@ -7,16 +7,19 @@ variance over the views that see each sample (the plain variance where none does
 
     python benchmarks/visible_variance.py            # the shipped model's stage sizes at 192x256, V = 3 and 5
     python benchmarks/visible_variance.py --small    # a quick smoke run
+    python benchmarks/visible_variance.py --model    # the shipped DDRNet with each aggregation, same weights
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import torch
 from _common import configure_malloc, dtu_like_projections, median_time, mib, peak_memory
 
-from mvsblocks import CostVolume
+from mvsblocks import Cameras, CostVolume, DDRNet
+from mvsblocks.data.synthetic import make_realistic_sample
 from mvsblocks.geometry import homography_warp_with_mask
 
 
@@ -77,14 +80,43 @@ def memory_case(case):
     return peaks
 
 
+def model_cases(sizes, repeats):
+    """Median forward times of the shipped weights with the visible-view and the plain variance."""
+    visible = DDRNet.pretrained("synthetic")
+    plain = DDRNet(dataclasses.replace(visible.config, aggregation="variance")).eval()
+    plain.load_state_dict(visible.state_dict())
+    for H, W in sizes:
+        sample = make_realistic_sample(3, num_views=3, height=H, width=W, split="train")
+        args = (
+            sample.images[None],
+            Cameras(sample.intrinsics[None], sample.extrinsics[None]),
+            sample.depth_values[None],
+        )
+        with torch.inference_mode():
+            visible(*args), plain(*args)  # warm-up
+            times = {
+                name: median_time(lambda net=net: net(*args), repeats, "cpu")
+                for name, net in (("visible", visible), ("plain", plain))
+            }
+        print(
+            f"{H}x{W}, V=3: visible {times['visible']:.3f} s, plain {times['plain']:.3f} s, "
+            f"visible / plain {times['visible'] / times['plain']:.3f}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--small", action="store_true", help="small sizes for a smoke run")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--model", action="store_true", help="time the whole shipped model instead")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.model:
+        print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU, B=1")
+        model_cases([(96, 128)] if args.small else [(192, 256), (512, 640)], args.repeats)
+        return
     div = 4 if args.small else 1
     cases = [  # (label, C, D, H, W, V): the shipped model's three stages at 192x256
         ("stage 1, V=3", 32, 48, 48 // div, 64 // div, 3),
