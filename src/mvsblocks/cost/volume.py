@@ -122,7 +122,7 @@ class PreparedCostVolume(NamedTuple):
 
     @property
     def out_channels(self) -> int:
-        """``C`` for variance, ``G`` for group-wise correlation."""
+        """``C`` for the variances, ``G`` for group-wise correlation."""
         return self.features.shape[2] if self.aggregation in PER_CHANNEL_AGGREGATIONS else int(self.groups)
 
     @property
@@ -174,8 +174,8 @@ class PreparedCostVolume(NamedTuple):
         if not inplace and self._uses_function():
             volume = self._variance_autograd(hypotheses, torch.contiguous_format)
             return out.copy_(volume) if out is not None else volume
-        V = self.features.shape[1]
         views = self._warped_views(hypotheses)
+        V = self.features.shape[1]
         if self.aggregation == "variance":
             return variance_aggregation(self.ref, views, V, out=out, inplace=inplace, ref_square=self.ref_square)
         if self.aggregation == "visible_variance":
