@@ -135,11 +135,16 @@ class PreparedCostVolume(NamedTuple):
         """Whether the volume is built for autograd now (autograd on and features that need a gradient)."""
         return torch.is_grad_enabled() and self.features.requires_grad
 
-    def grids(self, hypotheses: torch.Tensor) -> Iterator[torch.Tensor]:
-        """Yield the sampling grid ``(B, D', H, W, 2)`` of each source view in turn (no gradient)."""
+    def grids_in_front(self, hypotheses: torch.Tensor) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        """Yield the grid ``(B, D', H, W, 2)`` and in-front mask ``(B, D', H, W)`` of each source view (no gradient)."""
         for maps in self.maps or _source_maps(self.features, self.src_T_ref, self.pixels):
             with torch.no_grad():  # never around the yield: the consumer keeps its own grad mode
-                grid = grid_from_maps(maps, hypotheses)[0]
+                pair = grid_from_maps(maps, hypotheses)
+            yield pair
+
+    def grids(self, hypotheses: torch.Tensor) -> Iterator[torch.Tensor]:
+        """Yield the sampling grid ``(B, D', H, W, 2)`` of each source view in turn (no gradient)."""
+        for grid, _ in self.grids_in_front(hypotheses):
             yield grid
 
     def _warped_views(self, hypotheses: torch.Tensor) -> Iterator[torch.Tensor]:
@@ -149,11 +154,8 @@ class PreparedCostVolume(NamedTuple):
 
     def _seen_warped_views(self, hypotheses: torch.Tensor) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
         """Yield ``(warped volume (B, C, D, H, W), seen (B, 1, D, H, W))`` of each source view in turn."""
-        all_maps = self.maps or _source_maps(self.features, self.src_T_ref, self.pixels)
-        for view, maps in enumerate(all_maps, start=1):
-            with torch.no_grad():  # never around the yield: the consumer keeps its own grad mode
-                grid, in_front = grid_from_maps(maps, hypotheses)
-                seen = inside_mask(grid, in_front)[:, None]
+        for view, (grid, in_front) in enumerate(self.grids_in_front(hypotheses), start=1):
+            seen = inside_mask(grid, in_front)[:, None]
             yield sample_source_view(self.features[:, view], grid, self.align_corners), seen
 
     def _variance_autograd(self, hypotheses: torch.Tensor, memory_format: torch.memory_format) -> torch.Tensor:
