@@ -50,14 +50,19 @@ def make_case(C, D, H, W, V):
     return features, proj, hypotheses
 
 
-def run_case(case, repeats):
+def _calls(case):
+    """The three ways to build the volume of ``case``: naive, visible-view variance, plain variance."""
     features, proj, hypotheses = case
     visible, plain = CostVolume("visible_variance"), CostVolume("variance")
-    calls = {
+    return {
         "naive": lambda: naive_visible_variance(features, proj, hypotheses),
         "visible": lambda: visible(features, proj, hypotheses),
         "plain": lambda: plain(features, proj, hypotheses),
     }
+
+
+def run_case(case, repeats):
+    calls = _calls(case)
     with torch.inference_mode():
         expected, out = calls["naive"](), calls["visible"]()
         rel = ((out - expected).abs().max() / expected.abs().max()).item()
@@ -67,14 +72,9 @@ def run_case(case, repeats):
 
 
 def memory_case(case):
-    features, proj, hypotheses = case
     peaks = {}
     with torch.inference_mode():
-        for name, call in (
-            ("naive", lambda: naive_visible_variance(features, proj, hypotheses)),
-            ("visible", lambda: CostVolume("visible_variance")(features, proj, hypotheses)),
-            ("plain", lambda: CostVolume("variance")(features, proj, hypotheses)),
-        ):
+        for name, call in _calls(case).items():
             peaks[name], out = peak_memory(call, "cpu")
             del out
     return peaks

@@ -73,6 +73,7 @@ def visible_variance_aggregation(
     num_views: int,
     out: Optional[torch.Tensor] = None,
     inplace: bool = False,
+    ref_square: Optional[torch.Tensor] = None,
 ) -> torch.Tensor:
     """Per-channel variance over the reference and the source views that see each sample.
 
@@ -94,6 +95,7 @@ def visible_variance_aggregation(
         num_views: ``V``, reference included.
         out: optional ``(B, C, D, H, W)`` buffer (may be a view) that receives the result.
         inplace: accumulate in place (only when autograd is off; the warped volumes are left as they are).
+        ref_square: ``ref * ref``, when the caller reuses it across depth chunks.
 
     Returns:
         The variance volume ``(B, C, D, H, W)``; differentiable with respect to the features (the
@@ -107,16 +109,17 @@ def visible_variance_aggregation(
         >>> visible_variance_aggregation(ref, pairs, 3).abs().max().item()  # the unseen view is left out
         0.0
     """
+    ref_square = ref * ref if ref_square is None else ref_square
     if inplace:
-        return _visible_variance_inplace(ref, warped, num_views, out)
+        return _visible_variance_inplace(ref, ref_square, warped, num_views, out)
     total = square_sum = seen_total = seen_square_sum = None
     count = ref.new_ones(())
     for volume, seen in warped:
         weight = seen.to(volume.dtype)
         masked = volume * weight
         if total is None:
-            total, square_sum = ref + volume, ref.square() + volume.square()
-            seen_total, seen_square_sum = ref + masked, ref.square() + masked * volume
+            total, square_sum = ref + volume, ref_square + volume.square()
+            seen_total, seen_square_sum = ref + masked, ref_square + masked * volume
         else:
             total, square_sum = total + volume, square_sum + volume.square()
             seen_total, seen_square_sum = seen_total + masked, seen_square_sum + masked * volume
@@ -132,13 +135,17 @@ def visible_variance_aggregation(
 
 
 def _visible_variance_inplace(
-    ref: torch.Tensor, warped: Iterator[tuple[torch.Tensor, torch.Tensor]], num_views: int, out: Optional[torch.Tensor]
+    ref: torch.Tensor,
+    ref_square: torch.Tensor,
+    warped: Iterator[tuple[torch.Tensor, torch.Tensor]],
+    num_views: int,
+    out: Optional[torch.Tensor],
 ) -> torch.Tensor:
     """:func:`visible_variance_aggregation` with autograd off: five accumulators, updated in place."""
     volume, seen = next(warped)
     count = seen.to(volume.dtype)
     square = volume * volume
-    square_sum, seen_square_sum = square + ref * ref, torch.addcmul(ref * ref, square, count)
+    square_sum, seen_square_sum = square + ref_square, torch.addcmul(ref_square, square, count)
     total, seen_total = volume + ref, torch.addcmul(ref.expand_as(volume), volume, count)
     count += 1.0
     for volume, seen in warped:

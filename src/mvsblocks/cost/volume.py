@@ -101,7 +101,7 @@ class PreparedCostVolume(NamedTuple):
         features: ``(B, V, C, H, W)``.
         src_T_ref: ``(B, V, 4, 4)``, ``src_P @ inv(ref_P)`` per view.
         ref: ``(B, C, 1, H, W)``, the reference broadcast over depth (never repeated).
-        ref_square: ``ref * ref`` for the in-place variance (autograd off), else ``None``.
+        ref_square: ``ref * ref`` for the in-place variances (autograd off), else ``None``.
         pixels: ``(1, 3, H*W)`` homogeneous reference pixels.
         aggregation: one of :data:`AGGREGATIONS`.
         groups: ``G`` of the group-wise correlation.
@@ -181,7 +181,8 @@ class PreparedCostVolume(NamedTuple):
         if self.aggregation == "variance":
             return variance_aggregation(self.ref, views, V, out=out, inplace=inplace, ref_square=self.ref_square)
         if self.aggregation == "visible_variance":
-            return visible_variance_aggregation(self.ref, self._seen_warped_views(hypotheses), V, out, inplace)
+            seen_views = self._seen_warped_views(hypotheses)
+            return visible_variance_aggregation(self.ref, seen_views, V, out, inplace, self.ref_square)
         return groupwise_correlation(self.ref, views, V, self.groups, out=out, inplace=inplace)
 
     def fill_(self, hypotheses: torch.Tensor, out: torch.Tensor, depth_chunk: Optional[int] = None) -> torch.Tensor:
@@ -254,7 +255,7 @@ def prepare_cost_volume(
     src_T_ref = relative_projection(proj, proj[:, :1])
     differentiable = torch.is_grad_enabled() and features.requires_grad
     ref = features[:, 0, :, None].to(torch.promote_types(features.dtype, torch.float32))
-    ref_square = ref * ref if aggregation == "variance" and not differentiable else None
+    ref_square = ref * ref if aggregation in PER_CHANNEL_AGGREGATIONS and not differentiable else None
     size = (features.shape[-2], features.shape[-1])
     pixels = homogeneous_pixels(size, features.device, src_T_ref.dtype)
     maps = _source_maps(features, src_T_ref, pixels)
