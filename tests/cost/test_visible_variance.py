@@ -2,16 +2,15 @@
 
 Oracles: a per-sample loop that projects every hypothesis' point by hand and takes ``torch.var`` over the
 views that see it; integer-disparity rigs whose costs are known exactly; the plain variance where every
-view sees every sample.
+view sees every sample. The chunked, autograd and streamed paths are in ``test_seen_variance_paths.py``.
 """
 
 import pytest
 import torch
 
-from mvsblocks.cost import CostVolume, cost_volume, fused_cost_volume_block, visible_variance_aggregation
+from mvsblocks.cost import CostVolume, cost_volume, visible_variance_aggregation
 from mvsblocks.geometry import homography_warp
 from mvsblocks.models import DDRNet, DDRNetConfig
-from mvsblocks.nn import ConvNormAct3d
 from tests._helpers import intrinsics, proj, rotation_y, translation
 from tests.cost.test_cost_volume import _naive_variance, _rig
 
@@ -25,8 +24,11 @@ def _seen_by_projection(P_ref, P_src, depth, u, v, H, W):
     return -1e-6 <= x / z <= W - 1 + 1e-6 and -1e-6 <= y / z <= H - 1 + 1e-6
 
 
-def _naive_visible_variance(features, P, hyp):
-    """Loop over every sample: ``torch.var`` over the reference and the views that see it (plain if none)."""
+def _naive_over_seen_views(features, P, hyp, reduce):
+    """Loop over every sample: ``reduce(samples)`` over the reference and the views that see it (plain if none).
+
+    ``samples`` is ``(N, C)``, the reference first, then each seeing source (found by projection).
+    """
     B, V, C, H, W = features.shape
     D = hyp.shape[1]
     warped = [features[:, 0].unsqueeze(2).expand(B, C, D, H, W)]
@@ -42,9 +44,13 @@ def _naive_visible_variance(features, P, hyp):
                     if len(seen) == 1:
                         out[b, :, d, y, x] = plain[b, :, d, y, x]
                         continue
-                    samples = torch.stack([warped[v][b, :, d, y, x] for v in seen])
-                    out[b, :, d, y, x] = samples.var(dim=0, unbiased=False)
+                    out[b, :, d, y, x] = reduce(torch.stack([warped[v][b, :, d, y, x] for v in seen]))
     return out
+
+
+def _naive_visible_variance(features, P, hyp):
+    """``torch.var`` over the reference and the views that see each sample (plain if none)."""
+    return _naive_over_seen_views(features, P, hyp, lambda samples: samples.var(dim=0, unbiased=False))
 
 
 def _wide_rig(V=3, H=6, W=10):
@@ -140,40 +146,6 @@ def test_two_views_and_fully_seen_samples_give_the_plain_variance():
     with torch.no_grad():
         visible = cost_volume(every, P_same, hyp[:1], "visible_variance")
     assert torch.allclose(visible, every.var(dim=1, unbiased=False)[:, :, None].expand_as(visible), atol=1e-12)
-
-
-@pytest.mark.parametrize("grad", [False, True])
-def test_chunks_per_pixel_hypotheses_and_autograd_agree(grad):
-    torch.manual_seed(2)
-    features = torch.rand(1, 3, 3, 6, 10, dtype=torch.float64)
-    P = _wide_rig(3)
-    hyp = 1.5 + 4 * torch.rand(1, 5, 6, 10, dtype=torch.float64)
-    with torch.no_grad():
-        whole = cost_volume(features, P, hyp, "visible_variance", depth_chunk=5)
-        chunked = cost_volume(features, P, hyp, "visible_variance", depth_chunk=2)
-    with torch.set_grad_enabled(grad):
-        trained = cost_volume(features.clone().requires_grad_(grad), P, hyp, "visible_variance")
-    assert torch.equal(whole, chunked)
-    assert trained.requires_grad == grad and torch.allclose(trained.detach(), whole, atol=1e-12)
-    assert torch.allclose(whole, _naive_visible_variance(features, P, hyp), atol=1e-12)
-
-
-def test_gradcheck():
-    features = torch.rand(1, 3, 2, 4, 6, dtype=torch.float64, requires_grad=True)
-    P = _wide_rig(3, H=4, W=6)
-    hyp = torch.tensor([[2.0, 3.0]], dtype=torch.float64)
-    assert torch.autograd.gradcheck(lambda f: cost_volume(f, P, hyp, "visible_variance"), (features,))
-
-
-def test_streamed_first_block_equals_the_block_of_the_whole_volume():
-    features = torch.rand(1, 3, 4, 6, 10, dtype=torch.float64)
-    P = _wide_rig(3)
-    hyp = torch.linspace(1.5, 6.0, 5, dtype=torch.float64)[None]
-    block = ConvNormAct3d(4, 5).double().eval()
-    with torch.no_grad():
-        expected = block(cost_volume(features, P, hyp, "visible_variance"))
-        out = fused_cost_volume_block(features, P, hyp, block, "visible_variance", planes_per_chunk=2)
-    assert torch.allclose(out, expected, atol=1e-12)
 
 
 def test_the_function_leaves_out_exactly_the_unseen_samples():

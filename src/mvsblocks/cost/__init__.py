@@ -1,4 +1,4 @@
-"""Cost volumes: variance, visible-view variance and group-wise correlation over any number of views."""
+"""Cost volumes: the variances (plain, visible-view, view-weighted) and group-wise correlation over any views."""
 
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation, visible_variance_aggregation
 from mvsblocks.cost.fused import can_fuse_first_block, fused_cost_volume_block
@@ -12,10 +12,12 @@ from mvsblocks.cost.volume import (
     prepare_cost_volume,
     validate_cost_inputs,
 )
+from mvsblocks.cost.weighted_variance import VIEW_TEMPERATURE, view_weighted_variance_aggregation
 
 __all__ = [
     "AGGREGATIONS",
     "PER_CHANNEL_AGGREGATIONS",
+    "VIEW_TEMPERATURE",
     "CostVolume",
     "PreparedCostVolume",
     "VarianceCostFunction",
@@ -27,5 +29,6 @@ __all__ = [
     "validate_cost_inputs",
     "variance_aggregation",
     "variance_cost_volume_autograd",
+    "view_weighted_variance_aggregation",
     "visible_variance_aggregation",
 ]

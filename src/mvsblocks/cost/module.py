@@ -19,9 +19,11 @@ class CostVolume(nn.Module):
     """Module form of :func:`~mvsblocks.cost.cost_volume`; holds the aggregation settings.
 
     Args:
-        aggregation: ``"variance"``, ``"groupwise_correlation"`` or ``"visible_variance"`` (the
+        aggregation: ``"variance"``, ``"groupwise_correlation"``, ``"visible_variance"`` (the
             variance over the views that see each sample, see
-            :func:`~mvsblocks.cost.visible_variance_aggregation`).
+            :func:`~mvsblocks.cost.visible_variance_aggregation`) or ``"view_weighted_variance"`` (the
+            same with each seeing view weighted by its match, see
+            :func:`~mvsblocks.cost.view_weighted_variance_aggregation`).
         groups: number of groups ``G`` for group-wise correlation.
         depth_chunk: hypotheses per chunk in inference (``None``: automatic).
         align_corners: integer pixel centres (default).

@@ -21,6 +21,7 @@ import torch
 from mvsblocks._checks import check_choice, check_positive_int, check_rules
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation, visible_variance_aggregation
 from mvsblocks.cost.variance_function import variance_cost_volume_autograd
+from mvsblocks.cost.weighted_variance import view_weighted_variance_aggregation
 from mvsblocks.geometry.homography import sample_source_view
 from mvsblocks.geometry.homography_grid import (
     GridMaps,
@@ -42,13 +43,17 @@ __all__ = [
     "validate_cost_inputs",
 ]
 
-AGGREGATIONS = ("variance", "groupwise_correlation", "visible_variance")
+AGGREGATIONS = ("variance", "groupwise_correlation", "visible_variance", "view_weighted_variance")
 
 #: the aggregations whose volume has the features' ``C`` channels (the others have ``G``)
-PER_CHANNEL_AGGREGATIONS = ("variance", "visible_variance")
+PER_CHANNEL_AGGREGATIONS = ("variance", "visible_variance", "view_weighted_variance")
 
 # Inference builds the volume in depth chunks of about this many elements (sum/square/warp temporaries).
 _CHUNK_ELEMENTS = 1 << 23
+
+
+#: volumes of ``C`` channels alive per hypothesis plane during a chunk, relative to the plain variance's
+_PLANE_COST = {"visible_variance": lambda V: 3, "view_weighted_variance": lambda V: V + 3}
 
 
 def _depth_chunk(B: int, C: int, D: int, H: int, W: int, depth_chunk: Optional[int]) -> int:
@@ -183,14 +188,18 @@ class PreparedCostVolume(NamedTuple):
         if self.aggregation == "visible_variance":
             seen_views = self._seen_warped_views(hypotheses)
             return visible_variance_aggregation(self.ref, seen_views, V, out, inplace, self.ref_square)
+        if self.aggregation == "view_weighted_variance":
+            seen_views = self._seen_warped_views(hypotheses)
+            return view_weighted_variance_aggregation(self.ref, seen_views, V, out, self.ref_square)
         return groupwise_correlation(self.ref, views, V, self.groups, out=out, inplace=inplace)
 
     def fill_(self, hypotheses: torch.Tensor, out: torch.Tensor, depth_chunk: Optional[int] = None) -> torch.Tensor:
         """Write the volume of ``hypotheses`` into ``out`` (any layout) chunk by chunk, in place (autograd off)."""
         B, _, C, H, W = self.features.shape
         D = hypotheses.shape[1]
-        # the visible-view variance keeps five accumulators (the plain variance two): smaller chunks
-        per_plane = 3 * C if self.aggregation == "visible_variance" else C
+        # the visible-view variance keeps five accumulators (the plain variance two) and the view-weighted
+        # one holds every warped view at once: smaller chunks
+        per_plane = _PLANE_COST.get(self.aggregation, lambda V: 1)(self.features.shape[1]) * C
         step = _depth_chunk(B, per_plane, D, H, W, depth_chunk)
         for start in range(0, D, step):
             stop = min(start + step, D)
@@ -286,7 +295,9 @@ def cost_volume(
         hypotheses: ``(B, D)`` planes or ``(B, D, H, W)`` per-pixel depth hypotheses.
         aggregation: ``"variance"`` (the paper's default), ``"groupwise_correlation"`` or
             ``"visible_variance"`` (the variance over the views that see each sample:
-            :func:`mvsblocks.cost.visible_variance_aggregation`).
+            :func:`mvsblocks.cost.visible_variance_aggregation`) or ``"view_weighted_variance"`` (the
+            same with each seeing view weighted by its match:
+            :func:`mvsblocks.cost.view_weighted_variance_aggregation`).
         groups: ``G`` for group-wise correlation; must divide ``C``.
         depth_chunk: hypotheses per chunk in inference (default: automatic, about 1/8 of ``D``).
         align_corners: see :func:`mvsblocks.geometry.homography_warp`.
