@@ -61,51 +61,79 @@ def _calls(case):
     }
 
 
-def run_case(case, repeats):
-    calls = _calls(case)
+def run_case(calls, repeats):
+    """Median times of ``calls`` (naive first, the library's second) and the library's max relative error."""
+    naive, library = list(calls.values())[:2]
     with torch.inference_mode():
-        expected, out = calls["naive"](), calls["visible"]()
+        expected, out = naive(), library()
         rel = ((out - expected).abs().max() / expected.abs().max()).item()
         del expected, out
         times = {name: median_time(call, repeats, "cpu") for name, call in calls.items()}
     return times, rel
 
 
-def memory_case(case):
+def memory_case(calls):
     peaks = {}
     with torch.inference_mode():
-        for name, call in _calls(case).items():
+        for name, call in calls.items():
             peaks[name], out = peak_memory(call, "cpu")
             del out
     return peaks
 
 
-def model_cases(sizes, repeats):
-    """Median forward times of the shipped weights with the visible-view and the plain variance."""
-    visible = DDRNet.pretrained("synthetic")
-    plain = DDRNet(dataclasses.replace(visible.config, aggregation="variance")).eval()
-    plain.load_state_dict(visible.state_dict())
+def stage_cases(small: bool):
+    """``(label, C, D, H, W, V)``: the shipped model's three stages at 192x256, and stage 2 with V = 5."""
+    div = 4 if small else 1
+    return [
+        ("stage 1, V=3", 32, 48, 48 // div, 64 // div, 3),
+        ("stage 2, V=3", 16, 32, 96 // div, 128 // div, 3),
+        ("stage 3, V=3", 8, 8, 192 // div, 256 // div, 3),
+        ("stage 2, V=5", 16, 32, 96 // div, 128 // div, 5),
+    ]
+
+
+def compare(calls_of, small: bool, repeats: int) -> None:
+    """Time every stage case, then measure peaks; print ratios of the library (second call) to the others."""
+    cases = stage_cases(small)
+    timings = [run_case(calls_of(make_case(*case[1:])), repeats) for case in cases]
+    configure_malloc()  # memory is measured after all timings, with freed memory returned to the OS
+    memories = [memory_case(calls_of(make_case(*case[1:]))) for case in cases]
+    naive, library, other = timings[0][0]
+    print(
+        f"\n{'case':14s} {naive + ' peak / time':>22s} {library + ' peak / time':>24s} {other + ' peak / time':>22s}"
+        f"  {library[:3]}/{naive} peak, time  {library[:3]}/{other} time  max rel"
+    )
+    for (label, *_), (t, rel), m in zip(cases, timings, memories):
+        print(
+            f"{label:14s} {mib(m[naive])} {t[naive]:6.3f} s  {mib(m[library])} {t[library]:6.3f} s  "
+            f"{mib(m[other])} {t[other]:6.3f} s  {m[library] / m[naive]:6.3f} {t[library] / t[naive]:6.3f}"
+            f"  {t[library] / t[other]:10.3f}  {rel:.1e}"
+        )
+
+
+def model_cases(sizes, repeats, aggregations=("visible_variance", "variance")):
+    """Median forward times of the shipped parameters with each aggregation; ratios of the first to the others."""
+    shipped = DDRNet.pretrained("synthetic")
+    nets = {name: DDRNet(dataclasses.replace(shipped.config, aggregation=name)).eval() for name in aggregations}
+    for net in nets.values():
+        net.load_state_dict(shipped.state_dict())
     for H, W in sizes:
         sample = make_realistic_sample(3, num_views=3, height=H, width=W, split="train")
-        args = (
-            sample.images[None],
-            Cameras(sample.intrinsics[None], sample.extrinsics[None]),
-            sample.depth_values[None],
-        )
+        cameras = Cameras(sample.intrinsics[None], sample.extrinsics[None])
+        args = (sample.images[None], cameras, sample.depth_values[None])
         with torch.inference_mode():
-            visible(*args), plain(*args)  # warm-up
-            times = {
-                name: median_time(lambda net=net: net(*args), repeats, "cpu")
-                for name, net in (("visible", visible), ("plain", plain))
-            }
-        print(
-            f"{H}x{W}, V=3: visible {times['visible']:.3f} s, plain {times['plain']:.3f} s, "
-            f"visible / plain {times['visible'] / times['plain']:.3f}"
-        )
+            for net in nets.values():
+                net(*args)  # warm-up
+            times = {name: median_time(lambda net=net: net(*args), repeats, "cpu") for name, net in nets.items()}
+        first, *others = aggregations
+        spelled = ", ".join(f"{name} {t:.3f} s" for name, t in times.items())
+        ratios = ", ".join(f"{first} / {name} {times[first] / times[name]:.3f}" for name in others)
+        print(f"{H}x{W}, V=3: {spelled}; {ratios}")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def benchmark_args(description: str) -> argparse.Namespace:
+    """The benchmarks' shared flags (``--small``, ``--repeats``, ``--threads``, ``--model``), threads applied."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--small", action="store_true", help="small sizes for a smoke run")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", type=int, default=None)
@@ -113,31 +141,16 @@ def main() -> None:
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU, B=1")
+    return args
+
+
+def main() -> None:
+    args = benchmark_args(__doc__.splitlines()[0])
     if args.model:
-        print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU, B=1")
         model_cases([(96, 128)] if args.small else [(192, 256), (512, 640)], args.repeats)
         return
-    div = 4 if args.small else 1
-    cases = [  # (label, C, D, H, W, V): the shipped model's three stages at 192x256
-        ("stage 1, V=3", 32, 48, 48 // div, 64 // div, 3),
-        ("stage 2, V=3", 16, 32, 96 // div, 128 // div, 3),
-        ("stage 3, V=3", 8, 8, 192 // div, 256 // div, 3),
-        ("stage 2, V=5", 16, 32, 96 // div, 128 // div, 5),
-    ]
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, CPU, B=1")
-    timings = [run_case(make_case(*case[1:]), args.repeats) for case in cases]
-    configure_malloc()  # memory is measured after all timings, with freed memory returned to the OS
-    memories = [memory_case(make_case(*case[1:])) for case in cases]
-    print(
-        f"\n{'case':14s} {'naive peak / time':>22s} {'visible peak / time':>24s} {'plain peak / time':>22s}"
-        "  vis/naive peak, time  vis/plain time  max rel"
-    )
-    for (label, *_), (t, rel), m in zip(cases, timings, memories):
-        print(
-            f"{label:14s} {mib(m['naive'])} {t['naive']:6.3f} s  {mib(m['visible'])} {t['visible']:6.3f} s  "
-            f"{mib(m['plain'])} {t['plain']:6.3f} s  {m['visible'] / m['naive']:6.3f} {t['visible'] / t['naive']:6.3f}"
-            f"  {t['visible'] / t['plain']:10.3f}  {rel:.1e}"
-        )
+    compare(_calls, args.small, args.repeats)
 
 
 if __name__ == "__main__":

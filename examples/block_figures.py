@@ -162,6 +162,12 @@ def cost_volume_figure(out: Path) -> Path:
 
 # ---------------------------------------------------------------- the shipped network on one scene
 @functools.lru_cache(maxsize=1)
+def _network_config():
+    """The shipped network's configuration (its ``range_scale`` sets the learned range's width)."""
+    return DDRNet.pretrained("synthetic").config
+
+
+@functools.lru_cache(maxsize=1)
 def _network_run():
     """The shipped weights on a held-out realistic scene: ``(sample, out)``."""
     sample = make_realistic_sample(SCENE_SEED, num_views=3, height=SCENE_SIZE[0], width=SCENE_SIZE[1], split="heldout")
@@ -287,7 +293,7 @@ def ranges_figure(out: Path) -> Path:
     samplers = {
         "fixed (CasMVSNet)": FixedRange(32, 2.0),
         "variance (UCSNet, λ = 1.5)": VarianceRange(32, 2.0),
-        "learned (REM, Eq. 4)": LearnedRange(32, 2.0),
+        "learned (REM, Eq. 4)": LearnedRange(32, 2.0, scale=_network_config().range_scale),  # the network's own
     }
     row = size[0] // 2
     u = torch.arange(size[1]).numpy()
