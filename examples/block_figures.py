@@ -332,6 +332,10 @@ def clamp_loss_figure(out: Path) -> Path:
     kept = (probability * inside).sum(0)
     gt = sample.depth_ms["stage1"]
     covers = (gt >= lo_map) & (gt <= hi_map)
+    # the official clamp's float32 rounding, (L - hi) + hi != L, drops a few in-range planes at some pixels:
+    # keep to pixels where the library's refined depth is this figure's own average over lo <= L <= hi
+    own = (probability * inside * hypotheses.clamp(lo_map, hi_map)).sum(0) / kept.clamp_min(1e-30)
+    covers &= (own - stage.refined_depth[0]).abs() < 1e-3 * (hi_map - lo_map)
     # the pixel whose refined depth gains most on the soft-argmin, among those whose range holds the truth
     gain = (stage.depth[0] - gt).abs() - (stage.refined_depth[0] - gt).abs()
     v, u = divmod(int(torch.where(covers, gain, -torch.inf).flatten().argmax()), gt.shape[1])
