@@ -3,7 +3,8 @@
 The naive reference materialises every view's warped volume and its in-view mask, then takes the
 variance over the views that see each sample (the plain variance where none does). The library's
 ``CostVolume("visible_variance")`` streams the views and builds the volume in depth chunks;
-``CostVolume("variance")`` (the plain variance, in place) is the cost the shipped weights had before.
+``CostVolume("variance")`` (the plain variance, in place) is the cost the shipped weights had before phase 7
+(since phase 8 they use the view-weighted variance: ``benchmarks/view_weighted_variance.py``).
 
     python benchmarks/visible_variance.py            # the shipped model's stage sizes at 192x256, V = 3 and 5
     python benchmarks/visible_variance.py --small    # a quick smoke run

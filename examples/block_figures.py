@@ -162,16 +162,21 @@ def cost_volume_figure(out: Path) -> Path:
 
 # ---------------------------------------------------------------- the shipped network on one scene
 @functools.lru_cache(maxsize=1)
+def _shipped_model() -> DDRNet:
+    """``DDRNet.pretrained("synthetic")``, loaded once for every figure."""
+    return DDRNet.pretrained("synthetic")
+
+
 def _network_config():
     """The shipped network's configuration (its ``range_scale`` sets the learned range's width)."""
-    return DDRNet.pretrained("synthetic").config
+    return _shipped_model().config
 
 
 @functools.lru_cache(maxsize=1)
 def _network_run():
     """The shipped weights on a held-out realistic scene: ``(sample, out)``."""
     sample = make_realistic_sample(SCENE_SEED, num_views=3, height=SCENE_SIZE[0], width=SCENE_SIZE[1], split="heldout")
-    model = DDRNet.pretrained("synthetic")
+    model = _shipped_model()
     with torch.no_grad():
         out = model(
             sample.images[None], Cameras(sample.intrinsics[None], sample.extrinsics[None]), sample.depth_values[None]
@@ -334,7 +339,7 @@ def clamp_loss_figure(out: Path) -> Path:
     covers = (gt >= lo_map) & (gt <= hi_map)
     # the official clamp's float32 rounding, (L - hi) + hi != L, drops a few in-range planes at some pixels:
     # keep to pixels where the library's refined depth is this figure's own average over lo <= L <= hi
-    own = (probability * inside * hypotheses.clamp(lo_map, hi_map)).sum(0) / kept.clamp_min(1e-30)
+    own = (probability * inside * hypotheses).sum(0) / kept.clamp_min(1e-30)
     covers &= (own - stage.refined_depth[0]).abs() < 1e-3 * (hi_map - lo_map)
     # the pixel whose refined depth gains most on the soft-argmin, among those whose range holds the truth
     gain = (stage.depth[0] - gt).abs() - (stage.refined_depth[0] - gt).abs()

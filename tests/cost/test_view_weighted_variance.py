@@ -75,7 +75,6 @@ def test_one_matching_and_one_mismatching_source_have_the_closed_form(temperatur
     q = math.exp(-2.0 / temperature)
     share = 2 * q / (1 + q) / 3
     assert torch.allclose(out, share * (1 - share) * delta.square(), atol=1e-12)
-    assert (out < 2 / 9 * delta.square()).all()  # the visible-view variance with equal weights
 
 
 def test_an_occluded_source_no_longer_hides_the_true_depth():
@@ -153,6 +152,43 @@ def test_matching_views_and_no_seeing_source_are_finite():
     out = view_weighted_variance_aggregation(ref, iter([(v, unseen) for v in volumes]), 3)
     expected = torch.stack([ref.expand_as(volumes[0]), *volumes]).var(dim=0, unbiased=False)  # the plain variance
     assert torch.allclose(out, expected, atol=1e-6)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("temperature", [1e-3, 1e-6])
+def test_tiny_temperatures_follow_the_best_source_without_underflow(temperature, dtype):
+    # binary fractions, so that (r + δ) - r and (r - δ) - r are exactly ±δ in float32 too
+    ref = torch.tensor([0.5, 0.25, 0.75], dtype=dtype).view(1, 3, 1, 1, 1)
+    delta = torch.tensor([1 / 8, 3 / 64, 5 / 32], dtype=dtype).view(1, 3, 1, 1, 1)
+    seen = torch.ones(1, 1, 1, 1, 1, dtype=torch.bool)
+    # equal mismatches: equal weights at any temperature (exp(-1 / T) alone would underflow to 0)
+    pairs = [(ref + delta, seen), (ref - delta, seen)]
+    symmetric = view_weighted_variance_aggregation(ref, iter(pairs), 3, temperature=temperature)
+    assert torch.allclose(symmetric, 2 / 3 * delta.square(), rtol=1e-6)
+    # one matching source: all the weight on it, so the reference and two copies of it agree
+    pairs = [(ref.clone(), seen), (ref + delta, seen)]
+    far = view_weighted_variance_aggregation(ref, iter(pairs), 3, temperature=temperature)
+    assert torch.allclose(far, torch.zeros_like(far), atol=1e-6)
+
+
+def test_gradients_stay_finite_for_near_exact_matches_beside_an_unseen_source():
+    ref = torch.zeros(1, 2, 1, 1, 1, requires_grad=True)
+    close = torch.full((1, 2, 1, 1, 1), 1e-10, requires_grad=True)  # mismatch 1e-20, near float32's floor
+    unseen = torch.full((1, 2, 1, 1, 1), 3.0, requires_grad=True)
+    seen, hidden = torch.ones(1, 1, 1, 1, 1, dtype=torch.bool), torch.zeros(1, 1, 1, 1, 1, dtype=torch.bool)
+    other = torch.full((1, 2, 1, 1, 1), 2e-10, requires_grad=True)
+    pairs = [(close, seen), (unseen, hidden), (other, seen)]
+    view_weighted_variance_aggregation(ref, iter(pairs), 4).sum().backward()
+    for tensor in (ref, close, unseen, other):
+        assert torch.isfinite(tensor.grad).all()
+    assert torch.equal(unseen.grad, torch.zeros_like(unseen.grad))  # an unseen source does not enter
+
+
+def test_the_shipped_weights_use_the_temperature_they_were_chosen_with():
+    # docs/weights.md: T = 0.5 was chosen on the validation panel and phase 8 trained with it; changing the
+    # constant changes the shipped model's outputs
+    assert VIEW_TEMPERATURE == 0.5
+    assert DDRNet.pretrained("synthetic").config.aggregation == "view_weighted_variance"
 
 
 @pytest.mark.parametrize("temperature", [0.0, -1.0, float("nan")])

@@ -12,7 +12,6 @@ with a hand-written backward) and group-wise correlation is out of place. The gr
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 from typing import NamedTuple, Optional
 
@@ -20,6 +19,7 @@ import torch
 
 from mvsblocks._checks import check_choice, check_positive_int, check_rules
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation, visible_variance_aggregation
+from mvsblocks.cost.chunking import chunk_volumes_per_plane, depth_chunk_size
 from mvsblocks.cost.variance_function import variance_cost_volume_autograd
 from mvsblocks.cost.weighted_variance import view_weighted_variance_aggregation
 from mvsblocks.geometry.homography import sample_source_view
@@ -47,20 +47,6 @@ AGGREGATIONS = ("variance", "groupwise_correlation", "visible_variance", "view_w
 
 #: the aggregations whose volume has the features' ``C`` channels (the others have ``G``)
 PER_CHANNEL_AGGREGATIONS = ("variance", "visible_variance", "view_weighted_variance")
-
-# Inference builds the volume in depth chunks of about this many elements (sum/square/warp temporaries).
-_CHUNK_ELEMENTS = 1 << 23
-
-
-#: volumes of ``C`` channels alive per hypothesis plane during a chunk, relative to the plain variance's
-_PLANE_COST = {"visible_variance": lambda V: 3, "view_weighted_variance": lambda V: V + 3}
-
-
-def _depth_chunk(B: int, C: int, D: int, H: int, W: int, depth_chunk: Optional[int]) -> int:
-    if depth_chunk is not None:
-        return max(1, min(int(depth_chunk), D))
-    per_plane = B * C * H * W
-    return max(1, min(D, max(math.ceil(D / 8), _CHUNK_ELEMENTS // max(per_plane, 1))))
 
 
 def validate_cost_inputs(
@@ -197,10 +183,8 @@ class PreparedCostVolume(NamedTuple):
         """Write the volume of ``hypotheses`` into ``out`` (any layout) chunk by chunk, in place (autograd off)."""
         B, _, C, H, W = self.features.shape
         D = hypotheses.shape[1]
-        # the visible-view variance keeps five accumulators (the plain variance two) and the view-weighted
-        # one holds every warped view at once: smaller chunks
-        per_plane = _PLANE_COST.get(self.aggregation, lambda V: 1)(self.features.shape[1]) * C
-        step = _depth_chunk(B, per_plane, D, H, W, depth_chunk)
+        per_plane = chunk_volumes_per_plane(self.aggregation, self.features.shape[1]) * C
+        step = depth_chunk_size(B, per_plane, D, H, W, depth_chunk)
         for start in range(0, D, step):
             stop = min(start + step, D)
             self.aggregate(hypotheses[:, start:stop], out[:, :, start:stop], inplace=True)
@@ -293,7 +277,7 @@ def cost_volume(
         features: ``(B, V, C, H, W)``; view 0 is the reference.
         proj: ``(B, V, 4, 4)`` projection matrices at the features' resolution.
         hypotheses: ``(B, D)`` planes or ``(B, D, H, W)`` per-pixel depth hypotheses.
-        aggregation: ``"variance"`` (the paper's default), ``"groupwise_correlation"`` or
+        aggregation: ``"variance"`` (the paper's default), ``"groupwise_correlation"``,
             ``"visible_variance"`` (the variance over the views that see each sample:
             :func:`mvsblocks.cost.visible_variance_aggregation`) or ``"view_weighted_variance"`` (the
             same with each seeing view weighted by its match:

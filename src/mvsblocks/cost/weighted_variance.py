@@ -3,8 +3,8 @@
 A source view that does not see the reference surface (it is occluded there, or shows a highlight the
 reference lacks) disagrees with the reference at every hypothesis, including the true one, and so raises
 the variance at the true depth as much as anywhere. Classical multi-view stereo keeps the best-matching
-views of each sample; :func:`view_weighted_variance_aggregation` does the same softly and without
-parameters, so weights trained with the (visible-view) variance load unchanged.
+views of each sample; :func:`view_weighted_variance_aggregation` does the same softly and with no learned
+parameters (one fixed temperature), so weights trained with the (visible-view) variance load unchanged.
 """
 
 from __future__ import annotations
@@ -24,12 +24,16 @@ VIEW_TEMPERATURE = 0.5
 
 def _view_weights(errors: torch.Tensor, seen: torch.Tensor, temperature: float) -> tuple[torch.Tensor, torch.Tensor]:
     """``(w (B, V-1, D, H, W), n (B, 1, D, H, W))``: renormalised weights of the seeing sources and their count."""
+    tiny = torch.finfo(errors.dtype).tiny
     count = seen.sum(1, keepdim=True)
-    mean_error = (errors * seen).sum(1, keepdim=True) / count.clamp_min(1.0)
-    # e_v <= n * mean error for a seeing source, so exp never underflows; a zero mean means e_v = 0
-    scaled = errors / (temperature * mean_error).clamp_min(torch.finfo(errors.dtype).tiny)
-    raw = seen * torch.exp(-scaled)
-    return raw * (count / raw.sum(1, keepdim=True).clamp_min(torch.finfo(errors.dtype).tiny)), count
+    seen_errors = torch.where(seen > 0.5, errors, 0.0)  # unseen sources never enter a division
+    mean_error = seen_errors.sum(1, keepdim=True) / count.clamp_min(1.0)
+    best = torch.where(seen > 0.5, errors, torch.inf).amin(1, keepdim=True)
+    # the weights are renormalised, so shifting every exponent by the best seeing source's changes nothing,
+    # and that source then weighs exp(0) = 1: the sum never underflows, whatever T; 0 <= shifted <= n / T
+    shifted = torch.where(seen > 0.5, seen_errors - torch.where(count > 0.5, best, 0.0), 0.0)
+    raw = seen * torch.exp(-shifted / (temperature * mean_error).clamp_min(tiny))
+    return raw * (count / raw.sum(1, keepdim=True).clamp_min(tiny)), count
 
 
 def view_weighted_variance_aggregation(
@@ -45,8 +49,8 @@ def view_weighted_variance_aggregation(
     With ``s_v`` whether source ``v`` sees the sample (the hypothesis' point in front of it and inside
     its image), ``n = Σ s_v``, its mismatch ``e_v = mean_c (x_v - x_0)²`` and ``ē = Σ s_v e_v / n``::
 
-        u_v = s_v · exp(-e_v / (T · ē)),     w_v = n · u_v / Σ u_v,     w_0 = 1,     N = 1 + n
-        Var = (x_0² + Σ w_v x_v²) / N - ((x_0 + Σ w_v x_v) / N)²      where n >= 1,
+        u_v = s_v · exp(-e_v / (T · ē)),     w_v = n · u_v / Σ u_v,     w_0 = 1
+        Var = (x_0² + Σ w_v x_v²) / (n + 1) - ((x_0 + Σ w_v x_v) / (n + 1))²      where n >= 1,
         Var = the plain variance (zero-padded samples)                 where n = 0,
 
     clamped at 0. The weights of the seeing sources sum to their count, so the variance keeps the scale
@@ -61,10 +65,12 @@ def view_weighted_variance_aggregation(
         num_views: ``V``, reference included.
         out: optional ``(B, C, D, H, W)`` buffer (may be a view) that receives the result.
         ref_square: ``ref * ref``, when the caller reuses it across depth chunks.
-        temperature: ``T > 0``; smaller values follow the best-matching source more closely.
+        temperature: ``T > 0``; smaller values follow the best-matching source more closely (any ``T`` is
+            safe: the exponents are taken relative to the best seeing source's).
 
     Returns:
-        The variance volume ``(B, C, D, H, W)``, differentiable with respect to the features (through the
+        The variance volume ``(B, C, D, H, W)`` in the inputs' dtype (the cost volume hands it float32
+        samples for half-precision features), differentiable with respect to the features (through the
         weights too; the indicators are not).
 
     Example:
@@ -72,7 +78,7 @@ def view_weighted_variance_aggregation(
         >>> seen = torch.ones(1, 1, 1, 1, 1, dtype=torch.bool)
         >>> good, occluded = torch.zeros(1, 1, 1, 1, 1), torch.ones(1, 1, 1, 1, 1)
         >>> pairs = [(good, seen), (occluded, seen)]
-        >>> round(view_weighted_variance_aggregation(ref, iter(pairs), 3).item(), 4)  # equal weights give 2/9
+        >>> round(view_weighted_variance_aggregation(ref, iter(pairs), 3).item(), 4)  # equal weights: 2/9
         0.0118
     """
     if not temperature > 0:
