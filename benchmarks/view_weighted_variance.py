@@ -13,9 +13,8 @@ library's ``CostVolume("view_weighted_variance")`` builds the volume in depth ch
 from __future__ import annotations
 
 import torch
-from visible_variance import benchmark_args, compare, model_cases
+from visible_variance import benchmark_args, compare, model_cases, volume_calls
 
-from mvsblocks import CostVolume
 from mvsblocks.cost import VIEW_TEMPERATURE
 from mvsblocks.geometry import homography_warp_with_mask
 
@@ -40,13 +39,8 @@ def naive_view_weighted(features: torch.Tensor, proj: torch.Tensor, hypotheses: 
 
 def _calls(case):
     """The three ways to build the volume of ``case``: naive, view-weighted (the library), visible-view variance."""
-    features, proj, hypotheses = case
-    weighted, visible = CostVolume("view_weighted_variance"), CostVolume("visible_variance")
-    return {
-        "naive": lambda: naive_view_weighted(features, proj, hypotheses),
-        "weighted": lambda: weighted(features, proj, hypotheses),
-        "visible": lambda: visible(features, proj, hypotheses),
-    }
+    library, other = ("weighted", "view_weighted_variance"), ("visible", "visible_variance")
+    return volume_calls(case, naive_view_weighted, library, other)
 
 
 def main() -> None:

@@ -51,15 +51,20 @@ def make_case(C, D, H, W, V):
     return features, proj, hypotheses
 
 
+def volume_calls(case, naive, library: tuple[str, str], other: tuple[str, str]):
+    """``{"naive": ..., label: ...}``: the naive reference, then the library's and another aggregation's
+    ``CostVolume`` on ``case``, each given as ``(label, aggregation)``."""
+    features, proj, hypotheses = case
+    calls = {"naive": lambda: naive(features, proj, hypotheses)}
+    for label, aggregation in (library, other):
+        module = CostVolume(aggregation)
+        calls[label] = lambda module=module: module(features, proj, hypotheses)
+    return calls
+
+
 def _calls(case):
     """The three ways to build the volume of ``case``: naive, visible-view variance, plain variance."""
-    features, proj, hypotheses = case
-    visible, plain = CostVolume("visible_variance"), CostVolume("variance")
-    return {
-        "naive": lambda: naive_visible_variance(features, proj, hypotheses),
-        "visible": lambda: visible(features, proj, hypotheses),
-        "plain": lambda: plain(features, proj, hypotheses),
-    }
+    return volume_calls(case, naive_visible_variance, ("visible", "visible_variance"), ("plain", "variance"))
 
 
 def run_case(calls, repeats):
