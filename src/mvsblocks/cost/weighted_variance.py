@@ -25,13 +25,14 @@ VIEW_TEMPERATURE = 0.5
 def _view_weights(errors: torch.Tensor, seen: torch.Tensor, temperature: float) -> tuple[torch.Tensor, torch.Tensor]:
     """``(w (B, V-1, D, H, W), n (B, 1, D, H, W))``: renormalised weights of the seeing sources and their count."""
     tiny = torch.finfo(errors.dtype).tiny
+    sees = seen > 0.5
     count = seen.sum(1, keepdim=True)
-    seen_errors = torch.where(seen > 0.5, errors, 0.0)  # unseen sources never enter a division
+    seen_errors = torch.where(sees, errors, 0.0)  # unseen sources never enter a division
     mean_error = seen_errors.sum(1, keepdim=True) / count.clamp_min(1.0)
-    best = torch.where(seen > 0.5, errors, torch.inf).amin(1, keepdim=True)
+    best = torch.where(sees, errors, torch.inf).amin(1, keepdim=True)
     # the weights are renormalised, so shifting every exponent by the best seeing source's changes nothing,
     # and that source then weighs exp(0) = 1: the sum never underflows, whatever T; 0 <= shifted <= n / T
-    shifted = torch.where(seen > 0.5, seen_errors - torch.where(count > 0.5, best, 0.0), 0.0)
+    shifted = torch.where(sees, seen_errors - torch.where(count > 0.5, best, 0.0), 0.0)
     raw = seen * torch.exp(-shifted / (temperature * mean_error).clamp_min(tiny))
     return raw * (count / raw.sum(1, keepdim=True).clamp_min(tiny)), count
 
@@ -88,9 +89,11 @@ def view_weighted_variance_aggregation(
     errors = torch.cat([(volume - ref).square().mean(1, keepdim=True) for volume in volumes], 1)
     weights, count = _view_weights(errors, seen, temperature)
     ref_square = ref * ref if ref_square is None else ref_square
-    total, square_sum = ref + sum(volumes), ref_square + sum(volume.square() for volume in volumes)
-    weighted = ref + sum(weights[:, v : v + 1] * volume for v, volume in enumerate(volumes))
-    weighted_square = ref_square + sum(weights[:, v : v + 1] * volume.square() for v, volume in enumerate(volumes))
+    total, square_sum, weighted, weighted_square = ref, ref_square, ref, ref_square
+    for v, volume in enumerate(volumes):  # each square once, for the plain and the weighted sums
+        square, weight = volume.square(), weights[:, v : v + 1]
+        total, square_sum = total + volume, square_sum + square
+        weighted, weighted_square = weighted + weight * volume, weighted_square + weight * square
     plain = square_sum / num_views - (total / num_views).square()
     visible = weighted_square / (count + 1.0) - (weighted / (count + 1.0)).square()
     variance = torch.where(count > 0.5, visible, plain).clamp(min=0.0)
