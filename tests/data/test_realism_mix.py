@@ -1,4 +1,4 @@
-"""RealismMix and the ``realistic-hard`` preset: per-scene draws of one of several Realism.
+"""RealismMix and the ``realistic-hard`` and ``realistic-hard-wide`` presets: per-scene draws of one of several Realism.
 
 Oracles: the binomial spread of the draw shares around the weights, bitwise equality with the sample of
 the same seed made from the drawn part (so every exact-depth test of a Realism carries over), the spans of
@@ -102,3 +102,13 @@ def test_the_hard_preset_draws_the_ends_of_the_broad_spans():
     assert glossy.specular == 1.0 and glossy.specular_strength[0] > broad.specular_strength[0]
     for name, part in (("wide_baseline", wide), ("far_range", far), ("specular", glossy)):
         assert part != CONDITIONS[name]  # training rigs and the broad knobs, not the panel's conditions
+
+
+def test_the_hard_wide_preset_draws_the_hard_parts_with_twice_the_wide_share():
+    hard, hard_wide = SCENE_PRESETS["realistic-hard"], SCENE_PRESETS["realistic-hard-wide"]
+    assert isinstance(hard_wide, RealismMix) and hard_wide.parts == hard.parts
+    assert "orbit" not in hard_wide.rigs  # the panel's held-out rig
+    n = 4000
+    wide = sum(hard_wide.pick(seed) is hard.parts[1] for seed in range(n))
+    share = hard.weights[1] / sum(hard.weights) * 2
+    assert abs(wide - n * share) < 5 * math.sqrt(n * share * (1 - share)), wide

@@ -30,14 +30,14 @@ REALISTIC = {"scenes": "realistic", "mixed_shapes": True, "batch_size": 1}
         (
             {"mixed_shapes": True, "batch_size": 1},
             r"`mixed_shapes` needs `scenes` one of \('realistic', 'realistic-wide', 'realistic-full', "
-            r"'realistic-broad', 'realistic-hard'\), got `scenes` classic",
+            r"'realistic-broad', 'realistic-hard', 'realistic-hard-wide'\), got `scenes` classic",
         ),
         ({"scenes": "realistic", "mixed_shapes": True}, r"`mixed_shapes` needs `batch_size` 1 .*got 2"),
         ({"scenes": "realistic", "data": "some/folder"}, r"`scenes` realistic .* needs `data` synthetic"),
         (
             {"scenes": "photos"},
             r"`scenes` must be one of \('classic', 'realistic', 'realistic-wide', 'realistic-full', "
-            r"'realistic-broad', 'realistic-hard'\)",
+            r"'realistic-broad', 'realistic-hard', 'realistic-hard-wide'\)",
         ),
     ],
 )
@@ -71,7 +71,8 @@ class _Recorder:
 
 
 @pytest.mark.parametrize(
-    "scenes", ["realistic", "realistic-wide", "realistic-full", "realistic-broad", "realistic-hard"]
+    "scenes",
+    ["realistic", "realistic-wide", "realistic-full", "realistic-broad", "realistic-hard", "realistic-hard-wide"],
 )
 @pytest.mark.parametrize("mixed", [False, True])
 def test_realistic_datasets_get_the_run_options(monkeypatch, mixed, scenes):

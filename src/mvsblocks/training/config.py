@@ -178,7 +178,8 @@ class TrainConfig:
         "regions, photometric changes, varied rigs; see docs/weights.md), realistic-wide (also smaller "
         "baselines and farther backgrounds), realistic-full (also arcs up to 40°), realistic-broad (also "
         "baselines up to 50 % and more, stronger highlights) or realistic-hard (realistic-broad for 40 % of the "
-        "scenes, its wide, far and glossy ends for 20 % each); "
+        "scenes, its wide, far and glossy ends for 20 % each) or realistic-hard-wide (the same parts drawn "
+        "30/40/15/15 %: twice as many wide baselines); "
         "mvsblocks.data.synthetic.SCENE_PRESETS.",
         choices=("classic", *SCENE_PRESETS),
     )

@@ -168,30 +168,32 @@ _BROAD = dataclasses.replace(
     specular_strength=(0.15, 1.0),
 )
 
+# realistic-broad and its wide, far and glossy ends
+_HARD_PARTS = (
+    _BROAD,
+    dataclasses.replace(_BROAD, rigs=("arc", "line"), angle=(20.0, 40.0), baseline=(0.25, 0.5)),
+    dataclasses.replace(_BROAD, baseline=(0.01, 0.04), angle=(2.0, 6.0), far_background=(3.0, 8.0)),
+    dataclasses.replace(_BROAD, specular=1.0, specular_strength=(0.4, 1.0)),
+)
+
 #: The training distributions ``mvsblocks train --scenes`` names: ``realistic`` (the defaults);
 #: ``realistic-wide``, which adds smaller baselines (down to 1 % of the distance), smaller arcs (3°) and farther
 #: backgrounds (up to 6× the distance), i.e. the far-range end of the panel; ``realistic-full``, which also
 #: takes arcs up to 40° and backgrounds up to 8× the distance (the orbit rig stays held out);
 #: ``realistic-broad``, which also takes line baselines up to 50 % of the distance and more glossy surfaces
-#: (45 %) with highlights up to full strength, so that its draws span the panel's ranges; and
+#: (45 %) with highlights up to full strength, so that its draws span the panel's ranges;
 #: ``realistic-hard``, a :class:`RealismMix` that draws ``realistic-broad`` for 40 % of the scenes and, for
 #: 20 % each, the hard ends of its spans: wide arcs and lines (20-40°, 25-50 % of the distance), far ranges
 #: (1-4 % baselines, 2-6° arcs, i.e. below broad's 3°, backgrounds 3-8× the distance) and glossy scenes
-#: (every surface, highlights 0.4-1).
+#: (every surface, highlights 0.4-1); and ``realistic-hard-wide``, the same four parts drawn 30/40/15/15 %, so that
+#: wide arcs and lines are twice as frequent.
 SCENE_PRESETS: dict[str, Union[Realism, RealismMix]] = {
     "realistic": _BASE,
     "realistic-wide": dataclasses.replace(_BASE, baseline=(0.01, 0.2), angle=(3.0, 20.0), far_background=(1.3, 6.0)),
     "realistic-full": dataclasses.replace(_BASE, baseline=(0.01, 0.3), angle=(3.0, 40.0), far_background=(1.3, 8.0)),
     "realistic-broad": _BROAD,
-    "realistic-hard": RealismMix(
-        (
-            _BROAD,
-            dataclasses.replace(_BROAD, rigs=("arc", "line"), angle=(20.0, 40.0), baseline=(0.25, 0.5)),
-            dataclasses.replace(_BROAD, baseline=(0.01, 0.04), angle=(2.0, 6.0), far_background=(3.0, 8.0)),
-            dataclasses.replace(_BROAD, specular=1.0, specular_strength=(0.4, 1.0)),
-        ),
-        (0.4, 0.2, 0.2, 0.2),
-    ),
+    "realistic-hard": RealismMix(_HARD_PARTS, (0.4, 0.2, 0.2, 0.2)),
+    "realistic-hard-wide": RealismMix(_HARD_PARTS, (0.3, 0.4, 0.15, 0.15)),
 }
 
 
