@@ -85,7 +85,7 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict:
 def test_every_flag_of_every_subcommand_has_help_and_shows_its_default():
     parser = _build_parser()
     commands = _subparsers(parser)
-    assert set(commands) == {"demo", "generate", "reconstruct", "evaluate", "panel", "study", "train"}
+    assert set(commands) == {"demo", "generate", "reconstruct", "evaluate", "panel", "study", "average", "train"}
     for name, sub in [("mvsblocks", parser), *commands.items()]:
         for action in sub._actions:
             if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):

@@ -1,4 +1,5 @@
-"""The ``mvsblocks`` command: ``demo``, ``generate``, ``reconstruct``, ``evaluate``, ``panel``, ``study``, ``train``.
+"""The ``mvsblocks`` command: ``demo``, ``generate``, ``reconstruct``, ``evaluate``, ``panel``, ``study``, ``average``,
+``train``.
 
 Run ``mvsblocks --help`` or ``python -m mvsblocks --help``. Every option is a settings field
 (:mod:`mvsblocks.cli_options`, :class:`~mvsblocks.training.TrainConfig`), checked where the options are
@@ -79,6 +80,7 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_evaluate(sub)
     _add_panel(sub)
     _add_study(sub)
+    _add_average(sub)
 
     text = "train DDRNet (or the fixed/variance baselines)"
     train = _subcommand(sub, "train", text, _train, {**settings.flag_names(TrainConfig), "config": "--config"})
@@ -160,6 +162,29 @@ def _panel(args: argparse.Namespace) -> int:
             print(table)
     if report["config"]["out"] is not None:
         print(f"results written to {report['config']['out']}")
+    return 0
+
+
+def _add_average(sub) -> None:
+    from mvsblocks.training.average import AverageConfig
+
+    text = (
+        "the uniform mean of the parameters of several checkpoints of one model (a model soup); writes a weights "
+        "file for --checkpoint and --init-weights"
+    )
+    flags = {**settings.flag_names(AverageConfig), "checkpoints": "CHECKPOINT"}
+    parser = _subcommand(sub, "average", text, _average, flags)
+    parser.add_argument(
+        "checkpoints", metavar="CHECKPOINT", nargs="+", help="shipped weights, checkpoint files or run folders"
+    )
+    settings.add_arguments(parser, AverageConfig)
+
+
+def _average(args: argparse.Namespace) -> int:
+    from mvsblocks.training.average import AverageConfig, write_average
+
+    path = write_average(args.checkpoints, options_from_args(AverageConfig, args))
+    print(f"mean of {len(args.checkpoints)} checkpoints written to {path}")
     return 0
 
 

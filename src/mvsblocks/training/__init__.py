@@ -17,11 +17,14 @@ command's one entry.
 Modules: :mod:`~.config` (the options), :mod:`~.options` (flags, files, resume precedence),
 :mod:`~.loop` (the loop), :mod:`~.data`, :mod:`~.checkpoint`, :mod:`~.run_folder`, :mod:`~.distributed`,
 :mod:`~.validation`, :mod:`~.guard` (non-finite steps), :mod:`~.checksum` (checkpoint checksums),
-:mod:`~.initial_weights` (``init_weights``: the weights a new run starts from).
+:mod:`~.initial_weights` (``init_weights``: the weights a new run starts from), :mod:`~.average` (the
+mean of several checkpoints, ``mvsblocks average``).
 """
 
+from mvsblocks.training.average import AverageConfig, average_weights, write_average
 from mvsblocks.training.checkpoint import model_config_from_dict, read_training_checkpoint
 from mvsblocks.training.config import PAPER_MILESTONE_FRACTIONS, TrainConfig, lr_milestones
+from mvsblocks.training.initial_weights import read_initial_weights
 from mvsblocks.training.loop import NonFiniteError, Progress, TrainResult, train
 from mvsblocks.training.options import (
     add_train_arguments,
@@ -35,17 +38,21 @@ from mvsblocks.training.run_folder import METRICS_FILE
 __all__ = [
     "METRICS_FILE",
     "PAPER_MILESTONE_FRACTIONS",
+    "AverageConfig",
     "NonFiniteError",
     "Progress",
     "TrainConfig",
     "TrainResult",
     "add_train_arguments",
+    "average_weights",
     "config_from_args",
     "load_config_file",
     "lr_milestones",
     "model_config_from_dict",
     "options_table",
+    "read_initial_weights",
     "read_training_checkpoint",
     "run_from_args",
     "train",
+    "write_average",
 ]
