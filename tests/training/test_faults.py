@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import random
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -89,7 +90,10 @@ def test_the_cli_reports_a_nonfinite_step_with_its_flags(tmp_path, monkeypatch, 
 
 def test_skipping_every_step_leaves_the_model_as_it_was(tmp_path, monkeypatch):
     _poison(monkeypatch, loop, set(range(1, 100)))
-    result = train(TOY.replace(out=str(tmp_path / "run"), epochs=1, skip_nonfinite=True))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = train(TOY.replace(out=str(tmp_path / "run"), epochs=1, skip_nonfinite=True))
+    assert not [w for w in caught if "lr_scheduler" in str(w.message)]  # the skips are deliberate: no torch warning
     assert (result.step, result.skipped_steps, result.losses) == (0, 2, ())
     random.seed(0), np.random.seed(0), torch.manual_seed(0)  # what the trainer does before building the model
     initial = DDRNet(TOY.model).state_dict()

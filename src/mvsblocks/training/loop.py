@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NoReturn, Optional
@@ -157,7 +158,9 @@ class _Run:
         self.complete = self.done >= state.per_epoch
         epoch_lr = state.optimizer.param_groups[0]["lr"]
         if self.complete:
-            state.scheduler.step()
+            with warnings.catch_warnings():  # every step skipped (non-finite): the epoch schedule still advances
+                warnings.filterwarnings("ignore", message=r"Detected call of `lr_scheduler\.step\(\)` before")
+                state.scheduler.step()
         return self._epoch_record(epoch, epoch_lr, started, clock)
 
     def _prepare(self, batch: Mapping[str, Any]) -> dict[str, Any]:
