@@ -5,6 +5,7 @@ formula and takes a two-pass weighted variance; closed forms for one matching an
 the visible-view variance where the weights are equal; invariance of the weights to the features' scale.
 """
 
+import itertools
 import math
 
 import pytest
@@ -152,6 +153,27 @@ def test_matching_views_and_no_seeing_source_are_finite():
     out = view_weighted_variance_aggregation(ref, iter([(v, unseen) for v in volumes]), 3)
     expected = torch.stack([ref.expand_as(volumes[0]), *volumes]).var(dim=0, unbiased=False)  # the plain variance
     assert torch.allclose(out, expected, atol=1e-6)
+
+
+def test_samples_no_source_sees_take_the_plain_variance_beside_seen_ones():
+    torch.manual_seed(3)
+    ref, volumes = torch.rand(1, 2, 1, 3, 4, dtype=torch.float64), torch.rand(3, 1, 2, 2, 3, 4, dtype=torch.float64)
+    seen = torch.rand(3, 1, 1, 2, 3, 4) < 0.4
+    seen[:, 0, 0, 0, 0, 0] = False  # at least one sample that no source sees
+    out = view_weighted_variance_aggregation(ref, iter(zip(volumes, seen)), 4)
+    for d, y, x in itertools.product(range(2), range(3), range(4)):
+        samples = torch.stack([ref[0, :, 0, y, x], *volumes[:, 0, :, d, y, x]])
+        sees = seen[:, 0, 0, d, y, x]
+        if not sees.any():
+            expected = samples.var(dim=0, unbiased=False)  # the zero-padded plain variance
+        else:
+            kept = torch.cat([samples[:1], samples[1:][sees]])
+            errors = (kept[1:] - kept[0]).square().mean(1)
+            raw = torch.exp(-errors / (VIEW_TEMPERATURE * errors.mean()))
+            weights = torch.cat([torch.ones(1, dtype=raw.dtype), len(errors) * raw / raw.sum()])
+            expected = _weighted_variance(kept, weights)
+        assert torch.allclose(out[0, :, d, y, x], expected, atol=1e-12), (d, y, x)
+    assert (~seen.any(0)).sum() >= 1 and seen.any(0).sum() >= 1
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
