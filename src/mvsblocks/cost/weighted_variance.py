@@ -89,18 +89,14 @@ def view_weighted_variance_aggregation(
     errors = torch.cat([(volume - ref).square().mean(1, keepdim=True) for volume in volumes], 1)
     weights, count = _view_weights(errors, seen, temperature)
     ref_square = ref * ref if ref_square is None else ref_square
-    unseen = bool((count < 0.5).any())  # the plain sums are only needed where no source sees the sample
     total, square_sum, weighted, weighted_square = ref, ref_square, ref, ref_square
     for v, volume in enumerate(volumes):  # each square once, for the plain and the weighted sums
         square, weight = volume.square(), weights[:, v : v + 1]
-        if unseen:
-            total, square_sum = total + volume, square_sum + square
+        total, square_sum = total + volume, square_sum + square
         weighted, weighted_square = weighted + weight * volume, weighted_square + weight * square
-    variance = weighted_square / (count + 1.0) - (weighted / (count + 1.0)).square()
-    if unseen:
-        plain = square_sum / num_views - (total / num_views).square()
-        variance = torch.where(count > 0.5, variance, plain)
-    variance = variance.clamp(min=0.0)
+    plain = square_sum / num_views - (total / num_views).square()
+    visible = weighted_square / (count + 1.0) - (weighted / (count + 1.0)).square()
+    variance = torch.where(count > 0.5, visible, plain).clamp(min=0.0)
     if out is not None:
         out.copy_(variance)
         return out
