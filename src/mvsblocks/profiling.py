@@ -1,10 +1,12 @@
 """Wall time and peak memory of a call, for the benchmarks and ``mvsblocks study``.
 
 Peak memory on the CPU is the peak resident set size above the level just before the call, sampled by a
-background thread every 0.5 ms. :func:`configure_malloc` tells glibc to serve every allocation above
-64 KiB with mmap and to trim eagerly, so that freed tensors leave the resident set and two measurements
-in one process do not see each other's leftovers; it changes the whole process, so only benchmark-like
-programs call it. On CUDA the allocator's own peak statistics are used.
+background thread every 0.5 ms. Before the call, glibc is asked to return every free page of its heaps to
+the OS (``malloc_trim(0)``), so memory that earlier work freed but kept resident cannot hide the call's
+allocations (without it, an 8 MiB tensor after a few freed ones measured 0 MiB). :func:`configure_malloc`
+also tells glibc to serve every allocation above 64 KiB with mmap and to trim eagerly; it changes the
+whole process, so only benchmark-like programs call it. On CUDA the allocator's own peak statistics are
+used.
 
 Example:
     >>> import torch
@@ -23,23 +25,36 @@ import statistics
 import threading
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Optional
 
 import torch
 
-__all__ = ["configure_malloc", "median_time", "peak_memory"]
+__all__ = ["configure_malloc", "median_time", "peak_memory", "release_free_memory"]
 
 _PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
 def configure_malloc() -> None:
     """Make freed memory return to the OS (mmap above 64 KiB, trim at 0); a no-op without glibc."""
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-    except OSError:
+    libc = _libc()
+    if libc is None:
         return
     libc.mallopt(-3, 64 * 1024)  # M_MMAP_THRESHOLD (also disables the dynamic threshold)
     libc.mallopt(-1, 0)  # M_TRIM_THRESHOLD
+
+
+def _libc() -> Optional[ctypes.CDLL]:
+    try:
+        return ctypes.CDLL("libc.so.6")
+    except OSError:  # not glibc
+        return None
+
+
+def release_free_memory() -> None:
+    """Return the free pages of glibc's heaps to the OS (``malloc_trim(0)``); a no-op without glibc."""
+    libc = _libc()
+    if libc is not None and hasattr(libc, "malloc_trim"):
+        libc.malloc_trim(0)
 
 
 def _rss() -> int:
@@ -62,6 +77,7 @@ def peak_memory(fn: Callable[[], Any], device: str = "cpu") -> tuple[int, Any]:
         result = fn()
         torch.cuda.synchronize()
         return torch.cuda.max_memory_allocated() - base, result
+    release_free_memory()
     base = _rss()
     peak = [base]
     done = threading.Event()
