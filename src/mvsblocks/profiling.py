@@ -20,6 +20,7 @@ Example:
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import statistics
 import threading
@@ -43,6 +44,7 @@ def configure_malloc() -> None:
     libc.mallopt(-1, 0)  # M_TRIM_THRESHOLD
 
 
+@functools.lru_cache(maxsize=1)
 def _libc() -> Optional[ctypes.CDLL]:
     try:
         return ctypes.CDLL("libc.so.6")

@@ -105,7 +105,9 @@ def test_sources_that_cannot_be_averaged_are_refused_by_name(files, tmp_path):
     with pytest.raises(FileNotFoundError, match=r"`checkpoints`: '.*nothere.pt' is neither shipped weights"):
         average_weights([files[0], str(tmp_path / "nothere.pt")])
     other = _save(tmp_path / "other.pt", _model(4, SMALL.replace(range_scale=2.5)))
-    with pytest.raises(ValueError, match=r"other.pt has another model config than .*range_scale: 2.5 vs 1.5"):
+    with pytest.raises(
+        ValueError, match=r"other.pt has another model config than .*: range_scale: this 2.5 vs the first 1.5"
+    ):
         average_weights([files[0], other])
     bare = tmp_path / "bare.pt"
     torch.save(_model(5).state_dict(), bare)

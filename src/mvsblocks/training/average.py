@@ -75,15 +75,16 @@ def _read(source: str) -> InitialWeights:
 
 
 def _check_alike(first: InitialWeights, other: InitialWeights) -> None:
-    differences = config_differences(other.config, first.config)
+    differences = config_differences(other.config, first.config, labels=("this", "the first"))
     if differences:
         raise ValueError(
-            f"`checkpoints`: {other.description} has another model config than {first.description} (its value vs "
-            "the first's): " + "; ".join(differences).replace("checkpoint ", "").replace("vs now", "vs")
+            f"`checkpoints`: {other.description} has another model config than {first.description}: "
+            + "; ".join(differences)
         )
     a, b = first.state_dict, other.state_dict
-    for key in sorted(set(a) ^ set(b))[:1]:
-        raise ValueError(f"`checkpoints`: {key!r} is in only one of {first.description} and {other.description}")
+    only = sorted(set(a) ^ set(b))
+    if only:
+        raise ValueError(f"`checkpoints`: {only[0]!r} is in only one of {first.description} and {other.description}")
     for key, tensor in a.items():
         if (tensor.shape, tensor.dtype) != (b[key].shape, b[key].dtype):
             raise ValueError(

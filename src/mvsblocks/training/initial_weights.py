@@ -63,10 +63,13 @@ class InitialWeights(NamedTuple):
     state_dict: dict[str, torch.Tensor]
 
 
-def config_differences(stored: Any, current: Any) -> list[str]:
-    """``"field: checkpoint X vs now Y"`` for each field of the dataclass ``current`` that ``stored`` sets otherwise."""
+def config_differences(stored: Any, current: Any, labels: tuple[str, str] = ("checkpoint", "now")) -> list[str]:
+    """``"field: checkpoint X vs now Y"`` for each field of the dataclass ``current`` that ``stored`` sets otherwise.
+
+    ``labels`` name the two sides (``stored``'s first).
+    """
     return [
-        f"{f.name}: checkpoint {getattr(stored, f.name)!r} vs now {getattr(current, f.name)!r}"
+        f"{f.name}: {labels[0]} {getattr(stored, f.name)!r} vs {labels[1]} {getattr(current, f.name)!r}"
         for f in dataclasses.fields(current)
         if getattr(stored, f.name) != getattr(current, f.name)
     ]
