@@ -32,18 +32,19 @@ def _weighted_variance(samples, weights):
     return (weights[:, None] * (samples - mean).square()).sum(0)
 
 
+def _weighted_over_seen(samples, temperature=VIEW_TEMPERATURE):
+    """The view-weighted variance of one sample: ``samples (1 + n, C)``, the reference then its n seeing sources."""
+    ref, sources = samples[0], samples[1:]
+    errors = [float((source - ref).square().mean()) for source in sources]
+    mean_error = sum(errors) / len(errors)
+    raw = [math.exp(-e / (temperature * mean_error)) if mean_error > 0 else 1.0 for e in errors]
+    weights = [1.0] + [len(sources) * r / sum(raw) for r in raw]
+    return _weighted_variance(samples, torch.tensor(weights, dtype=samples.dtype))
+
+
 def _naive_view_weighted(features, P, hyp, temperature=VIEW_TEMPERATURE):
     """Loop over every sample: the seeing sources by projection, their weights by the formula."""
-
-    def reduce(samples):
-        ref, sources = samples[0], samples[1:]
-        errors = [float((source - ref).square().mean()) for source in sources]
-        mean_error = sum(errors) / len(errors)
-        raw = [math.exp(-e / (temperature * mean_error)) if mean_error > 0 else 1.0 for e in errors]
-        weights = [1.0] + [len(sources) * r / sum(raw) for r in raw]
-        return _weighted_variance(samples, torch.tensor(weights, dtype=samples.dtype))
-
-    return _naive_over_seen_views(features, P, hyp, reduce)
+    return _naive_over_seen_views(features, P, hyp, lambda samples: _weighted_over_seen(samples, temperature))
 
 
 def _wide_scene(seed, V):
@@ -167,11 +168,7 @@ def test_samples_no_source_sees_take_the_plain_variance_beside_seen_ones():
         if not sees.any():
             expected = samples.var(dim=0, unbiased=False)  # the zero-padded plain variance
         else:
-            kept = torch.cat([samples[:1], samples[1:][sees]])
-            errors = (kept[1:] - kept[0]).square().mean(1)
-            raw = torch.exp(-errors / (VIEW_TEMPERATURE * errors.mean()))
-            weights = torch.cat([torch.ones(1, dtype=raw.dtype), len(errors) * raw / raw.sum()])
-            expected = _weighted_variance(kept, weights)
+            expected = _weighted_over_seen(torch.cat([samples[:1], samples[1:][sees]]))
         assert torch.allclose(out[0, :, d, y, x], expected, atol=1e-12), (d, y, x)
     assert (~seen.any(0)).sum() >= 1 and seen.any(0).sum() >= 1
 
