@@ -111,6 +111,11 @@ class MultiStageDepthLoss(nn.Module):
         - ``loss(outputs, refine_depth_map, depth_gt_ms, mask_ms, dlossw=None)``: DDR-Net's ``ddr_loss``,
           where ``refine_depth_map`` is a list of refined depths for the first stages.
 
+    Both also take ``scale_ms``: per-stage ``(B, H, W)`` units of the depth error (e.g. the depth change of
+    one pixel of reprojection at the stage's resolution, :func:`mvsblocks.metrics.tolerance_ms`), so that
+    every term, the refined ones too, is the smooth-L1 of ``error / scale`` (``beta`` in that unit); a pixel
+    whose scale is not finite and ``> 0`` counts as masked. ``None`` (the default) keeps depth units.
+
     Example:
         >>> gt = {f"stage{i}": torch.full((1, 4, 4), 2.0) for i in (1, 2, 3)}
         >>> mask = {k: torch.ones(1, 4, 4) for k in gt}
@@ -136,7 +141,7 @@ class MultiStageDepthLoss(nn.Module):
         self.beta = check_nonnegative(beta, "beta")
 
     def forward(self, outputs: Mapping[str, Any], *args: Any, **kwargs: Any) -> tuple[torch.Tensor, torch.Tensor]:
-        refine_list, depth_gt_ms, mask_ms = _parse_call(args, kwargs)
+        refine_list, depth_gt_ms, mask_ms, scale_ms = _parse_call(args, kwargs)
         dlossw = check_weights(kwargs["dlossw"], "dlossw") if "dlossw" in kwargs else self.dlossw
         keys = stage_keys(outputs)
         _check_lengths(len(keys), dlossw, self.refined_weights, refine_list)
@@ -145,13 +150,15 @@ class MultiStageDepthLoss(nn.Module):
         for index, key in enumerate(keys):
             stage = outputs[key]
             gt, mask = _stage_targets(key, depth_gt_ms, mask_ms)
-            depth_loss = masked_smooth_l1(stage["depth"], gt, mask, self.beta)
+            scale = None if scale_ms is None else _stage_scale(key, scale_ms)
+            depth_loss = masked_smooth_l1(stage["depth"], gt, mask, self.beta, scale)
             term = _weight(dlossw, index, 1.0) * depth_loss
             refined = refine_list[index] if refine_list is not None and index < len(refine_list) else None
             if refine_list is None:
                 refined = _refined(stage, self.eps, self.soft_temperature)
             if refined is not None:
-                term = term + _weight(self.refined_weights, index, 0.0) * masked_smooth_l1(refined, gt, mask, self.beta)
+                refined_loss = masked_smooth_l1(refined, gt, mask, self.beta, scale)
+                term = term + _weight(self.refined_weights, index, 0.0) * refined_loss
             total = term if total is None else total + term
         assert total is not None and depth_loss is not None
         return total, depth_loss
@@ -160,8 +167,14 @@ class MultiStageDepthLoss(nn.Module):
         return f"dlossw={self.dlossw}, refined_weights={self.refined_weights}, soft_temperature={self.soft_temperature}"
 
 
+def _stage_scale(key: str, scale_ms: Mapping[str, Any]) -> torch.Tensor:
+    if key not in scale_ms:
+        raise KeyError(f"`scale_ms` has no entry {key!r} for the output stage {key!r}; it has {sorted(scale_ms)}")
+    return scale_ms[key]
+
+
 def _parse_call(args: Sequence[Any], kwargs: dict[str, Any]):
-    """Split ``(depth_gt_ms, mask_ms)`` or ``(refine_depth_map, depth_gt_ms, mask_ms)``."""
+    """Split ``(depth_gt_ms, mask_ms)`` or ``(refine_depth_map, depth_gt_ms, mask_ms)``, and ``scale_ms``."""
     args = list(args)
     refine = kwargs.pop("refine_depth_map", None)
     if args and isinstance(args[0], (list, tuple)):
@@ -173,10 +186,15 @@ def _parse_call(args: Sequence[Any], kwargs: dict[str, Any]):
             "expected loss(outputs, depth_gt_ms, mask_ms) or loss(outputs, refine_depth_map, depth_gt_ms, "
             "mask_ms), with per-stage dicts {'stage1': (B, H, W), ...}"
         )
+    scale_ms = kwargs.pop("scale_ms", None)
+    if scale_ms is not None and not isinstance(scale_ms, Mapping):
+        raise TypeError(
+            f"`scale_ms` must be None or a per-stage dict {{'stage1': (B, H, W), ...}}, got {type(scale_ms)}"
+        )
     unknown = set(kwargs) - {"dlossw"}
     if unknown or args:
         raise TypeError(f"unexpected arguments: {sorted(unknown) or args}")
-    return refine, depth_gt_ms, mask_ms
+    return refine, depth_gt_ms, mask_ms, scale_ms
 
 
 def cas_mvsnet_loss(inputs: Mapping[str, Any], *args: Any, **kwargs: Any) -> tuple[torch.Tensor, torch.Tensor]:

@@ -10,7 +10,7 @@ from mvsblocks.metrics.dtu_files import (
 )
 from mvsblocks.metrics.nearest import nearest_distances
 from mvsblocks.metrics.pointcloud import DTUResult, FScoreResult, downsample_points, dtu_metrics, fscore
-from mvsblocks.metrics.reprojection import ToleranceErrors, reprojection_tolerance, tolerance_errors
+from mvsblocks.metrics.reprojection import ToleranceErrors, reprojection_tolerance, tolerance_errors, tolerance_ms
 from mvsblocks.metrics.stages import hypothesis_bounds, stage_range_stats
 
 __all__ = [
@@ -34,4 +34,5 @@ __all__ = [
     "reprojection_tolerance",
     "stage_range_stats",
     "tolerance_errors",
+    "tolerance_ms",
 ]

@@ -13,7 +13,7 @@ gives zeros and ``count = 0``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 import torch
@@ -21,11 +21,16 @@ import torch
 from mvsblocks._checks import check_shape
 from mvsblocks.losses.numerics import valid_depth_mask
 
-__all__ = ["ToleranceErrors", "reprojection_tolerance", "tolerance_errors"]
+__all__ = ["ToleranceErrors", "reprojection_tolerance", "tolerance_errors", "tolerance_ms"]
 
 
 def reprojection_tolerance(
-    depth: torch.Tensor, intrinsics: torch.Tensor, extrinsics: torch.Tensor, pixels: float = 1.0
+    depth: torch.Tensor,
+    intrinsics: torch.Tensor,
+    extrinsics: torch.Tensor,
+    pixels: float = 1.0,
+    *,
+    seen_only: bool = False,
 ) -> torch.Tensor:
     """Depth tolerance ``(H, W)`` (scene units) of ``pixels`` pixels of reprojection in the best source view.
 
@@ -34,9 +39,12 @@ def reprojection_tolerance(
         intrinsics: ``K (V, 3, 3)`` at the depth map's resolution, view 0 the reference.
         extrinsics: world→camera ``(V, 4, 4)``.
         pixels: the reprojection distance.
+        seen_only: count a source view only where the point projects inside its image (of the depth
+            map's size ``H × W``), so that a point no source sees gets ``inf``, not the tolerance of a
+            view it falls outside of (a training loss's unit; the panel's metric counts every view).
 
     Returns:
-        ``(H, W)`` float64: ``pixels / max_v |d p_v / d z|``; ``inf`` where no source view moves
+        ``(H, W)`` float64: ``pixels / max_v |d p_v / d z|``; ``inf`` where no (seeing) source view moves
         (e.g. a point on the baseline) or the depth is not positive.
 
     Example:
@@ -67,10 +75,64 @@ def reprojection_tolerance(
         dx, dy, dw = (rays @ to_source[:3, :3].T).unbind(-1)  # d(camera point) / dz
         dxw, dyw = (dx * w - x * dw) / w.square(), (dy * w - y * dw) / w.square()  # d(x/w)/dz, d(y/w)/dz
         rate = torch.hypot(K[view, 0, 0] * dxw + K[view, 0, 1] * dyw, K[view, 1, 1] * dyw)
-        rates.append(torch.where(w > 0, rate, torch.zeros_like(rate)))
+        counted = (w > 0) & _inside(K[view], x, y, w, height, width) if seen_only else w > 0
+        rates.append(torch.where(counted, rate, torch.zeros_like(rate)))
     best = torch.stack(rates).amax(dim=0)
     tolerance = float(pixels) / best
     return torch.where((z > 0) & (best > 0), tolerance, torch.full_like(tolerance, float("inf")))
+
+
+def _inside(
+    K: torch.Tensor, x: torch.Tensor, y: torch.Tensor, w: torch.Tensor, height: int, width: int
+) -> torch.Tensor:
+    """Where camera points ``(x, y, w)`` (``w > 0``) project inside a ``height × width`` image of ``K``."""
+    safe_w = torch.where(w > 0, w, torch.ones_like(w))
+    u = (K[0, 0] * x + K[0, 1] * y) / safe_w + K[0, 2]
+    v = K[1, 1] * y / safe_w + K[1, 2]
+    return (u >= -0.5) & (u <= width - 0.5) & (v >= -0.5) & (v <= height - 0.5)
+
+
+def tolerance_ms(
+    depth_ms: Mapping[str, torch.Tensor], proj_ms: Mapping[str, torch.Tensor], pixels: float = 1.0
+) -> dict[str, torch.Tensor]:
+    """Per-stage :func:`reprojection_tolerance` (``seen_only``) of a CasMVSNet batch, in each stage's pixels.
+
+    The unit of a loss measured in pixels of reprojection: ``masked_smooth_l1(..., scale=tol)`` and
+    ``MultiStageDepthLoss(...)(outputs, depth_ms, mask_ms, scale_ms=tolerance_ms(depth_ms, proj_ms))``.
+
+    Args:
+        depth_ms: ``{"stageN": (B, H, W)}`` ground-truth depth (``<= 0`` or non-finite where unknown).
+        proj_ms: ``{"stageN": (B, V, 2, 4, 4)}`` CasMVSNet projection matrices at each stage's resolution
+            (``[:, :, 0]`` world→camera, ``[:, :, 1, :3, :3]`` the intrinsics), view 0 the reference.
+        pixels: the reprojection distance of one unit.
+
+    Returns:
+        ``{"stageN": (B, H, W)}`` in ``depth_ms``'s dtype, without a graph; ``inf`` where the depth is
+        unknown, or no source view sees the point (it projects outside every source image) or moves.
+
+    Example:
+        >>> from mvsblocks.data.synthetic import horizontal_rig
+        >>> K, E = horizontal_rig(2, 4, 6, focal=100.0, baseline=10.0)
+        >>> proj = torch.stack([E, torch.eye(4).repeat(2, 1, 1)], dim=1)
+        >>> proj[:, 1, :3, :3] = K
+        >>> tol = tolerance_ms({"stage1": torch.full((1, 4, 6), 500.0)}, {"stage1": proj[None]})
+        >>> float(tol["stage1"][0, 0, 0])  # z² / (f b)
+        250.0
+    """
+    out = {}
+    for stage, depth in depth_ms.items():
+        if stage not in proj_ms:
+            raise KeyError(f"`proj_ms` has no entry {stage!r} for the depth stage {stage!r}; it has {sorted(proj_ms)}")
+        check_shape(depth, f"depth_ms[{stage!r}]", ["B", "H", "W"])
+        proj = proj_ms[stage]
+        check_shape(proj, f"proj_ms[{stage!r}]", [str(depth.shape[0]), "V", "2", "4", "4"])
+        with torch.no_grad():
+            maps = [
+                reprojection_tolerance(d.detach(), p[:, 1, :3, :3], p[:, 0], pixels, seen_only=True)
+                for d, p in zip(depth, proj.detach())
+            ]
+        out[stage] = torch.stack(maps).to(depth.dtype)
+    return out
 
 
 class ToleranceErrors(NamedTuple):

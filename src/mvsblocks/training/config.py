@@ -35,6 +35,7 @@ from mvsblocks.settings import coerce_fields, documented, field_choices, setting
 
 __all__ = [
     "LEGACY_NULLABLE",
+    "LOSS_UNITS",
     "MODEL_KEYS",
     "PAPER_MILESTONE_FRACTIONS",
     "RUN_LOCAL_KEYS",
@@ -53,6 +54,9 @@ RUN_LOCAL_KEYS = frozenset({"resume", "force", "max_steps", "device", "num_worke
 MODEL_KEYS = frozenset(f.name for f in dataclasses.fields(DDRNetConfig))
 
 #: Flat model options for which older trainers took ``None`` to mean "the default" (dropped when read).
+#: The units ``TrainConfig.loss_units`` takes.
+LOSS_UNITS = ("depth", "pixels")
+
 LEGACY_NULLABLE = frozenset({"depth_loss_weights", "refined_loss_weights"})
 
 
@@ -192,6 +196,14 @@ class TrainConfig:
     epochs: int = setting(16, "Epochs to train.")
     batch_size: int = setting(2, "Items per step and per process.")
     lr: float = setting(1e-3, "Adam's learning rate, halved at the paper's milestones scaled to the epochs.")
+    loss_units: str = setting(
+        "depth",
+        "Unit of the depth errors in the loss: depth (scene units, CasMVSNet's loss) or pixels (each error over "
+        "the depth change of one pixel of reprojection in the source view where depth moves it fastest, at the "
+        "stage's resolution; the unit of the panel's bad-pixel rates, so that scenes of every scale and "
+        "baseline weigh alike; see mvsblocks.metrics.tolerance_ms).",
+        choices=LOSS_UNITS,
+    )
     max_steps: Optional[int] = setting(None, "Stop after this many optimiser steps in total (unset: no cap).")
     seed: int = setting(0, "Seeds Python, NumPy, torch, the DataLoader generator and its workers.")
     val_every: int = setting(1, "Validate every this many epochs (and after the last); 0 disables validation.")

@@ -29,7 +29,7 @@ from mvsblocks.training.guard import NonFiniteError, StepGuard
 from mvsblocks.training.result import Progress, TrainResult
 from mvsblocks.training.run_folder import METRICS_FILE, append_metrics
 from mvsblocks.training.state import TrainState, build_state
-from mvsblocks.training.validation import check_ground_truth, move_batch, validate
+from mvsblocks.training.validation import batch_loss, check_ground_truth, move_batch, validate
 
 __all__ = ["METRICS_FILE", "NonFiniteError", "Progress", "TrainResult", "train"]
 
@@ -173,7 +173,7 @@ class _Run:
         state = self.state
         self.guard.snapshot()
         out = state.network(batch["imgs"], batch["proj_matrices"], batch["depth_values"])
-        loss, _ = state.loss_fn(out, batch["depth"], batch["mask"])
+        loss = batch_loss(state.loss_fn, out, batch, self.config.loss_units)
         state.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if not self.checked_gradients:
@@ -275,7 +275,9 @@ class _Run:
         if config.val_every <= 0 or not (every or self.stopped) or len(state.val_set) == 0:  # type: ignore[arg-type]
             return
         broadcast_buffers(state.model, ctx)
-        record.update(validate(state.model, state.loss_fn, val_loader(state.val_set, config, ctx), ctx))
+        record.update(
+            validate(state.model, state.loss_fn, val_loader(state.val_set, config, ctx), ctx, config.loss_units)
+        )
         self.records.append(record)
         if not ctx.is_main:
             return

@@ -19,10 +19,10 @@ from typing import Any
 
 import torch
 
-from mvsblocks.metrics import depth_errors, range_stats
+from mvsblocks.metrics import depth_errors, range_stats, tolerance_ms
 from mvsblocks.training.distributed import DistContext, all_reduce_sum
 
-__all__ = ["THRESHOLDS", "move_batch", "validate"]
+__all__ = ["THRESHOLDS", "batch_loss", "move_batch", "validate"]
 
 #: thresholds, in depth intervals, of the "within" metrics
 THRESHOLDS = (1, 2, 4)
@@ -50,11 +50,34 @@ def check_ground_truth(batch: Mapping[str, Any]) -> None:
         raise ValueError(f"a batch has no ground-truth `depth`/`mask`{where}; training needs depth maps")
 
 
+def batch_loss(loss_fn: torch.nn.Module, out: Any, batch: Mapping[str, Any], loss_units: str = "depth") -> torch.Tensor:
+    """``loss_fn``'s total on one batch, its depth errors in ``loss_units`` (``TrainConfig.loss_units``).
+
+    ``"pixels"`` passes ``scale_ms=tolerance_ms(batch["depth"], batch["proj_matrices"])``, one pixel of
+    reprojection at each stage's resolution.
+    """
+    if loss_units not in ("depth", "pixels"):
+        raise ValueError(f"`loss_units` must be 'depth' or 'pixels', got {loss_units!r}")
+    if loss_units == "depth":
+        loss, _ = loss_fn(out, batch["depth"], batch["mask"])
+    else:
+        loss, _ = loss_fn(
+            out, batch["depth"], batch["mask"], scale_ms=tolerance_ms(batch["depth"], batch["proj_matrices"])
+        )
+    return loss
+
+
 @torch.no_grad()
 def validate(
-    model: torch.nn.Module, loss_fn: torch.nn.Module, batches: Iterable[Mapping[str, Any]], ctx: DistContext
+    model: torch.nn.Module,
+    loss_fn: torch.nn.Module,
+    batches: Iterable[Mapping[str, Any]],
+    ctx: DistContext,
+    loss_units: str = "depth",
 ) -> dict[str, Any]:
     """Evaluate ``model`` (the unwrapped module, put in eval mode here and back after) over ``batches``.
+
+    ``val_loss`` is :func:`batch_loss` in ``loss_units``.
 
     Returns:
         ``{"val_loss", "mae", "within_1", "within_2", "within_4", "count", "nonfinite", "finite_mae", "stage1_coverage",
@@ -70,7 +93,7 @@ def validate(
             check_ground_truth(batch)
             batch = move_batch(batch, ctx.device)
             out = model(batch["imgs"], batch["proj_matrices"], batch["depth_values"])
-            loss, _ = loss_fn(out, batch["depth"], batch["mask"])
+            loss = batch_loss(loss_fn, out, batch, loss_units)
             _accumulate(sums, float(loss), out, batch, num_stages)
     finally:
         model.train(was_training)
