@@ -47,6 +47,14 @@ def test_pixel_units_are_the_disparity_error_of_rectified_stereo(z, delta):
     assert float(batch_loss(loss_fn, outputs, batch, "depth")) == pytest.approx(depth_units, rel=1e-6)
 
 
+@pytest.mark.parametrize(("z", "delta"), [(100.0, 0.5), (100.0, -30.0), (2000.0, 10.0)])
+def test_percent_units_are_the_error_over_one_percent_of_the_depth(z, delta):
+    batch, outputs = _stereo_batch(z, delta)
+    loss_fn = MultiStageDepthLoss(dlossw=(0.5, 1.0, 2.0), refined_weights=())
+    expected = sum(a * _smooth_l1(100.0 * delta / z) for a in (0.5, 1.0, 2.0))
+    assert float(batch_loss(loss_fn, outputs, batch, "percent")) == pytest.approx(expected, rel=1e-5)
+
+
 def test_pixel_units_are_free_of_the_scene_scale():
     loss_fn = MultiStageDepthLoss(dlossw=(0.5, 1.0, 2.0), refined_weights=())
     batch, outputs = _stereo_batch(100.0, 50.0)
@@ -59,14 +67,18 @@ def test_pixel_units_are_free_of_the_scene_scale():
 def test_the_flag_reaches_the_config_and_bad_units_are_refused():
     parser = argparse.ArgumentParser()
     add_train_arguments(parser)
-    for flags, units in ((["--loss-units", "pixels"], "pixels"), ([], "depth"), (["--loss-units", "depth"], "depth")):
+    for flags, units in (
+        (["--loss-units", "pixels"], "pixels"),
+        ([], "depth"),
+        (["--loss-units", "percent"], "percent"),
+    ):
         assert config_from_args(parser.parse_args(["--out", "x", *flags])).loss_units == units
     with pytest.raises(SystemExit):
         parser.parse_args(["--out", "x", "--loss-units", "mm"])
     with pytest.raises(ValueError, match="loss_units"):
         TrainConfig(loss_units="mm")
     batch, outputs = _stereo_batch(100.0, 1.0)
-    with pytest.raises(ValueError, match="`loss_units` must be 'depth' or 'pixels', got 'mm'"):
+    with pytest.raises(ValueError, match=r"`loss_units` must be one of \('depth', 'pixels', 'percent'\), got 'mm'"):
         batch_loss(MultiStageDepthLoss(), outputs, batch, "mm")
 
 

@@ -116,8 +116,8 @@ def tolerance_ms(
         >>> proj = torch.stack([E, torch.eye(4).repeat(2, 1, 1)], dim=1)
         >>> proj[:, 1, :3, :3] = K
         >>> tol = tolerance_ms({"stage1": torch.full((1, 4, 6), 500.0)}, {"stage1": proj[None]})
-        >>> float(tol["stage1"][0, 0, 0])  # z² / (f b)
-        250.0
+        >>> float(tol["stage1"][0, 0, 5]), float(tol["stage1"][0, 0, 0])  # z² / (f b); u = 0 - 2 px is outside
+        (250.0, inf)
     """
     out = {}
     for stage, depth in depth_ms.items():

@@ -53,10 +53,10 @@ RUN_LOCAL_KEYS = frozenset({"resume", "force", "max_steps", "device", "num_worke
 #: The :class:`DDRNetConfig` field names: the keys of the flat (legacy, command-line) form of ``model``.
 MODEL_KEYS = frozenset(f.name for f in dataclasses.fields(DDRNetConfig))
 
-#: Flat model options for which older trainers took ``None`` to mean "the default" (dropped when read).
 #: The units ``TrainConfig.loss_units`` takes.
-LOSS_UNITS = ("depth", "pixels")
+LOSS_UNITS = ("depth", "pixels", "percent")
 
+#: Flat model options for which older trainers took ``None`` to mean "the default" (dropped when read).
 LEGACY_NULLABLE = frozenset({"depth_loss_weights", "refined_loss_weights"})
 
 
@@ -201,7 +201,8 @@ class TrainConfig:
         "Unit of the depth errors in the loss: depth (scene units, CasMVSNet's loss) or pixels (each error over "
         "the depth change of one pixel of reprojection in the source view where depth moves it fastest, at the "
         "stage's resolution; the unit of the panel's bad-pixel rates, so that scenes of every scale and "
-        "baseline weigh alike; see mvsblocks.metrics.tolerance_ms).",
+        "baseline weigh alike; see mvsblocks.metrics.tolerance_ms) or percent (each error over 1 % of the true "
+        "depth: scale-free, but blind to the baseline).",
         choices=LOSS_UNITS,
     )
     max_steps: Optional[int] = setting(None, "Stop after this many optimiser steps in total (unset: no cap).")

@@ -20,6 +20,7 @@ from typing import Any
 import torch
 
 from mvsblocks.metrics import depth_errors, range_stats, tolerance_ms
+from mvsblocks.training.config import LOSS_UNITS
 from mvsblocks.training.distributed import DistContext, all_reduce_sum
 
 __all__ = ["THRESHOLDS", "batch_loss", "move_batch", "validate"]
@@ -54,16 +55,18 @@ def batch_loss(loss_fn: torch.nn.Module, out: Any, batch: Mapping[str, Any], los
     """``loss_fn``'s total on one batch, its depth errors in ``loss_units`` (``TrainConfig.loss_units``).
 
     ``"pixels"`` passes ``scale_ms=tolerance_ms(batch["depth"], batch["proj_matrices"])``, one pixel of
-    reprojection at each stage's resolution.
+    reprojection at each stage's resolution; ``"percent"`` passes 1 % of the true depth.
     """
-    if loss_units not in ("depth", "pixels"):
-        raise ValueError(f"`loss_units` must be 'depth' or 'pixels', got {loss_units!r}")
+    if loss_units not in LOSS_UNITS:
+        raise ValueError(f"`loss_units` must be one of {LOSS_UNITS}, got {loss_units!r}")
     if loss_units == "depth":
         loss, _ = loss_fn(out, batch["depth"], batch["mask"])
+        return loss
+    if loss_units == "pixels":
+        scale_ms = tolerance_ms(batch["depth"], batch["proj_matrices"])
     else:
-        loss, _ = loss_fn(
-            out, batch["depth"], batch["mask"], scale_ms=tolerance_ms(batch["depth"], batch["proj_matrices"])
-        )
+        scale_ms = {stage: 0.01 * depth for stage, depth in batch["depth"].items()}
+    loss, _ = loss_fn(out, batch["depth"], batch["mask"], scale_ms=scale_ms)
     return loss
 
 
