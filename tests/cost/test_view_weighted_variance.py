@@ -18,8 +18,6 @@ from mvsblocks.cost import (
     prepare_cost_volume,
     view_weighted_variance_aggregation,
 )
-from mvsblocks.geometry.homography import sample_source_view
-from mvsblocks.geometry.homography_grid import inside_mask
 from mvsblocks.models import DDRNet, DDRNetConfig
 from tests.cost.test_cost_volume import _rig
 from tests.cost.test_visible_variance import _integer_disparity_scene, _naive_over_seen_views, _wide_rig
@@ -119,18 +117,11 @@ def test_equal_weights_give_the_visible_view_variance():
     assert torch.allclose(weighted, 2 / 3 * delta.square(), atol=1e-12)  # var(r, r + δ, r - δ)
 
 
-def _seen_views(features, P, hyp):
-    """``(warped volume, seen)`` of each source view, as the cost volume hands them to the aggregator."""
-    prepared = prepare_cost_volume(features, P, "view_weighted_variance")
-    for view, (grid, in_front) in enumerate(prepared.grids_in_front(hyp), start=1):
-        yield sample_source_view(features[:, view], grid, True), inside_mask(grid, in_front)[:, None]
-
-
 def test_very_high_temperatures_tend_to_the_visible_view_variance():
     features, P, hyp = _wide_scene(6, 4)
     with torch.no_grad():
         visible = cost_volume(features, P, hyp, "visible_variance")
-        prepared_warps = list(_seen_views(features, P, hyp))
+        prepared_warps = list(prepare_cost_volume(features, P, "view_weighted_variance").seen_warped_views(hyp))
     hot = view_weighted_variance_aggregation(features[:, 0, :, None], iter(prepared_warps), 4, temperature=1e9)
     assert torch.allclose(hot, visible, atol=1e-9)
 

@@ -143,8 +143,13 @@ class PreparedCostVolume(NamedTuple):
         for view, grid in enumerate(self.grids(hypotheses), start=1):
             yield sample_source_view(self.features[:, view], grid, self.align_corners)
 
-    def _seen_warped_views(self, hypotheses: torch.Tensor) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
-        """Yield ``(warped volume (B, C, D, H, W), seen (B, 1, D, H, W))`` of each source view in turn."""
+    def seen_warped_views(self, hypotheses: torch.Tensor) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        """Yield ``(warped volume (B, C, D, H, W), seen (B, 1, D, H, W))`` of each source view in turn.
+
+        What the visible-view aggregators (``visible_variance_aggregation``, ``view_weighted_variance_aggregation``)
+        take as their ``views``; ``seen`` is where the sample lies in front of the source camera and inside its
+        image. Only one view's volume is alive at a time unless the caller keeps them.
+        """
         for view, (grid, in_front) in enumerate(self.grids_in_front(hypotheses), start=1):
             seen = inside_mask(grid, in_front)[:, None]
             yield sample_source_view(self.features[:, view], grid, self.align_corners), seen
@@ -172,10 +177,10 @@ class PreparedCostVolume(NamedTuple):
         if self.aggregation == "variance":
             return variance_aggregation(self.ref, views, V, out=out, inplace=inplace, ref_square=self.ref_square)
         if self.aggregation == "visible_variance":
-            seen_views = self._seen_warped_views(hypotheses)
+            seen_views = self.seen_warped_views(hypotheses)
             return visible_variance_aggregation(self.ref, seen_views, V, out, inplace, self.ref_square)
         if self.aggregation == "view_weighted_variance":
-            seen_views = self._seen_warped_views(hypotheses)
+            seen_views = self.seen_warped_views(hypotheses)
             return view_weighted_variance_aggregation(self.ref, seen_views, V, out, self.ref_square)
         return groupwise_correlation(self.ref, views, V, self.groups, out=out, inplace=inplace)
 
