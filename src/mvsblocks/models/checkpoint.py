@@ -68,10 +68,15 @@ def state_dict_of(payload: Any, source: str) -> dict[str, Any]:
     """The model state dict inside ``payload`` (``{'model': sd, ...}`` or ``sd`` itself), checked.
 
     Raises:
-        CheckpointError: ``payload`` holds no dict of dense tensors, or more than :data:`MAX_ENTRIES`
-            (``source`` names it in the message).
+        CheckpointError: ``payload`` holds no dict of dense tensors (a ``model`` entry that is no dict is
+            named as such), or more than :data:`MAX_ENTRIES` (``source`` names it in the message).
     """
-    if isinstance(payload, Mapping) and isinstance(payload.get("model"), Mapping):
+    if isinstance(payload, Mapping) and "model" in payload:
+        if not isinstance(payload["model"], Mapping):
+            kind = "None" if payload["model"] is None else f"a {type(payload['model']).__name__}"
+            raise CheckpointError(
+                f"{source}: its `model` entry is {kind}, not a state dict (a dict of parameter names to tensors)"
+            )
         payload = payload["model"]
     if not isinstance(payload, Mapping) or not payload:
         raise CheckpointError(f"{source} holds no state dict (expected a dict of tensors or {{'model': ...}})")

@@ -28,6 +28,7 @@ import os
 import random
 import re
 import secrets
+import zipfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any, Optional, Union
@@ -245,7 +246,8 @@ def read_training_checkpoint(
     """Read a checkpoint written by the trainer (``weights_only=True``), verify it and check it can be resumed.
 
     ``path`` may be a run folder: its latest checkpoint is read. ``mmap=True`` maps the tensors instead
-    of reading them. The ``sha256`` checksum is verified (a checkpoint without one, from an older
+    of reading them (a legacy, non-zip file, ``torch.save(..., _use_new_zipfile_serialization=False)``,
+    cannot be mapped: it is read whole). The ``sha256`` checksum is verified (a checkpoint without one, from an older
     version, loads with a ``UserWarning``).
 
     Raises:
@@ -259,15 +261,16 @@ def read_training_checkpoint(
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint to resume from not found: {path}")
     try:
-        payload = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap)
+        payload = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap and zipfile.is_zipfile(path))
     except Exception as error:
         raise ValueError(f"{path} is not a loadable torch checkpoint (weights_only=True): {error}") from error
     required = ("epoch", "step", "model", "optimizer", "scheduler", "config", "train_config")
     missing = [k for k in required if not isinstance(payload, Mapping) or k not in payload]
     if missing:
         raise ValueError(
-            f"{path} cannot be resumed: it lacks {missing} (an official or weights-only checkpoint? "
-            "load it with mvsblocks.models.load_official_checkpoint instead)"
+            f"{path} cannot be resumed: it lacks {missing}, so it is no checkpoint of mvsblocks train (an official "
+            f"or weights-only checkpoint?); start a new run from its weights with --init-weights {path}, or load "
+            "it with mvsblocks.models.load_official_checkpoint"
         )
     verify_checksum(payload, str(path))
     payload = dict(payload)

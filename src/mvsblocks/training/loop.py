@@ -27,6 +27,7 @@ from mvsblocks.training.data import StepClock, train_loader, val_loader
 from mvsblocks.training.distributed import all_reduce_sum, barrier, broadcast_buffers, setup, teardown
 from mvsblocks.training.guard import NonFiniteError, StepGuard
 from mvsblocks.training.result import Progress, TrainResult
+from mvsblocks.training.resumed import recorded_config
 from mvsblocks.training.run_folder import METRICS_FILE, append_metrics
 from mvsblocks.training.state import TrainState, build_state
 from mvsblocks.training.validation import batch_loss, check_ground_truth, move_batch, validate
@@ -299,6 +300,7 @@ class _Run:
             return path
         position = (self.epoch, self.complete, self.done, state.step)
         extra = {"epoch_totals": self.totals, "skipped_steps": state.skipped}
-        payload = ckpt.checkpoint_payload(state.model, state.optimizer, state.scheduler, self.config, position, extra)
+        recorded = recorded_config(self.config, state.run_dir)
+        payload = ckpt.checkpoint_payload(state.model, state.optimizer, state.scheduler, recorded, position, extra)
         self.last_checkpoint = ckpt.atomic_save(payload, path, force=self.config.force)
         return path

@@ -2,7 +2,9 @@
 
 A fresh run refuses a non-empty folder, and a resumed run refuses to overwrite checkpoints newer than the
 one it resumed, unless ``force``. ``config.json`` is the run's :class:`TrainConfig` as
-``settings.to_plain`` writes it (nested), a file ``--config`` accepts as is; ``metrics.jsonl`` gets one
+``settings.to_plain`` writes it (nested), a file ``--config`` accepts as is: what the run records
+(:func:`~mvsblocks.training.resumed.recorded_config`, as each checkpoint's ``train_config``), rewritten
+when a resumed run changes an option it may change; ``metrics.jsonl`` gets one
 line per epoch (with the validation metrics when it was validated), always valid JSON: a non-finite
 number is written as ``null`` and its key listed under ``"nonfinite"``. A resumed run first drops the
 lines after the position it resumed (they belong to the abandoned continuation) and the temporary files
@@ -26,6 +28,7 @@ from typing import Any, Optional
 from mvsblocks.settings import to_plain
 from mvsblocks.training import checkpoint as ckpt
 from mvsblocks.training.config import TrainConfig
+from mvsblocks.training.resumed import recorded_config
 
 __all__ = [
     "CONFIG_FILE",
@@ -65,15 +68,18 @@ def check_run_folder(config: TrainConfig, run_dir: Optional[Path], resume: Optio
 def prepare_run_folder(config: TrainConfig, run_dir: Path, resumed_at: Optional[tuple[int, int]] = None) -> None:
     """Create ``run_dir`` and remove the trainer's stale temporary files.
 
-    A fresh run writes ``config.json`` and starts ``metrics.jsonl`` anew; a resumed one (at the position
-    key ``resumed_at``, see :func:`~mvsblocks.training.checkpoint.position_key`) keeps the metrics up to it.
+    Every run writes ``config.json`` (what it records, :func:`~mvsblocks.training.resumed.recorded_config`);
+    a fresh run starts ``metrics.jsonl`` anew, a resumed one (at the position key ``resumed_at``, see
+    :func:`~mvsblocks.training.checkpoint.position_key`) keeps the metrics up to it.
     """
     run_dir.mkdir(parents=True, exist_ok=True)
     for stale in ckpt.stale_temporaries(run_dir):
         logger.warning("removing %s, left by an interrupted save", stale)
         stale.unlink(missing_ok=True)
+    ckpt.atomic_write_text(
+        json.dumps(to_plain(recorded_config(config, run_dir)), indent=2) + "\n", run_dir / CONFIG_FILE
+    )
     if config.resume is None:
-        ckpt.atomic_write_text(json.dumps(to_plain(config), indent=2) + "\n", run_dir / CONFIG_FILE)
         (run_dir / METRICS_FILE).unlink(missing_ok=True)
     elif resumed_at is not None:
         truncate_metrics(run_dir, resumed_at)

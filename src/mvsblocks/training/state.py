@@ -28,6 +28,7 @@ from mvsblocks.training.config import TrainConfig
 from mvsblocks.training.data import build_datasets, steps_per_epoch, train_sampler
 from mvsblocks.training.distributed import DistContext, barrier
 from mvsblocks.training.initial_weights import config_differences, load_initial_weights
+from mvsblocks.training.resumed import check_resumed_options
 from mvsblocks.training.run_folder import check_run_folder, prepare_run_folder
 
 __all__ = ["TrainState", "build_state"]
@@ -78,7 +79,7 @@ def build_state(config: TrainConfig, ctx: DistContext) -> TrainState:
     Raises:
         FileExistsError, FileNotFoundError, ValueError: see :func:`mvsblocks.training.train`.
     """
-    resume, run_dir = _open_run_folder(config, ctx)
+    config, resume, run_dir = _open_run_folder(config, ctx)
     model, loss_fn, optimizer, scheduler = _build_model(config, ctx, resume)
     position = _restore(config, ctx, (model, optimizer, scheduler), resume) if resume is not None else (0, 0, 0)
     progress = _resumed_progress(resume, ctx) if resume is not None else (0, None, {})
@@ -99,15 +100,23 @@ def build_state(config: TrainConfig, ctx: DistContext) -> TrainState:
     return state
 
 
-def _open_run_folder(config: TrainConfig, ctx: DistContext) -> tuple[Optional[dict[str, Any]], Optional[Path]]:
-    """Read the checkpoint to resume (if any), pick and check the run folder; every rank waits."""
+def _open_run_folder(
+    config: TrainConfig, ctx: DistContext
+) -> tuple[TrainConfig, Optional[dict[str, Any]], Optional[Path]]:
+    """Read the checkpoint to resume (if any) and check the options against it, pick and check the run folder.
+
+    Returns the options (a resumed run's: :func:`~mvsblocks.training.resumed.check_resumed_options`), the
+    checkpoint and the run folder; every rank waits.
+    """
     if config.sync_bn and ctx.distributed and ctx.device.type == "cpu":
         raise ValueError("--sync-bn needs CUDA (SyncBatchNorm does not synchronise CPU tensors); drop it on the CPU")
     resume = ckpt.read_training_checkpoint(config.resume) if config.resume else None
+    if resume is not None:
+        config = check_resumed_options(config, resume)
     run_dir = Path(config.out) if config.out else (Path(resume["path"]).parent if resume else None)
     check_run_folder(config, run_dir, resume)
     barrier(ctx)  # every rank has checked the folder before rank 0 writes into it
-    return resume, run_dir
+    return config, resume, run_dir
 
 
 def _seed_everything(seed: int) -> None:
