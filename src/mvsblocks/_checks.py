@@ -27,10 +27,13 @@ __all__ = [
     "check_floating",
     "check_increasing",
     "check_invertible",
+    "check_like",
     "check_nonempty",
     "check_positive",
     "check_positive_int",
+    "check_real",
     "check_rules",
+    "check_same_shape",
     "check_shape",
     "check_tensor",
     "format_shape",
@@ -72,10 +75,56 @@ def check_dim_size(x: torch.Tensor, name: str, dim: int, size: int, letter: str,
         )
 
 
+def check_same_shape(x: torch.Tensor, name: str, ref: torch.Tensor, ref_name: str, letters: Sequence[str]) -> None:
+    """Raise ``ValueError`` unless ``x`` has the shape of ``ref`` (an argument it must agree with).
+
+    Example:
+        >>> check_same_shape(torch.ones(1, 8, 10), "uncertainty", torch.ones(1, 4, 5), "depth", "Bhw")
+        Traceback (most recent call last):
+        ...
+        ValueError: `uncertainty` must have the shape of `depth`, (B, h, w)=(1, 4, 5), got (1, 8, 10)
+    """
+    check_tensor(x, name)
+    if tuple(x.shape) != tuple(ref.shape):
+        raise ValueError(
+            f"`{name}` must have the shape of `{ref_name}`, {format_shape(letters)}={tuple(ref.shape)}, "
+            f"got {tuple(x.shape)}"
+        )
+
+
+def check_like(x: torch.Tensor, name: str, ref: torch.Tensor, ref_name: str) -> None:
+    """Raise unless ``x`` has the dtype (``TypeError``) and the device (``ValueError``) of ``ref``.
+
+    For arguments that are combined with each other (``K @ E``), so that a mixed call fails here, naming
+    both, rather than deep inside a matrix product.
+
+    Example:
+        >>> check_like(torch.eye(4), "extrinsics", torch.eye(3).double(), "intrinsics")
+        Traceback (most recent call last):
+        ...
+        TypeError: `extrinsics` has dtype torch.float32 but `intrinsics` has torch.float64 (cast one with .to())
+    """
+    check_tensor(x, name)
+    if x.dtype != ref.dtype:
+        raise TypeError(f"`{name}` has dtype {x.dtype} but `{ref_name}` has {ref.dtype} (cast one with .to())")
+    if x.device != ref.device:
+        raise ValueError(f"`{name}` is on {x.device} but `{ref_name}` is on {ref.device}: they must share a device")
+
+
 def check_floating(x: torch.Tensor, name: str) -> None:
-    """Raise ``TypeError`` unless ``x`` has a floating-point dtype."""
+    """Raise ``TypeError`` unless ``x`` has a (real) floating-point dtype: not bool, integer or complex."""
     if not x.is_floating_point():
         raise TypeError(f"`{name}` must be a floating-point tensor, got dtype {x.dtype}")
+
+
+def check_real(x: torch.Tensor, name: str, *, allow_bool: bool = False) -> None:
+    """Raise ``TypeError`` unless ``x`` holds real numbers (integer or floating; bool only if ``allow_bool``)."""
+    check_tensor(x, name)
+    if x.dtype == torch.bool and allow_bool:
+        return
+    if x.dtype == torch.bool or x.is_complex():
+        kind = "a bool or real number" if allow_bool else "a real number"
+        raise TypeError(f"`{name}` must be {kind} tensor (integer or floating point), got dtype {x.dtype}")
 
 
 def _tracing() -> bool:

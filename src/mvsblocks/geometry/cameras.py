@@ -11,6 +11,8 @@ Convention:
       ``[..., 1, :3, :3]`` is ``K`` at that stage's resolution.
     - Valid cameras (checked by every public function here, see :mod:`mvsblocks.geometry.validation`):
       finite, ``fx, fy > 0``, ``K``'s last row ``[0, 0, 1]``, ``E``'s last row ``[0, 0, 0, 1]``, invertible.
+    - ``K`` and ``E`` are combined, so they must share one floating dtype and one device (checked where they
+      are passed in, naming both; cast with ``.to()``).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import Union
 
 import torch
 
-from mvsblocks._checks import check_choice, check_floating, check_nonempty, check_rules, check_shape
+from mvsblocks._checks import check_choice, check_floating, check_like, check_nonempty, check_rules, check_shape
 from mvsblocks.geometry.validation import check_layout_shape, extrinsics_rules, intrinsics_rules
 
 __all__ = [
@@ -70,6 +72,7 @@ def projection_matrices(
     """
     check_layout_shape(intrinsics, "intrinsics", ["*", "3", "3"])
     check_layout_shape(extrinsics, "extrinsics", ["*", "4", "4"])
+    check_like(extrinsics, "extrinsics", intrinsics, "intrinsics")
     if check_values:
         _check_cameras(intrinsics, extrinsics, ("intrinsics", "extrinsics"))
     proj = extrinsics.clone()
@@ -120,6 +123,7 @@ def relative_pose(
     """
     check_layout_shape(ref_extrinsics, "ref_extrinsics", ["*", "4", "4"])
     check_layout_shape(src_extrinsics, "src_extrinsics", ["*", "4", "4"])
+    check_like(src_extrinsics, "src_extrinsics", ref_extrinsics, "ref_extrinsics")
     if check_values:
         check_rules(
             extrinsics_rules(ref_extrinsics, "ref_extrinsics") + extrinsics_rules(src_extrinsics, "src_extrinsics")
@@ -166,9 +170,10 @@ class Cameras:
         extrinsics: world→camera ``(B, V, 4, 4)``, OpenCV axes.
 
     Raises:
-        ValueError: wrong shapes, ``B`` or ``V`` of 0, or invalid values (non-finite, ``fx`` or ``fy``
-            not positive, a wrong last row, a singular matrix; one device sync per construction).
-        TypeError: non-floating tensors.
+        ValueError: wrong shapes, ``B`` or ``V`` of 0, tensors on two devices, or invalid values
+            (non-finite, ``fx`` or ``fy`` not positive, a wrong last row, a singular matrix; one device sync
+            per construction).
+        TypeError: non-floating tensors, or two dtypes (``Cameras(K.double(), E.float())``).
 
     Convention:
         See :mod:`mvsblocks.geometry.cameras`: pixel centres at integer coordinates, depth is camera z.
@@ -195,6 +200,7 @@ class Cameras:
         check_layout_shape(self.extrinsics, "extrinsics", ["B", "V", "4", "4"])
         check_floating(self.intrinsics, "intrinsics")
         check_floating(self.extrinsics, "extrinsics")
+        check_like(self.extrinsics, "extrinsics", self.intrinsics, "intrinsics")
         if self.intrinsics.shape[:2] != self.extrinsics.shape[:2]:
             raise ValueError(
                 f"`intrinsics` (B, V)={tuple(self.intrinsics.shape[:2])} and `extrinsics` "

@@ -2,7 +2,8 @@
 
 Convention:
     Depth is camera z in scene units; pixel centres sit at integer coordinates; extrinsics are
-    world→camera ``(B, 4, 4)`` with OpenCV axes.
+    world→camera ``(B, 4, 4)`` with OpenCV axes. The depth (or points), ``K`` and ``E`` are combined, so
+    they must share one floating dtype and device: another one raises at the call, naming both arguments.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import torch
 from kornia.geometry import create_meshgrid
 from kornia.geometry.linalg import transform_points
 
-from mvsblocks._checks import check_dim_size, check_floating, check_rules, check_shape
+from mvsblocks._checks import check_dim_size, check_floating, check_like, check_rules, check_shape
 from mvsblocks.geometry.cameras import relative_pose
 from mvsblocks.geometry.validation import check_layout_shape, extrinsics_rules, intrinsics_rules
 
@@ -25,6 +26,8 @@ def _check_camera(data: torch.Tensor, name: str, intrinsics: torch.Tensor, extri
         check_floating(tensor, arg)
     check_dim_size(intrinsics, "intrinsics", 0, data.shape[0], "B", name)
     check_dim_size(extrinsics, "extrinsics", 0, data.shape[0], "B", name)
+    check_like(intrinsics, "intrinsics", data, name)
+    check_like(extrinsics, "extrinsics", data, name)
     check_rules(intrinsics_rules(intrinsics) + extrinsics_rules(extrinsics))
 
 

@@ -16,7 +16,7 @@ from typing import Optional
 import torch
 from torch import nn
 
-from mvsblocks._checks import check_dim_size, check_floating, check_shape
+from mvsblocks._checks import check_dim_size, check_floating, check_same_shape, check_shape
 from mvsblocks.losses.masked import masked_smooth_l1
 from mvsblocks.losses.numerics import accumulation_dtype, check_nonnegative
 
@@ -24,13 +24,20 @@ __all__ = ["ClampRefinedDepthLoss", "clamp_refined_depth"]
 
 
 def _validate(probability: torch.Tensor, hypotheses: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> None:
+    """Shapes that agree with ``probability (B, D, H, W)``, and real floating-point dtypes (no bool, int, complex)."""
     check_shape(probability, "probability", ["B", "D", "H", "W"])
     check_shape(hypotheses, "hypotheses", ["B", "D"], ["B", "D", "H", "W"])
     check_floating(probability, "probability")
-    check_dim_size(hypotheses, "hypotheses", 1, probability.shape[1], "D", "probability")
+    check_floating(hypotheses, "hypotheses")
+    if hypotheses.dim() == 4:
+        check_same_shape(hypotheses, "hypotheses", probability, "probability", ("B", "D", "H", "W"))
+    else:
+        check_dim_size(hypotheses, "hypotheses", 0, probability.shape[0], "B", "probability")
+        check_dim_size(hypotheses, "hypotheses", 1, probability.shape[1], "D", "probability")
     expected = (probability.shape[0], *probability.shape[2:])
     for name, bound in (("lo", lo), ("hi", hi)):
         check_shape(bound, name, ["B", "H", "W"])
+        check_floating(bound, name)
         if tuple(bound.shape) != expected:
             raise ValueError(
                 f"`{name}` must have shape (B, H, W)={expected} like `probability`, got {tuple(bound.shape)}"
@@ -106,7 +113,9 @@ def clamp_refined_depth(
         float16/bfloat16 volumes give the float32 result (and ``eps`` does not underflow).
 
     Raises:
-        ValueError: bad shapes, or a negative/non-finite ``eps`` or ``soft_temperature``.
+        ValueError: bad shapes (``hypotheses``, ``lo`` and ``hi`` must agree with ``probability``), or a
+            negative/non-finite ``eps`` or ``soft_temperature``.
+        TypeError: a tensor that is not real floating point (bool, integer or complex hypotheses or bounds).
 
     Convention:
         A degenerate range ``lo == hi`` gives ``lo``. So does an inverted one, ``lo > hi``, as in the

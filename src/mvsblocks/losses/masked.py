@@ -11,7 +11,7 @@ from typing import Optional
 import torch
 import torch.nn.functional as F
 
-from mvsblocks._checks import check_floating, check_shape
+from mvsblocks._checks import check_floating, check_real, check_shape
 from mvsblocks.losses.numerics import accumulation_dtype, check_nonnegative, valid_depth_mask
 
 __all__ = ["masked_smooth_l1"]
@@ -37,8 +37,9 @@ def masked_smooth_l1(
 
     Args:
         estimate: ``(B, H, W)`` predicted depth (floating point).
-        target: ``(B, H, W)`` ground truth.
-        mask: ``(B, H, W)`` bool or float (valid where > 0.5).
+        target: ``(B, H, W)`` ground truth: floating point, or integer depths (e.g. a ``uint16`` map in
+            millimetres), upcast to the accumulation dtype; bool and complex are refused.
+        mask: ``(B, H, W)`` bool or real numbers (valid where > 0.5); complex is refused.
         beta: the smooth-L1 threshold, a finite number ``>= 0`` (0 gives L1), in the unit of the error.
         scale: ``(B, H, W)`` per-pixel unit of the error, or ``None`` (depth units): the loss is then the
             smooth-L1 of ``(estimate - target) / scale``, and a pixel whose ``scale`` is not finite and
@@ -47,6 +48,11 @@ def masked_smooth_l1(
     Returns:
         A scalar loss of dtype ``accumulation_dtype(estimate, target)``: the promoted dtype of the
         inputs, at least float32.
+
+    Raises:
+        ValueError: ``target``, ``mask`` or ``scale`` of another shape than ``estimate``, or a bad ``beta``.
+        TypeError: ``estimate`` or ``scale`` not floating point, ``target`` not real numbers, ``mask`` not bool
+            or real numbers.
 
     Example:
         >>> est = torch.zeros(1, 2, 2, requires_grad=True)
@@ -61,6 +67,8 @@ def masked_smooth_l1(
     """
     check_shape(estimate, "estimate", ["*"])
     check_floating(estimate, "estimate")
+    check_real(target, "target")
+    check_real(mask, "mask", allow_bool=True)
     beta = check_nonnegative(beta, "beta")
     shapes = {"target": target, "mask": mask} | ({} if scale is None else {"scale": scale})
     for name, tensor in shapes.items():

@@ -14,6 +14,9 @@ output size.
 size (maps upsampled bilinearly, ``align_corners=False``), clamped to the scene's ``[min, max]`` when
 the sampler clamps, and sampled with ``D_k`` uniformly spaced hypotheses, spacing ``(hi - lo) / (D_k - 1)``.
 
+:func:`check_previous_stage` checks what a sampler is given at its boundary: the previous stage's maps must
+agree with each other and with the scene in ``B``, ``h``, ``w`` (and ``D``), and be real floating point.
+
 Convention:
     ``r_k`` is the stage's interval ratio (4, 2, 1 on DTU) and ``Δ0`` the scene's base interval
     (:class:`mvsblocks.ranges.SceneRange`), both per batch item. Depth maps are ``(B, H, W)``.
@@ -29,10 +32,18 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mvsblocks._checks import check_positive_int
+from mvsblocks._checks import check_dim_size, check_floating, check_positive_int, check_same_shape, check_shape
 from mvsblocks.ranges.scene import SceneRange, uniform_hypotheses
 
-__all__ = ["DepthRangeSampler", "PreviousStage", "RangeSample", "RelativeRange", "stage_interval", "upsample_map"]
+__all__ = [
+    "DepthRangeSampler",
+    "PreviousStage",
+    "RangeSample",
+    "RelativeRange",
+    "check_previous_stage",
+    "stage_interval",
+    "upsample_map",
+]
 
 
 class PreviousStage(NamedTuple):
@@ -49,6 +60,55 @@ class PreviousStage(NamedTuple):
     probability: torch.Tensor
     hypotheses: torch.Tensor
     uncertainty: Optional[torch.Tensor] = None
+
+
+def _check_volume(prev: PreviousStage) -> None:
+    """``probability (B, D, h, w)`` and ``hypotheses (B, D)``/``(B, D, h, w)`` agree with ``depth (B, h, w)``."""
+    depth = prev.depth
+    if prev.probability is not None:
+        check_shape(prev.probability, "prev.probability", ["B", "D", "h", "w"])
+        check_floating(prev.probability, "prev.probability")
+        for dim, letter in ((0, "B"), (2, "h"), (3, "w")):
+            check_dim_size(
+                prev.probability, "prev.probability", dim, depth.shape[max(dim - 1, 0)], letter, "prev.depth"
+            )
+    if prev.hypotheses is not None:
+        check_shape(prev.hypotheses, "prev.hypotheses", ["B", "D"], ["B", "D", "h", "w"])
+        check_floating(prev.hypotheses, "prev.hypotheses")
+        check_dim_size(prev.hypotheses, "prev.hypotheses", 0, depth.shape[0], "B", "prev.depth")
+        if prev.hypotheses.dim() == 4:
+            for dim, letter in ((2, "h"), (3, "w")):
+                check_dim_size(prev.hypotheses, "prev.hypotheses", dim, depth.shape[dim - 1], letter, "prev.depth")
+        if prev.probability is not None:
+            D = prev.probability.shape[1]
+            check_dim_size(prev.hypotheses, "prev.hypotheses", 1, D, "D", "prev.probability")
+
+
+def check_previous_stage(prev: PreviousStage, scene: SceneRange) -> None:
+    """Raise unless the maps of ``prev`` agree with each other and with ``scene`` (shapes only: no device sync).
+
+    ``depth`` must be ``(B, h, w)`` with the ``B`` of ``scene``; ``uncertainty`` its shape; ``probability``
+    ``(B, D, h, w)`` and ``hypotheses`` ``(B, D)`` or ``(B, D, h, w)`` of the same ``B, h, w`` and ``D``. Each
+    must be a real floating-point tensor (their dtypes may differ: they are promoted, e.g. under autocast).
+
+    Raises:
+        ValueError: a shape that disagrees, naming both arguments (``prev.uncertainty`` and ``prev.depth``).
+        TypeError: a bool, integer or complex map.
+
+    Example:
+        >>> scene = SceneRange.from_depth_values(torch.linspace(1.0, 2.0, 8)[None])
+        >>> check_previous_stage(PreviousStage(torch.ones(1, 4, 5), None, None, torch.ones(1, 8, 10)), scene)
+        Traceback (most recent call last):
+        ...
+        ValueError: `prev.uncertainty` must have the shape of `prev.depth`, (B, h, w)=(1, 4, 5), got (1, 8, 10)
+    """
+    check_shape(prev.depth, "prev.depth", ["B", "h", "w"])
+    check_floating(prev.depth, "prev.depth")
+    check_dim_size(prev.depth, "prev.depth", 0, scene.depth_min.shape[0], "B", "scene")
+    if prev.uncertainty is not None:
+        check_same_shape(prev.uncertainty, "prev.uncertainty", prev.depth, "prev.depth", ("B", "h", "w"))
+        check_floating(prev.uncertainty, "prev.uncertainty")
+    _check_volume(prev)
 
 
 class RangeSample(NamedTuple):
@@ -139,6 +199,7 @@ class RelativeRange(DepthRangeSampler):
         """
 
     def _bounds_at(self, prev: PreviousStage, scene: SceneRange, size: tuple[int, int]):
+        check_previous_stage(prev, scene)
         depth = upsample_map(prev.depth, size)
         below, above = self.half_widths(prev, scene, size)
         lo, hi = depth - below, depth + above

@@ -26,6 +26,7 @@ from mvsblocks.ranges.sampler_base import (
     PreviousStage,
     RangeSample,
     RelativeRange,
+    check_previous_stage,
     stage_interval,
     upsample_map,
 )
@@ -59,6 +60,7 @@ class FullRange(DepthRangeSampler):
         return RangeSample(planes[:, :, None, None].expand(B, D, *size), lo, hi)
 
     def bounds(self, prev: PreviousStage, scene: SceneRange) -> tuple[torch.Tensor, torch.Tensor]:
+        check_previous_stage(prev, scene)
         return self._range(scene, (prev.depth.shape[-2], prev.depth.shape[-1]))
 
     @staticmethod
