@@ -38,7 +38,6 @@ __all__ = [
     "LOSS_UNITS",
     "MODEL_KEYS",
     "PAPER_MILESTONE_FRACTIONS",
-    "RESUMABLE_KEYS",
     "RUN_LOCAL_KEYS",
     "TrainConfig",
     "lr_milestones",
@@ -50,12 +49,6 @@ PAPER_MILESTONE_FRACTIONS = (10 / 16, 12 / 16, 14 / 16)
 
 #: Options that belong to one invocation and are never inherited from a checkpoint on resume.
 RUN_LOCAL_KEYS = frozenset({"resume", "force", "max_steps", "device", "num_workers", "cache_mib", "kernels", "out"})
-
-#: Options a resumed run may change, besides :data:`RUN_LOCAL_KEYS`: how long and how it runs, not what it
-#: learns from. A resumed run applies them and records them (``config.json`` and its checkpoints); every other
-#: option (the data, its shapes, the optimisation, the seed, the model) must be the checkpoint's own.
-#: ``epochs`` keeps the checkpoint's LR milestones (with a warning); ``init_weights`` has its own rule.
-RESUMABLE_KEYS = RUN_LOCAL_KEYS | {"epochs", "val_every", "skip_nonfinite", "sync_bn", "init_weights"}
 
 #: The :class:`DDRNetConfig` field names: the keys of the flat (legacy, command-line) form of ``model``.
 MODEL_KEYS = frozenset(f.name for f in dataclasses.fields(DDRNetConfig))

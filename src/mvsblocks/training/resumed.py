@@ -5,7 +5,7 @@ seed and its model are the checkpoint's own. An option among those that differs 
 refused (naming each one, its stored value and the given one), whether it came from a flag, a ``--config``
 file or the library's :class:`~mvsblocks.training.TrainConfig`; so is another model configuration (see
 :func:`mvsblocks.training.state.build_state`). The options in
-:data:`~mvsblocks.training.config.RESUMABLE_KEYS` (the epoch count, the validation frequency,
+:data:`RESUMABLE_KEYS` (the epoch count, the validation frequency,
 ``skip_nonfinite``, ``sync_bn`` and the run-local ones) may change: they are applied, and recorded.
 
 What a run records, in ``config.json`` and in every checkpoint's ``train_config`` alike, is
@@ -27,9 +27,16 @@ from pathlib import Path
 from typing import Any, Optional
 
 from mvsblocks import settings
-from mvsblocks.training.config import RESUMABLE_KEYS, TrainConfig
+from mvsblocks.training.config import RUN_LOCAL_KEYS, TrainConfig
 
-__all__ = ["check_resumed_options", "recorded_config"]
+__all__ = ["RESUMABLE_KEYS", "check_resumed_options", "recorded_config"]
+
+#: Options a resumed run may change, besides :data:`~mvsblocks.training.config.RUN_LOCAL_KEYS`: how long and
+#: how it runs, not what it learns from. A resumed run applies and records them (``config.json`` and its
+#: checkpoints); every other option (the data, its shapes, the optimisation, the seed, the model) must be the
+#: checkpoint's own. ``epochs`` keeps the checkpoint's LR milestones (with a warning); ``init_weights`` has its
+#: own rule (unset, or the one the run started from).
+RESUMABLE_KEYS = RUN_LOCAL_KEYS | {"epochs", "val_every", "skip_nonfinite", "sync_bn", "init_weights"}
 
 #: the options of :class:`TrainConfig` a resumed run must keep (the model's are compared on their own)
 _KEPT_KEYS = frozenset(f.name for f in dataclasses.fields(TrainConfig)) - {"model"} - RESUMABLE_KEYS
@@ -83,7 +90,7 @@ def check_resumed_options(config: TrainConfig, resume: Mapping[str, Any]) -> Tra
     takes the checkpoint's, so that the run keeps recording what it started from.
 
     Raises:
-        ValueError: an option outside :data:`~mvsblocks.training.config.RESUMABLE_KEYS` differs from the
+        ValueError: an option outside :data:`RESUMABLE_KEYS` differs from the
             checkpoint's (the message names each, with both values), or the stored options are malformed.
     """
     path = Path(str(resume["path"]))
