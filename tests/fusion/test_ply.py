@@ -9,6 +9,7 @@ import plyfile
 import pytest
 import torch
 
+from mvsblocks.data.io import DataFormatError
 from mvsblocks.fusion import PointCloud, empty_cloud, read_ply, write_ply
 
 
@@ -112,6 +113,9 @@ def test_a_failed_write_leaves_no_file(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+HEADER = b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
+
+
 @pytest.mark.parametrize(
     ("content", "match"),
     [
@@ -127,14 +131,20 @@ def test_a_failed_write_leaves_no_file(tmp_path, monkeypatch):
          b"property float z\nend_header\n" + bytes(12), "truncated"),
         (b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\n"
          b"end_header\n1 2 3\n", "truncated"),
+        # parse errors of the values and of the header's properties
+        (HEADER + b"1 2 3\n4 abc 6\n", r"bad.ply: vertex 1: 'abc' is not a number"),
+        (HEADER.replace(b"property float y", b"property float x"), r"bad.ply: .*property 'x' occurs more than once"),
+        (HEADER.replace(b"format ascii", b"format binary_little_endian").replace(b"float y", b"float x") + bytes(24),
+         r"bad.ply: .*property 'x' occurs more than once"),
+        (HEADER.replace(b"float z", b"uchar z") + b"1 2 3\n4 5 300\n", r"bad.ply: vertex 1: 300 does not fit"),
     ],
 )  # fmt: skip
 def test_malformed_files_are_refused_naming_the_file(tmp_path, content, match):
     path = tmp_path / "bad.ply"
     path.write_bytes(content)
-    with pytest.raises(ValueError, match=match) as error:
+    with pytest.raises(DataFormatError, match=match) as error:  # a ValueError
         read_ply(path)
-    assert str(path) in str(error.value)
+    assert error.value.path == path and str(path) in str(error.value)
 
 
 def test_truncating_a_written_file_is_detected(tmp_path):
@@ -151,3 +161,9 @@ def test_a_written_ply_gets_the_mode_of_an_ordinary_file(tmp_path):
     plain.write_text("x")
     assert (path.stat().st_mode & 0o777) == (plain.stat().st_mode & 0o777)
     assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+
+
+def test_ascii_values_read_back_exactly(tmp_path):
+    path = tmp_path / "ok.ply"
+    path.write_bytes(HEADER + b"1.5 -2 3e2\n4 5 6\n")
+    assert read_ply(path).points.tolist() == [[1.5, -2.0, 300.0], [4.0, 5.0, 6.0]]

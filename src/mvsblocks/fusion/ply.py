@@ -4,7 +4,8 @@
 properties are ``x y z`` (``float``), optionally ``nx ny nz`` (``float``), then ``red green blue``
 (``uchar``) — the layout Open3D writes, read by Open3D, MeshLab, CloudCompare, plyfile and trimesh.
 :func:`read_ply` parses the header itself and reads the vertex element into a numpy structured array
-(binary little/big endian or ascii; scalar properties; other elements may follow the vertices).
+(binary little/big endian or ascii; scalar properties; other elements may follow the vertices). Every
+malformed file raises :class:`~mvsblocks.data.io.errors.DataFormatError` naming it.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Union
 import numpy as np
 import torch
 
+from mvsblocks.data.io.errors import DataFormatError
 from mvsblocks.fusion.types import PointCloud, check_cloud
 
 __all__ = ["PLY_TYPES", "read_ply", "write_ply"]
@@ -121,13 +123,26 @@ def _publish(temporary: str, path: Path, overwrite: bool) -> None:
     os.unlink(temporary)
 
 
-def _parse_header(path: Path, raw: bytes) -> tuple[str, list[tuple[str, int, list[tuple[str, str]]]], int]:
-    """``(byte order, [(element, count, [(property, type code)])], data offset)`` of a PLY file."""
+def _header_lines(path: Path, raw: bytes) -> tuple[list[str], int]:
+    """The header lines after ``ply`` and the offset of the data."""
     end = raw.find(b"end_header")
     if not raw.startswith(b"ply") or end < 0:
-        raise ValueError(f"{path}: not a PLY file (no 'ply' magic or no 'end_header' in the first 64 KiB)")
+        raise DataFormatError(path, "not a PLY file (no 'ply' magic or no 'end_header' in the first 64 KiB)")
     offset = raw.index(b"\n", end) + 1 if b"\n" in raw[end:] else len(raw)
-    lines = raw[:end].decode("ascii", errors="replace").replace("\r", "").split("\n")[1:]
+    return raw[:end].decode("ascii", errors="replace").replace("\r", "").split("\n")[1:], offset
+
+
+def _add_property(path: Path, element: tuple[str, int, list[tuple[str, str]]], name: str, kind: str, number: int):
+    if any(name == known for known, _ in element[2]):
+        raise DataFormatError(
+            path, f"header line {number}: element {element[0]!r}: property {name!r} occurs more than once"
+        )
+    element[2].append((name, kind))
+
+
+def _parse_header(path: Path, raw: bytes) -> tuple[str, list[tuple[str, int, list[tuple[str, str]]]], int]:
+    """``(byte order, [(element, count, [(property, type code)])], data offset)`` of a PLY file."""
+    lines, offset = _header_lines(path, raw)
     order, elements = None, []
     for number, line in enumerate(lines, start=2):
         words = line.split()
@@ -138,42 +153,72 @@ def _parse_header(path: Path, raw: bytes) -> tuple[str, list[tuple[str, int, lis
         elif words[0] == "element" and len(words) == 3 and words[2].isdigit():
             elements.append((words[1], int(words[2]), []))
         elif words[0] == "property" and len(words) == 3 and words[1] in PLY_TYPES and elements:
-            elements[-1][2].append((words[2], PLY_TYPES[words[1]]))
+            _add_property(path, elements[-1], words[2], PLY_TYPES[words[1]], number)
         elif words[0] == "property" and len(words) == 5 and words[1] == "list" and elements:
-            elements[-1][2].append((words[4], "list"))
+            _add_property(path, elements[-1], words[4], "list", number)
         else:
-            raise ValueError(f"{path}: malformed PLY header line {number}: {line!r}")
+            raise DataFormatError(path, f"malformed PLY header line {number}: {line!r}")
     if order is None:
-        raise ValueError(f"{path}: the PLY header has no valid 'format' line")
+        raise DataFormatError(path, "the PLY header has no valid 'format' line")
     return order, elements, offset
+
+
+def _ascii_values(path: Path, words: list[bytes], names: tuple[str, ...]) -> np.ndarray:
+    """The ascii values as float64 ``(count, len(names))``; a word that is no number is named with its vertex."""
+    try:
+        return np.array(words, dtype=np.float64).reshape(-1, len(names))
+    except ValueError:
+        pass
+    for index, word in enumerate(words):
+        try:
+            float(word)
+        except ValueError:
+            vertex, column = divmod(index, len(names))
+            text = word.decode("ascii", errors="replace")[:32]
+            raise DataFormatError(
+                path, f"vertex {vertex}: {text!r} is not a number (property {names[column]!r})"
+            ) from None
+    raise DataFormatError(path, "the ascii vertex values are not numbers")  # pragma: no cover - numpy agrees with float
+
+
+def _check_integers(path: Path, values: np.ndarray, name: str, dtype: np.dtype) -> None:
+    """Refuse ascii values that the integer property ``name`` cannot hold (instead of wrapping them)."""
+    info = np.iinfo(dtype)
+    bad = np.flatnonzero((values != np.round(values)) | (values < info.min) | (values > info.max))
+    if bad.size:
+        vertex = int(bad[0])
+        limits = f"integers in [{info.min}, {info.max}]"
+        raise DataFormatError(path, f"vertex {vertex}: {values[vertex]:g} does not fit property {name!r} ({limits})")
 
 
 def _vertex_data(path: Path, raw: bytes) -> np.ndarray:
     order, elements, offset = _parse_header(path, raw)
     if not elements or elements[0][0] != "vertex":
-        raise ValueError(f"{path}: the first PLY element must be 'vertex', got {[e[0] for e in elements]}")
+        raise DataFormatError(path, f"the first PLY element must be 'vertex', got {[e[0] for e in elements]}")
     _, count, properties = elements[0]
     if any(kind == "list" for _, kind in properties):
-        raise ValueError(f"{path}: list properties in the 'vertex' element are not supported")
+        raise DataFormatError(path, "list properties in the 'vertex' element are not supported")
     dtype = np.dtype([(name, ("<" if order == "=" else order) + kind) for name, kind in properties])
     if order == "=":
         words = raw[offset:].split()
         if len(words) < count * len(properties):
-            raise ValueError(f"{path}: truncated ascii PLY: {count} vertices declared")
-        table = np.array(words[: count * len(properties)], dtype=np.float64).reshape(count, len(properties))
+            raise DataFormatError(path, f"truncated ascii PLY: {count} vertices declared")
+        table = _ascii_values(path, words[: count * len(properties)], dtype.names)
         data = np.empty(count, dtype=dtype)
         for k, name in enumerate(dtype.names):
+            if dtype[name].kind in "iu":
+                _check_integers(path, table[:, k], name, dtype[name])
             data[name] = table[:, k]
         return data
     if len(raw) - offset < count * dtype.itemsize:
-        raise ValueError(f"{path}: truncated PLY: {count} vertices of {dtype.itemsize} bytes declared")
+        raise DataFormatError(path, f"truncated PLY: {count} vertices of {dtype.itemsize} bytes declared")
     return np.frombuffer(raw, dtype=dtype, count=count, offset=offset)
 
 
 def _columns(path: Path, data: np.ndarray, names: tuple[str, ...], kind: str) -> torch.Tensor:
     missing = [n for n in names if n not in data.dtype.names]
     if missing:
-        raise ValueError(f"{path}: the PLY vertices have no {', '.join(missing)} properties")
+        raise DataFormatError(path, f"the PLY vertices have no {', '.join(missing)} properties")
     values = np.stack([data[n] for n in names], axis=-1)
     if kind == "color" and values.dtype.kind == "f":
         values = np.clip(np.rint(values * 255.0), 0, 255)
@@ -195,8 +240,9 @@ def read_ply(path: PathLike) -> PointCloud:
         :class:`PointCloud` (float32 points and normals, uint8 colours).
 
     Raises:
-        ValueError: naming the file, when it is not a PLY file, its header is malformed, it is
-            truncated or it lacks ``x y z``.
+        DataFormatError: (a ``ValueError``) naming the file, when it is not a PLY file, its header is
+            malformed (a property given twice in an element, too), it is truncated, it lacks ``x y z``, or an
+            ascii value is no number or does not fit its integer property (naming the vertex).
     """
     path = Path(path)
     with open(path, "rb") as f:

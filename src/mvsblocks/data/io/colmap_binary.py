@@ -11,7 +11,8 @@ The layout is COLMAP's documented one (``src/colmap/scene/reconstruction_io.cc``
   uint8 r g b, float64 error, uint64 track_length``, then per track entry ``uint32 image_id,
   uint32 point2D_idx``.
 
-The values are checked as strictly as the TEXT reader checks them (:mod:`.colmap_text`); a malformed
+The values are checked as strictly as the TEXT reader checks them (:mod:`.colmap_text`; a camera's focal
+lengths and principal point by :func:`~.colmap_model.camera_problem`, naming the camera); a malformed
 or truncated file raises :class:`~mvsblocks.data.io.errors.DataFormatError` naming the file and the
 byte offset. :func:`read_sparse_model` reads whichever model a folder holds.
 """
@@ -33,6 +34,8 @@ from mvsblocks.data.io.colmap_model import (
     ColmapImage,
     ColmapModel,
     ColmapPoint3D,
+    camera_problem,
+    text_name_problem,
 )
 from mvsblocks.data.io.colmap_text import read_colmap_model
 from mvsblocks.data.io.errors import DataFormatError
@@ -120,10 +123,11 @@ def _camera(reader: _Reader) -> ColmapCamera:
         )
     if not (1 <= width <= _MAX_SIDE and 1 <= height <= _MAX_SIDE):
         reader.fail(f"camera {camera_id}: image size {width}x{height} is outside [1, {_MAX_SIDE}]")
-    params = reader.finite(reader.array("<f8", COLMAP_CAMERA_MODELS[model][0], "parameters"), f"the {model} parameters")
-    focal = params[:2] if model in ("PINHOLE", "OPENCV") else params[:1]
-    if not np.all(focal > 0):
-        reader.fail(f"camera {camera_id}: focal length(s) must be > 0, got {focal.tolist()}")
+    values = reader.array("<f8", COLMAP_CAMERA_MODELS[model][0], "parameters")
+    params = reader.finite(values, f"camera {camera_id}: the {model} parameters")
+    problem = camera_problem(model, width, height, params)
+    if problem is not None:
+        reader.fail(f"camera {camera_id}: {problem}")
     return ColmapCamera(int(camera_id), model, int(width), int(height), params.copy())
 
 
@@ -159,12 +163,26 @@ def _name(reader: _Reader) -> str:
     return check_relative(name, "image NAME", source=(reader.path, None))
 
 
-def _image(reader: _Reader) -> ColmapImage:
+def _check_text_name(reader: _Reader, image_id: int, name: str, offset: int) -> None:
+    """Refuse a name that COLMAP's TEXT format cannot hold, at the byte ``offset`` where it starts."""
+    problem = text_name_problem(name)
+    if problem is not None:
+        raise DataFormatError(
+            reader.path,
+            f"byte {offset}: image {image_id}: NAME {name!r} {problem}; COLMAP allows it, but the model is converted "
+            "through COLMAP's TEXT format, which cannot hold it: rename the image file and its entry in the model",
+        )
+
+
+def _image(reader: _Reader, text_names: bool = False) -> ColmapImage:
     image_id, *pose, camera_id = reader.take("I7dI", "IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID")
     pose = reader.finite(pose, f"image {image_id}: the pose")
     if not np.linalg.norm(pose[:4]) > 1e-12:
         reader.fail(f"image {image_id}: the quaternion must be non-zero, got {pose[:4].tolist()}")
+    start = reader.offset
     name = _name(reader)
+    if text_names:
+        _check_text_name(reader, image_id, name, start)
     number = reader.count("2D points", 24)
     points = reader.array(np.dtype([("xy", "<f8", 2), ("id", "<u8")]), number, "2D points")
     ids = points["id"].astype(np.int64)  # 2**64 - 1 wraps to -1, COLMAP's "no 3D point"
@@ -177,16 +195,24 @@ def _image(reader: _Reader) -> ColmapImage:
 def read_images_binary(path: PathLike) -> Dict[int, ColmapImage]:
     """Read COLMAP ``images.bin``.
 
+    A name is the bytes up to its NUL, exactly: spaces at either end and line breaks are kept, as COLMAP
+    stores them (:func:`read_sparse_model` refuses those a TEXT model cannot hold).
+
     Raises:
         FileNotFoundError: ``path`` does not exist.
         DataFormatError: (a ``ValueError``) a repeated id or name, a bad value, a name that would leave
             the image folder, or a truncated file, naming the file and byte offset.
     """
-    reader = _Reader(existing_file(path))
+    return _read_images(existing_file(path))
+
+
+def _read_images(path: Path, text_names: bool = False) -> Dict[int, ColmapImage]:
+    """:func:`read_images_binary`; ``text_names`` also refuses names a TEXT model cannot hold."""
+    reader = _Reader(path)
     images: Dict[int, ColmapImage] = {}
     names = set()
     for _ in range(reader.count("images", 73)):
-        image = _image(reader)
+        image = _image(reader, text_names)
         if image.image_id in images or image.name in names:
             reader.fail(f"image {image.image_id} ({image.name!r}) is listed twice")
         images[image.image_id] = image
@@ -251,10 +277,13 @@ def read_colmap_model_binary(sparse_dir: PathLike) -> ColmapModel:
         DataFormatError: (a ``ValueError``) a malformed file, or a reference to a camera, image or
             point that the model does not define.
     """
-    folder = Path(sparse_dir)
+    return _read_model(Path(sparse_dir))
+
+
+def _read_model(folder: Path, text_names: bool = False) -> ColmapModel:
     model = ColmapModel(
         read_cameras_binary(folder / "cameras.bin"),
-        read_images_binary(folder / "images.bin"),
+        _read_images(existing_file(folder / "images.bin"), text_names),
         read_points3d_binary(folder / "points3D.bin"),
     )
     _check_references(model, folder)
@@ -264,9 +293,15 @@ def read_colmap_model_binary(sparse_dir: PathLike) -> ColmapModel:
 def read_sparse_model(sparse_dir: PathLike) -> ColmapModel:
     """Read the COLMAP model in ``sparse_dir``: TEXT (``*.txt``) if ``cameras.txt`` exists, else BINARY.
 
+    The model is one the library can convert (through COLMAP's TEXT format, see
+    :mod:`mvsblocks.reconstruct.colmap_input`), so a BINARY model's image names must be ones a TEXT model
+    holds: a name that starts or ends with white space or holds a line break (legal in ``images.bin``) is
+    refused, naming ``images.bin``, the byte offset of the name and the image; read such a model with
+    :func:`read_colmap_model_binary`, which keeps every name as stored.
+
     Raises:
         FileNotFoundError: neither model is there (naming the files looked for).
-        DataFormatError: (a ``ValueError``) a malformed model.
+        DataFormatError: (a ``ValueError``) a malformed model, or a BINARY image name a TEXT model cannot hold.
 
     Example:
         >>> model = read_sparse_model("dense/sparse")  # doctest: +SKIP
@@ -275,5 +310,5 @@ def read_sparse_model(sparse_dir: PathLike) -> ColmapModel:
     if (folder / "cameras.txt").is_file():
         return read_colmap_model(folder)
     if (folder / "cameras.bin").is_file():
-        return read_colmap_model_binary(folder)
+        return _read_model(folder, text_names=True)
     raise FileNotFoundError(f"{folder} holds no COLMAP model: neither cameras.txt nor cameras.bin exists")

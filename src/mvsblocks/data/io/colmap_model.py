@@ -11,19 +11,22 @@ Convention:
 from __future__ import annotations
 
 import logging
-from typing import Dict, NamedTuple, Sequence, Tuple
+from typing import Dict, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
 __all__ = [
     "COLMAP_CAMERA_MODELS",
+    "FOCAL_RATIO_RANGE",
     "UNDISTORT_HINT",
     "ColmapCamera",
     "ColmapImage",
     "ColmapModel",
     "ColmapPoint3D",
+    "camera_problem",
     "colmap_intrinsics",
     "qvec_to_rotmat",
+    "text_name_problem",
 ]
 
 logger = logging.getLogger(__name__)
@@ -36,6 +39,10 @@ COLMAP_CAMERA_MODELS: Dict[str, Tuple[int, Tuple[int, ...]]] = {
     "RADIAL": (5, (3, 4)),  # f cx cy k1 k2
     "OPENCV": (8, (4, 5, 6, 7)),  # fx fy cx cy k1 k2 p1 p2
 }
+#: The focal lengths a camera may have, in units of its image's larger side: from a field of view of about
+#: 179.9° (1e-3) to one of about 0.006° (1e4). Anything outside is no camera but a corrupted value.
+FOCAL_RATIO_RANGE = (1e-3, 1e4)
+
 #: What to do about an unsupported or distorted camera (appended to the error messages).
 UNDISTORT_HINT = "undistort the images with `colmap image_undistorter`, which writes PINHOLE cameras"
 
@@ -94,6 +101,60 @@ class ColmapModel(NamedTuple):
     cameras: Dict[int, ColmapCamera]
     images: Dict[int, ColmapImage]
     points3d: Dict[int, ColmapPoint3D]
+
+
+def _focal_and_principal(model: str, params: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    if model in ("PINHOLE", "OPENCV"):
+        return params[:2], params[2:4]
+    return params[:1], params[1:3]
+
+
+def camera_problem(model: str, width: int, height: int, params: np.ndarray) -> Optional[str]:
+    """Why a camera's finite values are impossible, or ``None`` when they describe a camera.
+
+    The focal length(s) must be ``> 0`` and within :data:`FOCAL_RATIO_RANGE` times the larger image side;
+    the principal point must lie within the image widened by its size on each side
+    (``-W <= cx <= 2W``, ``-H <= cy <= 2H``): off-centre principal points are real (crops), absurd ones are not.
+
+    Example:
+        >>> camera_problem("PINHOLE", 64, 48, np.array([50.0, 50.0, 32.0, 24.0])) is None
+        True
+        >>> camera_problem("SIMPLE_PINHOLE", 64, 48, np.array([50.0, 1e9, 24.0]))
+        'principal point (1e+09, 24) is outside [-64, 128] x [-48, 96] (the image widened by its size on each side)'
+    """
+    focal, principal = _focal_and_principal(model, np.asarray(params, dtype=np.float64))
+    if not np.all(focal > 0):
+        return f"focal length(s) must be > 0, got {focal.tolist()}"
+    side = max(int(width), int(height))
+    low, high = (ratio * side for ratio in FOCAL_RATIO_RANGE)
+    if not np.all((focal >= low) & (focal <= high)):
+        shown = " ".join(f"{f:.6g}" for f in focal)
+        ratios = f"{FOCAL_RATIO_RANGE[0]:g} to {FOCAL_RATIO_RANGE[1]:g} times the larger side {side}"
+        return f"focal length(s) {shown} are outside [{low:g}, {high:g}] ({ratios})"
+    (cx, cy), (w, h) = principal, (int(width), int(height))
+    if not (-w <= cx <= 2 * w and -h <= cy <= 2 * h):
+        return (
+            f"principal point ({cx:.6g}, {cy:.6g}) is outside [{-w}, {2 * w}] x [{-h}, {2 * h}] (the image widened by "
+            "its size on each side)"
+        )
+    return None
+
+
+def text_name_problem(name: str) -> Optional[str]:
+    """Why COLMAP's TEXT format cannot hold the image name ``name``, or ``None`` when it can.
+
+    ``images.txt`` ends a name at the end of its line, and its lines are stripped: a name that starts or ends
+    with white space, or holds a line break, does not read back as itself (``images.bin`` holds any name).
+
+    Example:
+        >>> text_name_problem("a b.png") is None, text_name_problem("a.png ")
+        (True, 'starts or ends with white space')
+    """
+    if "\n" in name or "\r" in name:
+        return "holds a line break"
+    if name != name.strip():
+        return "starts or ends with white space"
+    return None
 
 
 def qvec_to_rotmat(qvec: Sequence[float]) -> np.ndarray:

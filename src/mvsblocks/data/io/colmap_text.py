@@ -6,7 +6,8 @@ The pixel and pose conventions of what is read are in :mod:`mvsblocks.data.io.co
 
 Every field is checked; a malformed file raises :class:`~mvsblocks.data.io.errors.DataFormatError`
 naming the file and line: ids that are not integers in ``[0, 2**32)`` (3D point ids up to ``2**63``)
-or that repeat, image sizes outside ``[1, 2**20]``, focal lengths that are not positive, poses,
+or that repeat, image sizes outside ``[1, 2**20]``, focal lengths that are not positive or absurd, principal
+points far off the image (:func:`~.colmap_model.camera_problem`; these name the camera too), poses,
 coordinates or errors that are not finite, a zero quaternion, colours that are not integers in
 ``[0, 255]``, image names that would leave the image folder (absolute, ``..``, NUL), a repeated image
 name, and (in :func:`read_colmap_model`) references to cameras, images or points the model lacks.
@@ -27,6 +28,7 @@ from mvsblocks.data.io.colmap_model import (
     ColmapImage,
     ColmapModel,
     ColmapPoint3D,
+    camera_problem,
 )
 from mvsblocks.data.io.errors import DataFormatError, parse_float, parse_int, read_text_lines
 from mvsblocks.data.io.paths import check_relative
@@ -54,6 +56,19 @@ def _unique(table: dict, key, number: int, what: str, path: Path) -> None:
         raise DataFormatError(path, f"{what} {key!r} is listed twice", line=number)
 
 
+def _camera_params(tokens: List[str], number: int, path: Path, camera: Tuple[int, str, int, int]) -> np.ndarray:
+    """The finite parameters of ``camera = (id, model, width, height)``, checked by :func:`camera_problem`."""
+    camera_id, model, width, height = camera
+    try:
+        params = _floats(tokens[4:], number, f"the {model} parameters", path)
+    except DataFormatError as error:
+        raise DataFormatError(path, f"{error.reason} (camera {camera_id})", line=number) from None
+    problem = camera_problem(model, width, height, params)
+    if problem is not None:
+        raise DataFormatError(path, f"{problem} (camera {camera_id})", line=number)
+    return params
+
+
 def _camera(tokens: List[str], number: int, path: Path) -> ColmapCamera:
     model = tokens[1].upper()
     if model not in COLMAP_CAMERA_MODELS:
@@ -62,17 +77,11 @@ def _camera(tokens: List[str], number: int, path: Path) -> ColmapCamera:
     count = COLMAP_CAMERA_MODELS[model][0]
     if len(tokens) != 4 + count:
         raise DataFormatError(path, f"model {model} takes {count} parameters, got {len(tokens) - 4}", line=number)
-    params = _floats(tokens[4:], number, f"the {model} parameters", path)
-    focal = params[:2] if model in ("PINHOLE", "OPENCV") else params[:1]
-    if not np.all(focal > 0):
-        raise DataFormatError(path, f"focal length(s) must be > 0, got {focal.tolist()}", line=number)
-    return ColmapCamera(
-        camera_id=parse_int(tokens[0], path, number, "CAMERA_ID", low=0, high=_ID_END),
-        model=model,
-        width=parse_int(tokens[2], path, number, "WIDTH", low=1, high=_MAX_SIDE + 1),
-        height=parse_int(tokens[3], path, number, "HEIGHT", low=1, high=_MAX_SIDE + 1),
-        params=params,
-    )
+    camera_id = parse_int(tokens[0], path, number, "CAMERA_ID", low=0, high=_ID_END)
+    width = parse_int(tokens[2], path, number, "WIDTH", low=1, high=_MAX_SIDE + 1)
+    height = parse_int(tokens[3], path, number, "HEIGHT", low=1, high=_MAX_SIDE + 1)
+    params = _camera_params(tokens, number, path, (camera_id, model, width, height))
+    return ColmapCamera(camera_id=camera_id, model=model, width=width, height=height, params=params)
 
 
 def read_cameras_text(path: PathLike) -> Dict[int, ColmapCamera]:
