@@ -37,6 +37,7 @@ def test_depth_maps_per_view_and_pooled(tmp_path):
     assert view0["mae"] == pytest.approx(1 / 3) and view0["count"] == 3 and view0["within"] == [2 / 3, 1.0]
     view1 = result["views"]["00000001"]  # errors 1, 1, inf (the masked pixel is left out)
     assert view1["mae"] is None and view1["nonfinite"] == ["mae", "rmse"] and view1["finite_mae"] == 1.0
+    assert view1["nonfinite_count"] == 1  # the count of non-finite predictions is not hidden by the listing
     pooled = result["pooled"]  # errors 0, 1, 0, 1, 1, inf
     assert pooled["count"] == 6 and pooled["within"] == [2 / 6, 5 / 6] and pooled["finite_mae"] == pytest.approx(0.6)
     json.dumps(result, allow_nan=False)
@@ -60,11 +61,13 @@ def test_depth_maps_errors(tmp_path):
         evaluate_depth_maps(tmp_path / "empty", tmp_path / "nowhere")
 
 
-def test_no_gt_at_all_gives_zeros_not_nan(tmp_path):
+def test_no_gt_at_all_gives_undefined_not_zeros(tmp_path):
     write_pfm(tmp_path / "pred" / "a.pfm", np.ones((2, 2)))
     (tmp_path / "gt").mkdir()
     result = evaluate_depth_maps(tmp_path / "pred", tmp_path / "gt")
-    assert result["views"] == {} and result["pooled"]["count"] == 0 and result["pooled"]["mae"] == 0.0
+    assert result["views"] == {} and result["pooled"]["count"] == 0 and result["pooled"]["mae"] is None
+    assert "mae" in result["pooled"]["undefined"] and result["pooled"]["within"] == [None, None, None]
+    json.dumps(result, allow_nan=False)
 
 
 def test_cloud_from_ply_files_and_arrays(tmp_path):
@@ -90,7 +93,12 @@ def test_cloud_from_ply_files_and_arrays(tmp_path):
 def test_an_empty_prediction_is_json_ready(tmp_path):
     write_ply(tmp_path / "empty.ply", _cloud(torch.zeros(0, 3)))
     result = evaluate_cloud(tmp_path / "empty.ply", np.eye(3))
-    assert result["dtu"]["completeness"] is None and result["dtu"]["nonfinite"] == ["completeness", "overall"]
+    assert result["dtu"]["completeness"] is None and result["dtu"]["nonfinite"] == [
+        "accuracy",
+        "completeness",
+        "overall",
+    ]
+    assert result["dtu"]["undefined"] == ["accuracy", "overall"]  # completeness is inf: an error, not undefined
     assert result["fscore"]["fscore"] == 0.0
     json.dumps(result, allow_nan=False)
 
@@ -113,4 +121,5 @@ def test_run_evaluation_writes_the_json(tmp_path):
 
 
 def test_json_ready_lists_non_finite_fields():
-    assert json_ready({"a": math.nan, "b": 1}) == {"a": None, "b": 1, "nonfinite": ["a"]}
+    assert json_ready({"a": math.nan, "b": 1}) == {"a": None, "b": 1, "nonfinite": ["a"], "undefined": ["a"]}
+    assert json_ready({"a": math.inf}) == {"a": None, "nonfinite": ["a"]}

@@ -1,210 +1,55 @@
 """Evaluate a reconstruction: depth maps against GT depth maps, and a fused cloud against a GT cloud.
 
-- :func:`evaluate_depth_maps`: every predicted ``.pfm`` against the GT ``.pfm`` of the same name (and
-  the mask ``.png`` when there is one) with :func:`~mvsblocks.metrics.depth.depth_errors`, per view and
-  pooled over all the valid pixels.
-- :func:`evaluate_cloud`: a predicted PLY against a GT PLY or ``(M, 3)`` points with the DTU protocol
-  (:func:`~mvsblocks.metrics.pointcloud.dtu_metrics`) and the F-score at ``tau``.
-- :class:`EvaluateConfig` and :func:`run_evaluation`: what ``mvsblocks evaluate`` calls.
+:class:`EvaluateConfig` and :func:`run_evaluation` are what ``mvsblocks evaluate`` calls, and
+:func:`evaluation_summary` the text it prints. The parts:
 
-The results are JSON-ready dicts: plain floats, ints, lists and strings; a non-finite number (an
-infinite error, see the metrics' conventions) is written as ``None`` and its key listed under
-``"nonfinite"`` of its section.
+- :func:`evaluate_depth_maps` (:mod:`mvsblocks.metrics.results`): every predicted ``.pfm`` against the
+  GT of the same name, per view and pooled. A prediction at another resolution than its GT (``reconstruct
+  --max-size``: downscaled, then centre-cropped to multiples of 32) is scored against the GT **resampled
+  to the prediction's grid** through the cams of both (:mod:`mvsblocks.metrics.scan_truth`: the nearest
+  GT pixel along each predicted pixel's ray; a pixel outside the GT image, or where the GT mask is off,
+  is invalid).
+- :func:`evaluate_cloud`: a predicted PLY against a GT PLY or points, DTU protocol and F-score.
+- :func:`gt_cloud_from_depths`: a GT cloud back-projected from the GT depth maps, masks and cams of a
+  scan; :func:`run_evaluation` uses it when no GT cloud is given (``gt_cloud_from_depths``), so a
+  ``mvsblocks generate`` scene gets cloud metrics too.
+
+Units: every distance (the depth thresholds, ``tau``, ``density``, ``max_distance`` and the results) is
+in scene units, those of the cams: mm on DTU, where the defaults (thinning 0.2, cap 20, ``tau`` 1) come
+from; metres for a COLMAP model in metres, where those defaults are 20 cm, 20 m and 1 m.
+
+The results are JSON-ready (:func:`json_ready`): ``None`` for a number that is not finite, its key under
+``"nonfinite"``, and also under ``"undefined"`` when it is NaN (a metric over an empty set, e.g. the
+accuracy of an empty prediction: undefined, not perfect).
 """
 
 from __future__ import annotations
 
 import json
 import logging
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional, Union
 
-import numpy as np
-import torch
-
-from mvsblocks.data.io import atomic_file, read_mask, read_pfm
-from mvsblocks.fusion import read_ply
-from mvsblocks.metrics import (
-    ObservationMask,
-    depth_errors,
-    dtu_metrics,
-    fscore,
-    load_dtu_observation_mask,
-    load_dtu_plane,
-)
+from mvsblocks.data.io import atomic_file
+from mvsblocks.metrics.results import UNITS, evaluate_cloud, evaluate_depth_maps, json_ready
+from mvsblocks.metrics.scan_truth import cams_root, gt_cloud_from_depths
+from mvsblocks.metrics.summary import summary_lines
 from mvsblocks.settings import documented, setting
 
-__all__ = ["EvaluateConfig", "evaluate_cloud", "evaluate_depth_maps", "json_ready", "run_evaluation"]
+__all__ = [
+    "UNITS",
+    "EvaluateConfig",
+    "evaluate_cloud",
+    "evaluate_depth_maps",
+    "evaluation_summary",
+    "gt_cloud_from_depths",
+    "json_ready",
+    "run_evaluation",
+]
 
 logger = logging.getLogger(__name__)
 PathLike = Union[str, Path]
-
-
-def json_ready(result: Any) -> dict[str, Any]:
-    """A NamedTuple (or dict) as a dict of plain values; non-finite floats become ``None`` (see module).
-
-    Example:
-        >>> json_ready({"mae": float("inf"), "within": (0.5, 1.0), "count": 2})
-        {'mae': None, 'within': [0.5, 1.0], 'count': 2, 'nonfinite': ['mae']}
-    """
-    values = result._asdict() if hasattr(result, "_asdict") else dict(result)
-    out: dict[str, Any] = {}
-    bad = []
-    for key, value in values.items():
-        if isinstance(value, (tuple, list)):
-            value = [float(v) for v in value]
-        if isinstance(value, float) and not math.isfinite(value):
-            bad.append(key)
-            value = None
-        out[key] = value
-    if bad:
-        out["nonfinite"] = bad
-    return out
-
-
-def _folder(path: PathLike, sub: str, what: str) -> Path:
-    """``path/sub`` when that folder exists (a reconstruction or scan folder), else ``path`` itself."""
-    path = Path(path)
-    if not path.is_dir():
-        raise FileNotFoundError(f"`{what}` must be a folder, got {str(path)!r}")
-    return path / sub if (path / sub).is_dir() else path
-
-
-def _match(gt: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
-    """GT at the prediction's ``shape``: as is, or subsampled by an integer stride (pixel i <-> i * s)."""
-    if gt.shape == shape:
-        return gt
-    stride = gt.shape[0] // shape[0] if shape[0] else 0
-    if stride > 1 and gt.shape == (shape[0] * stride, shape[1] * stride):
-        return gt[::stride, ::stride]
-    raise ValueError(f"{name}: prediction {shape} and GT {gt.shape} differ (and not by an integer factor)")
-
-
-def evaluate_depth_maps(
-    pred_dir: PathLike,
-    gt_dir: PathLike,
-    *,
-    mask_dir: Optional[PathLike] = None,
-    thresholds: tuple[float, ...] = (1.0, 2.0, 4.0),
-) -> dict[str, Any]:
-    """Depth errors of every predicted depth map that has a GT map of the same name.
-
-    Args:
-        pred_dir: a folder of ``{view}.pfm`` depth maps, or a ``mvsblocks reconstruct`` output folder
-            (its ``depths/``).
-        gt_dir: a folder of GT ``{view}.pfm`` maps, or a scan in the evaluation layout (its ``depths/``,
-            with the masks of ``masks/``). A GT map an integer factor larger than the prediction is
-            subsampled by that stride.
-        mask_dir: a folder of ``{view}.png`` masks (default: the scan's ``masks/``, if any; without a
-            mask every pixel with a finite GT > 0 counts).
-        thresholds: the ``within`` thresholds, in scene units.
-
-    Returns:
-        ``{"views": {name: errors}, "pooled": errors, "missing_gt": [names], "thresholds": [...]}`` where
-        ``errors`` are the :class:`~mvsblocks.metrics.depth.DepthErrors` fields (:func:`json_ready`).
-
-    Raises:
-        FileNotFoundError: a folder is missing, or ``pred_dir`` holds no ``.pfm``.
-        ValueError: a prediction and its GT differ in shape.
-    """
-    preds, gts = _folder(pred_dir, "depths", "pred_dir"), _folder(gt_dir, "depths", "gt_dir")
-    masks = Path(mask_dir) if mask_dir is not None else Path(gt_dir) / "masks"
-    files = sorted(preds.glob("*.pfm"))
-    if not files:
-        raise FileNotFoundError(f"no .pfm depth maps in {str(preds)!r}")
-    views, missing, pooled = {}, [], ([], [], [])
-    for file in files:
-        if not (gts / file.name).is_file():
-            missing.append(file.stem)
-            continue
-        pred = read_pfm(file)
-        gt = _match(read_pfm(gts / file.name), pred.shape, file.stem)
-        mask_file = masks / f"{file.stem}.png"
-        mask = _match(read_mask(mask_file), pred.shape, file.stem) if mask_file.is_file() else np.ones_like(gt, bool)
-        tensors = [torch.from_numpy(np.ascontiguousarray(a)) for a in (pred, gt, mask)]
-        views[file.stem] = json_ready(depth_errors(*tensors, thresholds=thresholds))
-        for store, tensor in zip(pooled, tensors):
-            store.append(tensor.reshape(-1))
-    if missing:
-        logger.warning("%d predicted depth maps have no GT in %s: %s", len(missing), gts, missing[:5])
-    if views:
-        total = depth_errors(*(torch.cat(store) for store in pooled), thresholds=thresholds)
-    else:
-        total = depth_errors(torch.zeros(0), torch.zeros(0), torch.zeros(0), thresholds=thresholds)
-    return {"views": views, "pooled": json_ready(total), "missing_gt": missing, "thresholds": list(thresholds)}
-
-
-def _points(source: Any, name: str) -> tuple[torch.Tensor, str]:
-    """(points, a description) of a PLY path, a PointCloud or an (N, 3) array."""
-    if isinstance(source, (str, Path)):
-        return read_ply(source).points, str(source)
-    if hasattr(source, "points"):
-        return source.points, f"{type(source).__name__} in memory"
-    if isinstance(source, (torch.Tensor, np.ndarray)):
-        return torch.as_tensor(source), f"{tuple(source.shape)} array"
-    raise TypeError(f"`{name}` must be a PLY path, a PointCloud or an (N, 3) array, got {type(source).__name__}")
-
-
-def evaluate_cloud(
-    pred_ply: Any,
-    gt: Any,
-    *,
-    tau: float = 1.0,
-    density: float = 0.2,
-    max_distance: float = 20.0,
-    observation_mask: Union[PathLike, ObservationMask, None] = None,
-    ground_plane: Union[PathLike, Any, None] = None,
-    backend: str = "auto",
-) -> dict[str, Any]:
-    """DTU accuracy / completeness / overall and the F-score of a predicted cloud.
-
-    Args:
-        pred_ply: the predicted cloud: a PLY path (:func:`mvsblocks.fusion.read_ply`), a
-            :class:`~mvsblocks.fusion.PointCloud` or ``(N, 3)`` points.
-        gt: the GT cloud, in the same forms.
-        tau: the F-score threshold (scene units; mm on DTU).
-        density: the DTU thinning distance of the prediction.
-        max_distance: the DTU outlier cap.
-        observation_mask: an ``ObsMask*.mat`` path or an :class:`~mvsblocks.metrics.ObservationMask`.
-        ground_plane: a ``Plane*.mat`` path or the 4 numbers ``(a, b, c, d)``.
-        backend: the nearest-neighbour backend.
-
-    Returns:
-        ``{"dtu": DTUResult fields, "fscore": FScoreResult fields, "pred": str, "gt": str, "settings": {...}}``.
-
-    Example:
-        >>> gt = torch.tensor([[0.0, 0, 0], [1.0, 0, 0]])
-        >>> result = evaluate_cloud(gt, gt, tau=0.5, density=0.0)
-        >>> result["dtu"]["overall"], result["fscore"]["fscore"]
-        (0.0, 1.0)
-    """
-    pred_points, pred_name = _points(pred_ply, "pred_ply")
-    gt_points, gt_name = _points(gt, "gt")
-    if isinstance(observation_mask, (str, Path)):
-        observation_mask = load_dtu_observation_mask(observation_mask)
-    if isinstance(ground_plane, (str, Path)):
-        ground_plane = load_dtu_plane(ground_plane)
-    dtu = dtu_metrics(
-        pred_points,
-        gt_points,
-        density=density,
-        max_distance=max_distance,
-        observation_mask=observation_mask,
-        ground_plane=ground_plane,
-        backend=backend,
-    )
-    scores = fscore(pred_points, gt_points, tau, backend=backend)
-    settings = {"tau": float(tau), "density": float(density), "max_distance": float(max_distance)}
-    settings.update(observation_mask=observation_mask is not None, ground_plane=ground_plane is not None)
-    return {
-        "dtu": json_ready(dtu),
-        "fscore": json_ready(scores),
-        "pred": pred_name,
-        "gt": gt_name,
-        "settings": settings,
-    }
 
 
 @documented
@@ -212,48 +57,124 @@ def evaluate_cloud(
 class EvaluateConfig:
     """What ``mvsblocks evaluate RECONSTRUCTION`` compares, and how.
 
+    Every distance is in scene units, those of the cams: mm on DTU (where the defaults come from),
+    metres for a COLMAP model in metres (where thinning at 0.2 keeps one point per 20 cm).
+
     Example:
-        >>> EvaluateConfig().tau, EvaluateConfig().backend
-        (1.0, 'auto')
+        >>> EvaluateConfig().tau, EvaluateConfig().backend, EvaluateConfig().gt_cloud_from_depths
+        (1.0, 'auto', True)
     """
 
-    gt_depths: Optional[str] = setting(None, "GT depth maps: a scan folder (depths/, masks/) or a folder of .pfm.")
+    gt_depths: Optional[str] = setting(
+        None,
+        "GT depth maps: a scan folder (depths/, masks/, cams/) or a folder of .pfm. A prediction at another "
+        "resolution (reconstruct --max-size: downscaled, then cropped) is scored against the GT resampled to its "
+        "grid through both folders' cams (nearest GT pixel; invalid outside the GT image or where the mask is off).",
+    )
     masks: Optional[str] = setting(None, "Folder of {view}.png masks (default: the scan's masks/).")
     gt_cloud: Optional[str] = setting(None, "GT point cloud (.ply) for the DTU and F-score metrics.")
+    gt_cloud_from_depths: bool = setting(
+        True,
+        "Without a GT cloud: back-project the GT depth maps of the GT scan (its masks and cams) into one GT "
+        "cloud, thinned at the density, and score the reconstruction's fused.ply against it.",
+    )
     obs_mask: Optional[str] = setting(None, "DTU ObsMask*.mat: only observed prediction points count for accuracy.")
     plane: Optional[str] = setting(None, "DTU Plane*.mat: only GT points above it count for completeness.")
-    thresholds: tuple[float, ...] = setting((1.0, 2.0, 4.0), "Depth-error thresholds (scene units).")
-    tau: float = setting(1.0, "F-score distance threshold (scene units; mm on DTU).")
-    density: float = setting(0.2, "DTU thinning: keep prediction points at least this far apart (0: all).")
-    max_distance: float = setting(20.0, "DTU outlier cap: distances above it leave the means.")
+    thresholds: tuple[float, ...] = setting(
+        (1.0, 2.0, 4.0), "Depth-error thresholds, in scene units (those of the cams: mm on DTU)."
+    )
+    tau: float = setting(1.0, "F-score distance threshold, in scene units (mm on DTU; metres for COLMAP in metres).")
+    density: float = setting(
+        0.2,
+        "DTU thinning: keep prediction points at least this far apart, in scene units (0.2 mm on DTU; on a "
+        "COLMAP scene in metres 0.2 is 20 cm, so pass e.g. 0.002; 0: keep all).",
+    )
+    max_distance: float = setting(
+        20.0, "DTU outlier cap, in scene units (20 mm on DTU): distances above it leave the means."
+    )
     backend: str = setting("auto", "Nearest-neighbour search.", choices=("auto", "kdtree", "torch"))
     output: Optional[str] = setting(None, "Write the metrics JSON here (default: RECONSTRUCTION/metrics.json).")
     force: bool = setting(False, "Overwrite an existing metrics JSON.")
 
 
+def _existing(path: Optional[str], name: str, kind: str) -> None:
+    """Raise a :class:`FileNotFoundError` naming the config field ``name`` when ``path`` is not a ``kind``."""
+    if path is None:
+        return
+    ok = Path(path).is_dir() if kind == "folder" else Path(path).is_file()
+    if not ok:
+        raise FileNotFoundError(f"`{name}` must be a {kind}, got {str(path)!r}")
+
+
+def _check_inputs(root: Path, config: EvaluateConfig) -> None:
+    """Every path of the run exists, before anything is computed (messages name the config fields)."""
+    if config.gt_depths is None and config.gt_cloud is None:
+        raise ValueError("nothing to evaluate: set `gt_depths` and/or `gt_cloud`")
+    if root.suffix.lower() == ".ply":
+        _existing(str(root), "reconstruction", "file")
+    elif not root.is_dir():
+        message = f"`reconstruction` must be a reconstruct output folder or a .ply file, got {str(root)!r}"
+        raise FileNotFoundError(message)
+    _existing(config.gt_depths, "gt_depths", "folder")
+    _existing(config.masks, "masks", "folder")
+    for name in ("gt_cloud", "obs_mask", "plane"):
+        _existing(getattr(config, name), name, "file")
+
+
+def _output(root: Path, config: EvaluateConfig) -> Path:
+    output = Path(config.output) if config.output else (root.parent if root.suffix else root) / "metrics.json"
+    if output.is_dir():
+        raise FileExistsError(f"`output` {str(output)!r} is a folder; give a file path")
+    if output.exists() and not config.force:
+        raise FileExistsError(f"{output} already exists; pass `force` to replace it")
+    return output
+
+
+def _gt_cloud(root: Path, config: EvaluateConfig) -> tuple[Any, Optional[str]]:
+    """(the GT cloud to score against, or ``None``; its description when built from the GT depths)."""
+    if config.gt_cloud is not None:
+        return config.gt_cloud, None
+    if config.gt_depths is None or not config.gt_cloud_from_depths:
+        return None, None
+    scan = cams_root(Path(config.gt_depths))
+    if not (scan / "cams").is_dir():
+        logger.info("no cams/ in %s: no GT cloud from the GT depth maps", scan)
+        return None, None
+    if root.suffix.lower() != ".ply" and not (root / "fused.ply").is_file():
+        logger.warning("no fused.ply in %s: no cloud metrics", root)
+        return None, None
+    points = gt_cloud_from_depths(config.gt_depths, config.masks, density=config.density)
+    return points, f"the GT depth maps of {scan} (back-projected with its cams, thinned at {config.density:g})"
+
+
 def run_evaluation(reconstruction: PathLike, config: EvaluateConfig = EvaluateConfig()) -> dict[str, Any]:
     """Evaluate a ``mvsblocks reconstruct`` folder (or a ``.ply``) and write the JSON; returns the dict.
 
-    ``"depth"`` holds :func:`evaluate_depth_maps` (when ``gt_depths`` is set), ``"cloud"`` holds
-    :func:`evaluate_cloud` of ``fused.ply`` (or the given ``.ply``) when ``gt_cloud`` is set.
+    ``"depth"`` holds :func:`evaluate_depth_maps` (when ``gt_depths`` is set and the reconstruction is a
+    folder); ``"cloud"`` holds :func:`evaluate_cloud` of ``fused.ply`` (or the given ``.ply``) against
+    ``gt_cloud``, or, without one, against :func:`gt_cloud_from_depths` of ``gt_depths`` when that scan
+    has cams (and ``gt_cloud_from_depths`` is on). ``"units"`` says what the distances are in. Every path
+    is checked, and an existing JSON refused, before anything is computed.
 
     Raises:
-        ValueError: neither ``gt_depths`` nor ``gt_cloud`` is set.
+        ValueError: neither ``gt_depths`` nor ``gt_cloud`` is set, or nothing can be evaluated.
+        FileNotFoundError: a path of ``reconstruction`` or of the config is missing (named by its field).
         FileExistsError: the JSON exists and ``force`` is not set.
     """
-    if config.gt_depths is None and config.gt_cloud is None:
-        raise ValueError("nothing to evaluate: set `gt_depths` and/or `gt_cloud`")
     root = Path(reconstruction)
-    result: dict[str, Any] = {"reconstruction": str(root)}
-    if config.gt_depths is not None:
+    _check_inputs(root, config)
+    output = _output(root, config)
+    result: dict[str, Any] = {"reconstruction": str(root), "units": UNITS}
+    if config.gt_depths is not None and root.is_dir():
         result["depth"] = evaluate_depth_maps(
             root, config.gt_depths, mask_dir=config.masks, thresholds=config.thresholds
         )
-    if config.gt_cloud is not None:
+    gt, built = _gt_cloud(root, config)
+    if gt is not None:
         ply = root if root.suffix.lower() == ".ply" else root / "fused.ply"
         result["cloud"] = evaluate_cloud(
             ply,
-            config.gt_cloud,
+            gt,
             tau=config.tau,
             density=config.density,
             max_distance=config.max_distance,
@@ -261,8 +182,41 @@ def run_evaluation(reconstruction: PathLike, config: EvaluateConfig = EvaluateCo
             ground_plane=config.plane,
             backend=config.backend,
         )
-    output = Path(config.output) if config.output else (root.parent if root.suffix else root) / "metrics.json"
-    with atomic_file(output, config.force) as staged:
-        staged.write_text(json.dumps(result, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        if built is not None:
+            result["cloud"]["gt"] = built
+    if "depth" not in result and "cloud" not in result:
+        raise ValueError(
+            f"nothing to evaluate in {str(root)!r}: a .ply `reconstruction` needs `gt_cloud`, or `gt_depths` "
+            "with cams/ to build the GT cloud from"
+        )
+    _write(output, result, config.force)
     result["output"] = str(output)
     return result
+
+
+def _write(output: Path, result: dict[str, Any], force: bool) -> None:
+    try:
+        with atomic_file(output, force) as staged:
+            staged.write_text(json.dumps(result, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    except FileExistsError:  # written by someone else since the check
+        raise FileExistsError(f"{output} already exists; pass `force` to replace it") from None
+
+
+def evaluation_summary(result: dict[str, Any]) -> str:
+    """The console text of :func:`run_evaluation`'s result: units, the thresholds used, depth and cloud metrics.
+
+    Args:
+        result: what :func:`run_evaluation` returns (or its JSON, read back).
+
+    Returns:
+        Multi-line text, without a trailing newline; a section that was not evaluated says so in one line
+        (never an empty ``cloud:`` line); an undefined value (a metric over no point) reads ``undefined``.
+
+    Example:
+        >>> import torch
+        >>> cloud = evaluate_cloud(torch.zeros(0, 3), torch.ones(2, 3))
+        >>> print(evaluation_summary({"reconstruction": "out", "cloud": cloud}).splitlines()[3])
+          DTU, thinned at density 0.2, distances above 20 left out: accuracy undefined, completeness inf, \
+overall undefined (0 prediction points evaluated)
+    """
+    return "\n".join(summary_lines(result))

@@ -101,11 +101,11 @@ def test_invalid_ground_truth_is_left_out(bad):
     assert result == reference
 
 
-def test_empty_gives_zeros():
+def test_empty_is_undefined_not_zero():
     result = depth_errors(torch.full((4,), NAN), torch.full((4,), NAN), torch.ones(4))
-    assert result.count == 0 and result.mae == 0.0 and result.within == (0.0, 0.0, 0.0)
+    assert result.count == 0 and math.isnan(result.mae) and all(math.isnan(w) for w in result.within)
     stats = range_stats(torch.zeros(3), torch.ones(3), torch.full((3,), -1.0), torch.ones(3))
-    assert (stats.coverage, stats.mean_length, stats.count) == (0.0, 0.0, 0)
+    assert stats.count == 0 and math.isnan(stats.coverage) and math.isnan(stats.mean_length)
 
 
 def test_bad_arguments():

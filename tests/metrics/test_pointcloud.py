@@ -144,16 +144,16 @@ def test_the_ground_plane_restricts_the_completeness(tmp_path):
     assert dtu_metrics(pred, gt, density=0.0).completeness > 0
 
 
-def test_non_finite_and_empty_clouds_give_no_nan():
+def test_non_finite_points_are_errors_and_empty_clouds_undefined():
     gt = _line(0, 3)
     with_nan = torch.tensor([[0.0, 0, 0], [math.nan, 0, 0]])
     result = dtu_metrics(with_nan, gt, density=0.0)
     assert result.nonfinite == 1 and result.num_pred == 2 and result.pred_inliers == 1 and result.accuracy == 0.0
     empty = dtu_metrics(torch.zeros(0, 3), gt)
-    assert (empty.accuracy, empty.completeness, empty.num_pred, empty.gt_inliers) == (0.0, math.inf, 0, 0)
-    assert empty.overall == math.inf
+    assert (empty.completeness, empty.num_pred, empty.gt_inliers) == (math.inf, 0, 0)
+    assert math.isnan(empty.accuracy) and math.isnan(empty.overall)  # no prediction: no accuracy
     both = dtu_metrics(torch.zeros(0, 3), torch.zeros(0, 3))
-    assert both[:3] == (0.0, 0.0, 0.0)
+    assert all(math.isnan(v) for v in both[:3])
 
 
 # --- F-score -------------------------------------------------------------------------------------------
@@ -161,9 +161,10 @@ def test_non_finite_and_empty_clouds_give_no_nan():
 
 def test_fscore_edge_cases():
     gt = _line(0, 4)
-    assert fscore(torch.zeros(0, 3), gt, 1.0)[:3] == (0.0, 0.0, 0.0)
-    assert fscore(gt, torch.zeros(0, 3), 1.0)[:3] == (0.0, 0.0, 0.0)
-    assert fscore(torch.zeros(0, 3), torch.zeros(0, 3), 1.0)[:3] == (0.0, 0.0, 0.0)
+    no_pred, no_gt = fscore(torch.zeros(0, 3), gt, 1.0), fscore(gt, torch.zeros(0, 3), 1.0)
+    assert math.isnan(no_pred.precision) and no_pred[1:3] == (0.0, 0.0)  # recall 0: F is 0 whatever P is
+    assert math.isnan(no_gt.recall) and (no_gt.precision, no_gt.fscore) == (0.0, 0.0)
+    assert all(math.isnan(v) for v in fscore(torch.zeros(0, 3), torch.zeros(0, 3), 1.0)[:3])
     far = fscore(gt + 100, gt, 1.0)
     assert far[:3] == (0.0, 0.0, 0.0) and far.num_pred == 4 and far.num_gt == 4
     half = fscore(torch.tensor([[0.0, 0, 0], [math.nan, 0, 0]]), gt[:1], 0.5)  # a NaN point is a miss

@@ -55,7 +55,7 @@ def test_tolerance_errors_by_hand_and_empty_masks():
     assert e.count == 3 and e.bad == pytest.approx((1 / 3, 0.0))
     assert e.mae == pytest.approx(11 / 3) and e.relative_mae == pytest.approx((0.01 + 0.05) / 3)
     empty = tolerance_errors(pred, gt, torch.zeros(2, 2, dtype=torch.bool), tol)
-    assert empty.count == 0 and empty.bad == (0.0, 0.0) and empty.mae == 0.0
+    assert empty.count == 0 and all(math.isnan(v) for v in (*empty.bad, empty.mae, empty.relative_mae))
     with pytest.raises(ValueError, match="`tolerance` must have the shape"):
         tolerance_errors(pred, gt, gt > 0, tol[0])
     with pytest.raises(ValueError, match="`multiples`"):

@@ -1,4 +1,7 @@
-"""Metrics: depth errors, depth-range coverage (per stage), point-cloud accuracy / completeness / F-score."""
+"""Metrics: depth errors, depth-range coverage (per stage), point-cloud accuracy / completeness / F-score.
+
+An average or a share over an empty set is NaN (undefined, not perfect); an error is ``+inf``.
+"""
 
 from mvsblocks.metrics.depth import DepthErrors, RangeStats, depth_errors, range_stats
 from mvsblocks.metrics.dtu_files import (
@@ -11,6 +14,7 @@ from mvsblocks.metrics.dtu_files import (
 from mvsblocks.metrics.nearest import nearest_distances
 from mvsblocks.metrics.pointcloud import DTUResult, FScoreResult, downsample_points, dtu_metrics, fscore
 from mvsblocks.metrics.reprojection import ToleranceErrors, reprojection_tolerance, tolerance_errors, tolerance_ms
+from mvsblocks.metrics.resample import resample_to_camera
 from mvsblocks.metrics.stages import hypothesis_bounds, stage_range_stats
 
 __all__ = [
@@ -32,6 +36,7 @@ __all__ = [
     "points_in_observation_mask",
     "range_stats",
     "reprojection_tolerance",
+    "resample_to_camera",
     "stage_range_stats",
     "tolerance_errors",
     "tolerance_ms",

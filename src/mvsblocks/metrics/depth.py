@@ -9,8 +9,9 @@ Conventions (one rule for every metric):
   it is a miss for every ``within`` fraction and never "covers" the ground truth, and it makes the
   "lower is better" averages (``mae``, ``rmse``, ``mean_length``) ``+inf``; ``median`` is the median
   with those ``+inf`` errors included. The ``finite_*`` fields give the same averages over the finite
-  predictions only, for diagnosis.
-- Empty (no valid pixel) gives zeros and ``count = 0``, never NaN.
+  predictions only, for diagnosis (NaN when no prediction is finite, e.g. an all-NaN map).
+- **Undefined is not perfect**: an average or a share over no pixel is NaN, never 0 (no valid pixel
+  gives NaN everywhere and ``count = 0``). NaN always means "undefined"; an error is ``+inf``.
 - Everything is computed in float64, so float16/bfloat16 maps give exact counts and accurate means.
 """
 
@@ -39,8 +40,8 @@ class DepthErrors(NamedTuple):
         thresholds: the thresholds.
         count: number of valid pixels (finite, positive GT inside the mask), non-finite predictions included.
         nonfinite: how many of them have a NaN or ±inf prediction.
-        finite_mae: MAE over the ``count - nonfinite`` finite predictions (0 if none).
-        finite_rmse: RMSE over the finite predictions (0 if none).
+        finite_mae: MAE over the ``count - nonfinite`` finite predictions (NaN if none).
+        finite_rmse: RMSE over the finite predictions (NaN if none).
     """
 
     mae: float
@@ -50,8 +51,8 @@ class DepthErrors(NamedTuple):
     thresholds: tuple[float, ...]
     count: int
     nonfinite: int = 0
-    finite_mae: float = 0.0
-    finite_rmse: float = 0.0
+    finite_mae: float = math.nan
+    finite_rmse: float = math.nan
 
 
 def _check_same_shape(names: Sequence[str], *tensors: torch.Tensor) -> None:
@@ -73,7 +74,8 @@ def _check_thresholds(thresholds: Sequence[float]) -> tuple[float, ...]:
 
 
 def _mean(values: torch.Tensor) -> float:
-    return float(values.mean()) if values.numel() else 0.0
+    """The mean; NaN for no value (undefined, not 0)."""
+    return float(values.mean()) if values.numel() else math.nan
 
 
 def depth_errors(
@@ -97,6 +99,10 @@ def depth_errors(
         >>> e = depth_errors(torch.tensor([1.0, float("nan")]), torch.tensor([1.0, 3.0]), torch.ones(2))
         >>> e.mae, e.within, e.count, e.nonfinite, e.finite_mae
         (inf, (0.5, 0.5, 0.5), 2, 1, 0.0)
+        >>> depth_errors(torch.tensor([float("nan")]), torch.ones(1), torch.ones(1)).finite_mae  # no finite one
+        nan
+        >>> depth_errors(torch.ones(2), torch.zeros(2), torch.ones(2)).mae  # no valid pixel: undefined
+        nan
     """
     _check_same_shape(("estimate", "target", "mask"), estimate, target, mask)
     thresholds = _check_thresholds(thresholds)
@@ -104,7 +110,7 @@ def depth_errors(
     est, gt = estimate[valid].double(), target[valid].double()
     count = est.numel()
     if count == 0:
-        return DepthErrors(0.0, 0.0, 0.0, tuple(0.0 for _ in thresholds), thresholds, 0)
+        return DepthErrors(math.nan, math.nan, math.nan, tuple(math.nan for _ in thresholds), thresholds, 0)
     finite = torch.isfinite(est)
     err = torch.where(finite, (est - gt).abs(), torch.full_like(est, math.inf))
     finite_err = err[finite]
@@ -117,7 +123,7 @@ def depth_errors(
         count=count,
         nonfinite=count - finite_err.numel(),
         finite_mae=_mean(finite_err),
-        finite_rmse=_mean(finite_err.square()) ** 0.5,
+        finite_rmse=math.sqrt(_mean(finite_err.square())),
     )
 
 
@@ -125,19 +131,19 @@ class RangeStats(NamedTuple):
     """How well per-pixel ranges ``[lo, hi]`` cover the ground truth (see the module's conventions).
 
     Attributes:
-        coverage: fraction of valid pixels with finite ``lo <= gt <= hi``.
+        coverage: fraction of valid pixels with finite ``lo <= gt <= hi`` (NaN without a valid pixel).
         mean_length: mean ``max(hi - lo, 0)`` over the valid pixels (an inverted range is empty);
-            ``+inf`` if ``nonfinite > 0``.
+            ``+inf`` if ``nonfinite > 0``, NaN without a valid pixel.
         count: number of valid pixels (finite, positive GT inside the mask).
         nonfinite: how many of them have a NaN or ±inf ``lo`` or ``hi``.
-        finite_mean_length: mean length over the pixels whose bounds are both finite (0 if none).
+        finite_mean_length: mean length over the pixels whose bounds are both finite (NaN if none).
     """
 
     coverage: float
     mean_length: float
     count: int
     nonfinite: int = 0
-    finite_mean_length: float = 0.0
+    finite_mean_length: float = math.nan
 
 
 def range_stats(lo: torch.Tensor, hi: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> RangeStats:
@@ -150,14 +156,14 @@ def range_stats(lo: torch.Tensor, hi: torch.Tensor, target: torch.Tensor, mask: 
         >>> range_stats(torch.zeros(1, 2), torch.ones(1, 2), torch.tensor([[0.5, 2.0]]), torch.ones(1, 2))
         RangeStats(coverage=0.5, mean_length=1.0, count=2, nonfinite=0, finite_mean_length=1.0)
         >>> range_stats(torch.tensor([-float("inf")]), torch.tensor([float("inf")]), torch.ones(1), torch.ones(1))
-        RangeStats(coverage=0.0, mean_length=inf, count=1, nonfinite=1, finite_mean_length=0.0)
+        RangeStats(coverage=0.0, mean_length=inf, count=1, nonfinite=1, finite_mean_length=nan)
     """
     _check_same_shape(("lo", "hi", "target", "mask"), lo, hi, target, mask)
     valid = valid_depth_mask(target, mask)
     low, high, gt = lo[valid].double(), hi[valid].double(), target[valid].double()
     count = gt.numel()
     if count == 0:
-        return RangeStats(0.0, 0.0, 0)
+        return RangeStats(math.nan, math.nan, 0)
     finite = torch.isfinite(low) & torch.isfinite(high)
     covered = finite & (low <= gt) & (gt <= high)
     length = torch.where(finite, (high - low).clamp(min=0), torch.full_like(gt, math.inf))

@@ -19,9 +19,17 @@ are 0).
 
 Conventions: a non-finite prediction point is an error: it is never within ``tau``, and in the DTU
 accuracy it is an outlier (beyond any cap; with an observation mask it lies in no voxel and is left
-out). GT points with a non-finite coordinate are dropped. Nothing is NaN: a mean over no query point
-is 0 (``num_* = 0`` says so), a mean whose every distance was capped is ``+inf``, empty sets give
-precision, recall and F of 0. All distances are float64 (:func:`~mvsblocks.metrics.nearest.nearest_distances`).
+out). GT points with a non-finite coordinate are dropped. **Undefined is not perfect**: a mean or a
+share over no point is NaN (an empty prediction has no accuracy and no precision, an empty GT no
+completeness and no recall; ``num_* = 0`` says why), never 0. A mean whose every distance was capped is
+``+inf`` (every point is an error); distances to an empty set are ``+inf``, so an empty prediction has
+an infinite completeness. ``overall`` is NaN when either half is. F is 0 when precision or recall is 0
+(whatever the other is), NaN when one is undefined and the other is not 0. All distances are float64
+(:func:`~mvsblocks.metrics.nearest.nearest_distances`).
+
+Units: every distance (``density``, ``max_distance``, ``tau``, the results) is in the points' own
+units, the scene units: mm on DTU (where the defaults 0.2 / 20 come from), metres for a COLMAP model
+in metres (where 0.2 m thinning keeps almost nothing: pass e.g. ``density=0.002``).
 """
 
 from __future__ import annotations
@@ -37,17 +45,24 @@ from mvsblocks.metrics.nearest import as_points, nearest_distances, require_scip
 
 __all__ = ["DTUResult", "FScoreResult", "downsample_points", "dtu_metrics", "fscore"]
 
-#: query points handled per KD-tree ball query in :func:`downsample_points` (bounds its memory)
+#: candidate points counted per KD-tree query in :func:`downsample_points`
 _BLOCK = 65536
+#: the most (candidate, neighbour) pairs one ball query of :func:`downsample_points` returns, unless a
+#: single kept point has more neighbours (its own list, at most N, is then fetched alone)
+_PAIRS = 2**20
+#: the smallest group of candidates queried without counting their neighbours first
+_MIN_GROUP = 256
 
 
 class DTUResult(NamedTuple):
     """DTU accuracy, completeness and overall, in the points' units (mm on DTU).
 
     Attributes:
-        accuracy: mean prediction-to-GT distance of the evaluated prediction points, capped ones left out.
-        completeness: mean GT-to-prediction distance of the evaluated GT points, capped ones left out.
-        overall: ``(accuracy + completeness) / 2``.
+        accuracy: mean prediction-to-GT distance of the evaluated prediction points, capped ones left out
+            (NaN when no prediction point is evaluated: undefined, not perfect).
+        completeness: mean GT-to-prediction distance of the evaluated GT points, capped ones left out
+            (NaN when there is no GT point).
+        overall: ``(accuracy + completeness) / 2`` (NaN when either is).
         num_pred: evaluated prediction points (after thinning and the observation mask).
         num_gt: evaluated GT points (finite, above the ground plane).
         pred_inliers: how many of the ``num_pred`` distances are ``<= max_distance`` (enter the mean).
@@ -69,9 +84,9 @@ class FScoreResult(NamedTuple):
     """Precision, recall and F-score at ``tau``.
 
     Attributes:
-        precision: share of prediction points closer than ``tau`` to the GT (0 without prediction).
-        recall: share of GT points closer than ``tau`` to the prediction (0 without GT).
-        fscore: ``2 P R / (P + R)``, 0 when both are 0.
+        precision: share of prediction points closer than ``tau`` to the GT (NaN without prediction).
+        recall: share of GT points closer than ``tau`` to the prediction (NaN without GT).
+        fscore: ``2 P R / (P + R)``; 0 when P or R is 0, NaN when one is NaN and the other is not 0.
         tau: the distance threshold.
         num_pred: prediction points (non-finite ones included).
         num_gt: finite GT points.
@@ -92,19 +107,77 @@ def _check_distance(value: Any, name: str, *, positive: bool) -> float:
     return number
 
 
+def _groups(counts: np.ndarray, budget: int) -> list[slice]:
+    """Consecutive slices of ``counts`` whose sums stay ``<= budget`` (a single larger count goes alone).
+
+    The k-th slice also holds at most ``2**k`` entries: in a dense cluster the first kept points drop
+    the rest, so the groups after them are empty and their neighbour lists are never fetched.
+    """
+    groups, start, total = [], 0, 0
+    for index, count in enumerate(counts.tolist()):
+        if index > start and (total + count > budget or index - start >= 2 ** len(groups)):
+            groups.append(slice(start, index))
+            start, total = index, 0
+        total += count
+    groups.append(slice(start, len(counts)))
+    return groups
+
+
+def _most_per_cell(points: np.ndarray, density: float) -> int:
+    """The most points in one cubic cell of side ``density`` (``N`` when the cell indices would overflow).
+
+    A point's neighbours closer than ``density`` lie in the 27 cells around its own, so no point has
+    more than ``27 ×`` this many: a bound on the pairs of a ball query that costs one sort.
+    """
+    low = np.floor(points.min(axis=0) / density)
+    extent = np.floor(points.max(axis=0) / density) - low + 1
+    if not np.isfinite(extent).all() or float(np.prod(extent)) >= 2.0**53:
+        return points.shape[0]
+    keys = np.zeros(points.shape[0])  # exact integers in float64 (below 2**53)
+    for axis in range(3):
+        keys *= extent[axis]
+        keys += np.floor(points[:, axis] / density) - low[axis]
+    return int(np.unique(keys, return_counts=True)[1].max())
+
+
+def _thin(tree: Any, points: np.ndarray, survivors: np.ndarray, radius: float, state: tuple) -> None:
+    """Keep each survivor in order unless removed, and remove its neighbours (one ball query)."""
+    keep, removed = state
+    neighbours = tree.query_ball_point(points[survivors], r=radius, workers=-1, return_sorted=False)
+    for index, near in zip(survivors.tolist(), neighbours):
+        if not removed[index]:
+            keep[index] = True
+            removed[near] = True
+
+
 def _greedy_keep(points: np.ndarray, density: float) -> np.ndarray:
-    """Bool mask of a greedy thinning in input order: keep a point, drop every point closer than density."""
+    """Bool mask of a greedy thinning in input order: keep a point, drop every point closer than density.
+
+    Memory grows with ``N``, not with the pairs closer than ``density`` (``N²`` in a dense cluster): one
+    ball query never returns more than about :data:`_PAIRS` pairs (unless one point alone has more
+    neighbours; its list is at most ``N``), and only the surviving candidates are queried. When the
+    cell bound (:func:`_most_per_cell`) allows groups of :data:`_MIN_GROUP` points or more, candidates
+    go in groups of that size; otherwise (a dense cluster) their neighbours are counted first (no
+    lists) and grouped by the counts.
+    """
     tree = require_scipy().cKDTree(points)
     radius = float(np.nextafter(density, 0.0))  # neighbours at exactly `density` are far enough
-    removed = np.zeros(points.shape[0], dtype=bool)
-    keep = np.zeros(points.shape[0], dtype=bool)
-    for start in range(0, points.shape[0], _BLOCK):
+    n = points.shape[0]
+    state = keep, removed = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    step = _PAIRS // (27 * _most_per_cell(points, density))
+    if step >= _MIN_GROUP:
+        for start in range(0, n, step):
+            survivors = start + np.flatnonzero(~removed[start : start + step])
+            if survivors.size:
+                _thin(tree, points, survivors, radius, state)
+        return keep
+    for start in range(0, n, _BLOCK):
         candidates = start + np.flatnonzero(~removed[start : start + _BLOCK])
-        neighbours = tree.query_ball_point(points[candidates], r=radius, workers=-1, return_sorted=False)
-        for index, near in zip(candidates.tolist(), neighbours):
-            if not removed[index]:
-                keep[index] = True
-                removed[near] = True
+        counts = tree.query_ball_point(points[candidates], r=radius, workers=-1, return_length=True)
+        for group in _groups(np.asarray(counts), _PAIRS):
+            survivors = candidates[group][~removed[candidates[group]]]
+            if survivors.size:
+                _thin(tree, points, survivors, radius, state)
     return keep
 
 
@@ -139,10 +212,10 @@ def downsample_points(points: Any, density: float) -> torch.Tensor:
 
 
 def _capped_mean(distances: torch.Tensor, cap: float) -> tuple[float, int]:
-    """(mean of the distances ``<= cap``, their count); 0 for no distance, ``+inf`` if all are capped."""
+    """(mean of the distances ``<= cap``, their count); NaN for no distance, ``+inf`` if all are capped."""
     inliers = distances[distances <= cap]
     if distances.numel() == 0:
-        return 0.0, 0
+        return math.nan, 0
     if inliers.numel() == 0:
         return math.inf, 0
     return float(inliers.mean()), int(inliers.numel())
@@ -177,6 +250,8 @@ def dtu_metrics(
         >>> gt = torch.tensor([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]])
         >>> dtu_metrics(gt + torch.tensor([0, 0, 0.5]), gt, density=0.0)[:3]
         (0.5, 0.5, 0.5)
+        >>> dtu_metrics(torch.zeros(0, 3), gt).accuracy  # no prediction: undefined, not perfect
+        nan
     """
     density = _check_distance(density, "density", positive=False)
     max_distance = _check_distance(max_distance, "max_distance", positive=True)
@@ -212,7 +287,7 @@ def fscore(pred: Any, gt: Any, tau: float, *, backend: str = "auto") -> FScoreRe
         backend: the nearest-neighbour backend.
 
     Returns:
-        :class:`FScoreResult` (0 for empty sets, never NaN).
+        :class:`FScoreResult`: a share over an empty set is NaN (see the module's conventions).
 
     Example:
         >>> gt = torch.tensor([[0.0, 0, 0], [1.0, 0, 0]])
@@ -224,10 +299,16 @@ def fscore(pred: Any, gt: Any, tau: float, *, backend: str = "auto") -> FScoreRe
     gt = gt[torch.isfinite(gt).all(dim=1)]
     precision = _share_within(nearest_distances(pred, gt, backend), tau)
     recall = _share_within(nearest_distances(gt, pred, backend), tau)
-    total = precision + recall
-    score = 2 * precision * recall / total if total > 0 else 0.0
-    return FScoreResult(precision, recall, score, tau, int(pred.shape[0]), int(gt.shape[0]))
+    return FScoreResult(precision, recall, _harmonic_mean(precision, recall), tau, int(pred.shape[0]), int(gt.shape[0]))
+
+
+def _harmonic_mean(precision: float, recall: float) -> float:
+    """``2 P R / (P + R)``: 0 when either is 0 (even if the other is undefined), else NaN if either is."""
+    if precision == 0 or recall == 0:
+        return 0.0
+    return 2 * precision * recall / (precision + recall)  # NaN propagates
 
 
 def _share_within(distances: torch.Tensor, tau: float) -> float:
-    return int((distances < tau).sum()) / distances.numel() if distances.numel() else 0.0
+    """Share of ``distances < tau``; NaN for no distance (undefined, not 0 or 1)."""
+    return int((distances < tau).sum()) / distances.numel() if distances.numel() else math.nan

@@ -8,11 +8,12 @@ rate at ``k`` pixels is then the stereo benchmarks' "bad-k" rate, for any rig.
 
 Conventions: as :mod:`~mvsblocks.metrics.depth` — valid pixels are masked, finite, ``> 0`` ground
 truth; a non-finite prediction is bad at every threshold and makes the means ``+inf``; no valid pixel
-gives zeros and ``count = 0``.
+gives NaN (undefined, not perfect) and ``count = 0``.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
@@ -139,7 +140,7 @@ class ToleranceErrors(NamedTuple):
     """Errors against a per-pixel tolerance (see the module's conventions).
 
     Attributes:
-        relative_mae: mean ``|d - gt| / gt``.
+        relative_mae: mean ``|d - gt| / gt`` (NaN without a valid pixel, as every field here).
         mae: mean ``|d - gt|`` (scene units).
         bad: fraction of valid pixels with ``|d - gt| > k · tolerance`` for each ``k`` in ``multiples``.
         multiples: the multiples.
@@ -184,7 +185,7 @@ def tolerance_errors(
     valid = valid_depth_mask(target, mask.bool())
     count = int(valid.sum())
     if count == 0:
-        return ToleranceErrors(0.0, 0.0, tuple(0.0 for _ in multiples), multiples, 0)
+        return ToleranceErrors(math.nan, math.nan, tuple(math.nan for _ in multiples), multiples, 0)
     pred, gt, tol = depth[valid].double(), target[valid].double(), tolerance[valid].double()
     error = torch.where(torch.isfinite(pred), (pred - gt).abs(), torch.full_like(pred, float("inf")))
     bad = tuple(float((~(error <= k * tol)).double().mean()) for k in multiples)
