@@ -134,3 +134,85 @@ def test_import_colmap_failure_keeps_the_old_scene(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="injected"):
         import_colmap(sparse, images, out, num_depth=32, overwrite=True)
     assert _snapshot(out / "scan1") == before and _no_litter(out) == []
+
+
+def _special_files(tmp_path):
+    """A FIFO, a character device (a copy of /dev/null's node, root only) and a socket."""
+    import socket
+    import stat
+
+    made = {"fifo": tmp_path / "fifo"}
+    os.mkfifo(made["fifo"])
+    try:
+        os.mknod(tmp_path / "null", stat.S_IFCHR | 0o666, os.makedev(1, 3))
+        made["device"] = tmp_path / "null"
+    except PermissionError:  # not root: no device node
+        pass
+    server = socket.socket(socket.AF_UNIX)
+    server.bind(str(tmp_path / "sock"))
+    server.close()
+    made["socket"] = tmp_path / "sock"
+    return made
+
+
+def test_atomic_file_never_replaces_a_special_file(tmp_path):
+    for kind, path in _special_files(tmp_path).items():
+        mode = os.lstat(path).st_mode
+        for overwrite in (True, False):
+            refused = pytest.raises(OSError, match=rf"{path.name} exists and is not a regular file")
+            with refused, atomic_file(path, overwrite=overwrite) as tmp:
+                tmp.write_text("data")
+            assert os.lstat(path).st_mode == mode, kind  # still the special file
+        with pytest.raises(ValueError, match="not a regular file"):  # also a ValueError
+            write_pfm(path, np.ones((2, 2)), overwrite=True)
+        link = tmp_path / f"link-to-{kind}.png"
+        link.symlink_to(path)
+        with pytest.raises(OSError, match="through the symbolic link"):
+            write_image(link, np.zeros((4, 4, 3)), overwrite=True)
+        assert link.is_symlink() and os.lstat(path).st_mode == mode
+    assert _no_litter(tmp_path) == []
+
+
+def test_atomic_file_refuses_a_folder_and_replaces_a_link_not_its_target(tmp_path):
+    (tmp_path / "folder").mkdir()
+    with pytest.raises(IsADirectoryError, match="folder is a directory"):
+        write_pfm(tmp_path / "folder", np.ones((2, 2)), overwrite=True)
+    (tmp_path / "target.txt").write_text("kept")
+    (tmp_path / "link.txt").symlink_to(tmp_path / "target.txt")
+    with atomic_file(tmp_path / "link.txt", overwrite=True) as tmp:
+        tmp.write_text("new")
+    assert not (tmp_path / "link.txt").is_symlink() and (tmp_path / "link.txt").read_text() == "new"
+    assert (tmp_path / "target.txt").read_text() == "kept"
+
+
+def test_atomic_file_refuses_a_special_file_that_appears_while_writing(tmp_path):
+    with pytest.raises(OSError, match="not a regular file"), atomic_file(tmp_path / "out.txt", True) as tmp:
+        tmp.write_text("data")
+        os.mkfifo(tmp_path / "out.txt")
+    assert (tmp_path / "out.txt").is_fifo() and _no_litter(tmp_path) == []
+
+
+def test_staged_dir_never_replaces_a_special_entry(tmp_path):
+    scene = tmp_path / "scene"
+    scene.mkdir()
+    os.mkfifo(scene / "pair.txt")
+    refused = pytest.raises(OSError, match=r"pair\.txt exists and is not a regular file \(a FIFO\)")
+    with refused, staged_dir(scene, ["pair.txt", "cams"], overwrite=True) as stage:
+        (stage / "pair.txt").write_text("0\n")
+    assert (scene / "pair.txt").is_fifo() and _no_litter(tmp_path) == []
+
+
+def test_staged_dir_inside_the_folder_keeps_its_temporaries_there(tmp_path):
+    scene = tmp_path / "scene"
+    write_eval_layout(tmp_path, "scene", *_scene(0.25)[0])
+    before = _snapshot(scene)
+    (scene / "notes.txt").write_text("mine")
+    owned = ["pair.txt", "cams", "images"]
+    with pytest.raises(RuntimeError, match="stop"), staged_dir(scene, owned, overwrite=True, inside=True) as stage:
+        assert stage.parent == scene and stage.name.startswith(".scene.")
+        (stage / "pair.txt").write_text("1\n0\n0\n")
+        raise RuntimeError("stop")
+    assert _snapshot(scene) == {**before, "notes.txt": b"mine"} and os.listdir(tmp_path) == ["scene"]
+    with staged_dir(scene, ["pair.txt", "cams", "images"], overwrite=True, inside=True) as stage:
+        (stage / "pair.txt").write_text("1\n0\n0\n")
+    assert sorted(os.listdir(scene)) == ["notes.txt", "pair.txt"] and os.listdir(tmp_path) == ["scene"]

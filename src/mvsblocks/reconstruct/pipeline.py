@@ -15,8 +15,10 @@ from mvsblocks.reconstruct.colmap_input import colmap_scene
 from mvsblocks.reconstruct.config import NETWORK, ReconstructConfig, ReconstructResult
 from mvsblocks.reconstruct.depth_stage import run_depth_stage
 from mvsblocks.reconstruct.estimators import depth_estimator
+from mvsblocks.reconstruct.fingerprint import fingerprint, input_files
 from mvsblocks.reconstruct.fused_views import DiskViews, fusion_pairs
-from mvsblocks.reconstruct.out_dir import OutputPaths, prepare_out_dir
+from mvsblocks.reconstruct.lock import lock_folder
+from mvsblocks.reconstruct.out_dir import OutputPaths, check_out_dir, open_out_dir
 from mvsblocks.reconstruct.sources import COLMAP, SceneInput, detect_input
 from mvsblocks.reconstruct.views import SceneViews
 from mvsblocks.reconstruct.weights import resolve_device
@@ -51,6 +53,14 @@ def _scene_dir(source: SceneInput, config: ReconstructConfig, stack: ExitStack) 
     return colmap_scene(source.path, source.images, work, num_src, config.num_depth)
 
 
+def _check_sources(source: SceneInput, scene_dir: Path, views: SceneViews) -> None:
+    """Refuse a scene in which no view has a source view (nothing could be reconstructed)."""
+    if any(pair.src_views for pair in views.pairs):
+        return
+    where = scene_dir / "pair.txt" if source.kind != COLMAP else f"the COLMAP model in {source.path}"
+    raise ValueError(f"{where}: no view has a source view, so no depth map can be made")
+
+
 def _copy_once(source: Path, target: Path) -> None:
     if source.is_file() and not target.exists():
         with atomic_file(target, overwrite=False) as temporary:
@@ -80,17 +90,25 @@ def reconstruct(
     Returns:
         :class:`ReconstructResult`.
 
-    A rerun with the same input and options resumes: views whose files exist are skipped (every file is
-    written atomically, so an interrupted run, Ctrl-C included, leaves only complete files). A COLMAP
-    model is converted in a temporary folder: distorted images are undistorted, depth ranges come
-    from the sparse points and source views from MVSNet's score (:func:`~mvsblocks.data.io.import_colmap`).
+    The run holds the lock of ``out_dir`` (:mod:`mvsblocks.reconstruct.lock`) from before it reads the
+    scene until it ends. A rerun with the same input files (compared by content, see
+    :mod:`mvsblocks.reconstruct.fingerprint`) and options resumes: views whose files exist are skipped
+    (every file is written atomically, so an interrupted run, Ctrl-C included, leaves only complete
+    files). With ``config.force`` over earlier outputs, the new run is staged inside ``out_dir`` and
+    replaces them only once it succeeds (:mod:`mvsblocks.reconstruct.out_dir`). A COLMAP model is
+    converted in a temporary folder: distorted images are undistorted, depth ranges come from the
+    sparse points and source views from MVSNet's score (:func:`~mvsblocks.data.io.import_colmap`).
 
     Raises:
         FileNotFoundError: the input, an image, a model file or the checkpoint is missing (naming it).
         DataFormatError: (a ``ValueError``) a malformed input file, naming it.
         ValueError: an unrecognised input, an empty COLMAP model or one without points, an output
-            folder that holds the input.
-        FileExistsError: ``out_dir`` holds another run's outputs and ``config.force`` is False.
+            folder that holds the input, a scene in which no view has a source view.
+        FileExistsError: ``out_dir`` holds another run's outputs, or outputs made from inputs that have
+            changed since, and ``config.force`` is False; or another run holds its lock
+            (:class:`~mvsblocks.reconstruct.lock.FolderLockedError`, naming its pid, host and lock file).
+        NotARegularFileError: an output to replace is a FIFO, a device node or a socket
+            (:mod:`mvsblocks.data.io.atomic`).
 
     Example:
         >>> from mvsblocks.data.synthetic import write_synthetic_scenes
@@ -108,7 +126,9 @@ def reconstruct(
     source = detect_input(input_path, config.images)
     device = resolve_device(config.device)
     estimator = depth_estimator(config, device)
+    check_out_dir(out_dir, source.path)
     with ExitStack() as stack:
+        stack.enter_context(lock_folder(out_dir))
         scene_dir = _scene_dir(source, config, stack)
         views = SceneViews(
             scene_dir,
@@ -118,19 +138,23 @@ def reconstruct(
             config.num_depth,
             cache_size=2 * config.num_views + 2,
         )
-        resumed = prepare_out_dir(out_dir, source.path, _manifest(source, config), config.force)
-        if not (out_dir / "pair.txt").exists():
-            write_pair(out_dir / "pair.txt", views.pairs)
-        _copy_once(scene_dir / "image_names.txt", out_dir / "image_names.txt")
-        stage = run_depth_stage(estimator.estimate, views, out_dir, config.num_views, progress)
-        ply = out_dir / "fused.ply"
+        _check_sources(source, scene_dir, views)
+        inputs = fingerprint(input_files(source, views.pairs, config.num_views))
+        target, resumed = stack.enter_context(
+            open_out_dir(out_dir, _manifest(source, config), inputs, config.force)
+        )  # target: out_dir, or the staging folder a --force run is swapped in from on success
+        if not (target / "pair.txt").exists():
+            write_pair(target / "pair.txt", views.pairs)
+        _copy_once(scene_dir / "image_names.txt", target / "image_names.txt")
+        stage = run_depth_stage(estimator.estimate, views, target, config.num_views, progress)
+        ply = target / "fused.ply"
         if resumed and stage.skipped == len(stage.done) and ply.is_file():
             num_points = len(read_ply(ply).points)
         else:
-            cloud = fuse_depth_maps(DiskViews(out_dir, stage.done), fusion_pairs(views.pairs, stage.done),
+            cloud = fuse_depth_maps(DiskViews(target, stage.done), fusion_pairs(views.pairs, stage.done),
                                     config.fusion, progress)  # fmt: skip
             write_ply(ply, cloud, overwrite=True)
             num_points = len(cloud.points)
     logger.info("%s: %d depth maps, %d fused points", out_dir, len(stage.done), num_points)
     depth_paths = [OutputPaths.of(out_dir, view).depth for view in stage.done]
-    return ReconstructResult(out_dir, depth_paths, ply, num_points, stage.skipped)
+    return ReconstructResult(out_dir, depth_paths, out_dir / "fused.ply", num_points, stage.skipped)

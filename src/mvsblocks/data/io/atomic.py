@@ -10,7 +10,14 @@
 
 If anything fails (an exception, a full disk) before the swap, the old output is untouched and the
 temporary output is removed; if a rename of the swap fails, the renames done so far are undone.
-Symbolic links among the replaced entries are removed, never followed.
+
+Only regular files (and, for :func:`staged_dir`, folders) are ever replaced. A target that exists and is
+a FIFO, a device node or a socket is refused with :class:`NotARegularFileError` before anything is
+written (``--output /dev/null --force`` as root must not replace ``/dev/null``); a folder given as a
+file target raises ``IsADirectoryError``. A symbolic link is replaced itself, never written through:
+one to a regular file (or a dangling one) becomes the new regular file and its target is untouched; one
+to a folder or a special file (``/dev/stdout``) is refused like its target. Symbolic links among the
+entries :func:`staged_dir` replaces are removed, never followed.
 """
 
 from __future__ import annotations
@@ -18,17 +25,70 @@ from __future__ import annotations
 import os
 import secrets
 import shutil
+import stat
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Optional
 
 from mvsblocks.data.io._common import PathLike
 
-__all__ = ["atomic_file", "staged_dir"]
+__all__ = ["NotARegularFileError", "atomic_file", "check_file_target", "staged_dir"]
+
+_KINDS = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+          (stat.S_ISSOCK, "a socket"))  # fmt: skip
 
 
-def _sibling(path: Path, suffix: str) -> Path:
-    return path.with_name(f".{path.name}.{secrets.token_hex(6)}.{suffix}")
+class NotARegularFileError(FileExistsError, ValueError):
+    """The target exists and is not a regular file (a FIFO, a device node, a socket): it is never replaced.
+
+    Both a ``FileExistsError`` (an ``OSError``) and a ``ValueError``, as :class:`io.UnsupportedOperation` is.
+    """
+
+
+def _sibling(path: Path, suffix: str, within: Optional[Path] = None) -> Path:
+    folder = path.parent if within is None else within
+    return folder / f".{path.name}.{secrets.token_hex(6)}.{suffix}"
+
+
+def _special_kind(path: Path) -> Optional[str]:
+    """What ``path`` is if it exists and is neither a regular file, a folder nor a link to one; else None."""
+    try:
+        mode = os.stat(path).st_mode  # through a link: a link to a FIFO is refused like the FIFO
+    except (FileNotFoundError, NotADirectoryError):
+        return None  # missing, or a dangling link (replaced itself)
+    if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
+        return None
+    kind = next((name for test, name in _KINDS if test(mode)), "a special file")
+    return f"{kind} (through the symbolic link {path})" if path.is_symlink() else kind
+
+
+def check_file_target(path: PathLike, overwrite: bool) -> None:
+    """Raise unless a regular file may be written to ``path`` (replacing one there only with ``overwrite``).
+
+    The rules of the module docstring: a missing path or a regular file (a symbolic link to one is
+    replaced itself) is fine; anything else is refused, whatever ``overwrite`` says.
+
+    Raises:
+        IsADirectoryError: ``path`` is a folder (or a link to one).
+        NotARegularFileError: (a ``FileExistsError`` and a ``ValueError``) ``path`` is a FIFO, a device
+            node, a socket, or a link to one.
+        FileExistsError: ``path`` exists and ``overwrite`` is False.
+
+    Example:
+        >>> check_file_target("/dev/null", overwrite=True)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        mvsblocks.data.io.atomic.NotARegularFileError: /dev/null exists and is not a regular file (a character ...
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{path} is a directory; expected a file path to write")
+    kind = _special_kind(path)
+    if kind is not None:
+        raise NotARegularFileError(f"{path} exists and is not a regular file ({kind}); refusing to replace it")
+    if os.path.lexists(path) and not overwrite:
+        raise FileExistsError(f"{path} already exists; pass overwrite=True to replace it")
 
 
 def _remove(path: Path) -> None:
@@ -48,6 +108,8 @@ def atomic_file(path: PathLike, overwrite: bool) -> Iterator[Path]:
 
     Raises:
         IsADirectoryError: ``path`` is a folder.
+        NotARegularFileError: ``path`` is a FIFO, a device node or a socket (see :func:`check_file_target`;
+            checked again just before the rename).
         FileExistsError: ``path`` exists and ``overwrite`` is False.
 
     Example:
@@ -59,15 +121,13 @@ def atomic_file(path: PathLike, overwrite: bool) -> Iterator[Path]:
         ('done', 1)
     """
     path = Path(path)
-    if path.is_dir():
-        raise IsADirectoryError(f"{path} is a directory; expected a file path to write")
-    if os.path.lexists(path) and not overwrite:
-        raise FileExistsError(f"{path} already exists; pass overwrite=True to replace it")
+    check_file_target(path, overwrite)
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = _sibling(path, "partial")
     try:
         yield temporary
         _fsync(temporary)  # the content reaches the disk before the name does
+        check_file_target(path, overwrite=True)  # nothing special appeared there meanwhile
         os.replace(temporary, path)
     finally:
         if os.path.lexists(temporary):
@@ -83,11 +143,20 @@ def _fsync(path: Path) -> None:
 
 
 def _owned(folder: Path, names: Sequence[str]) -> list:
-    return [name for name in names if os.path.lexists(folder / name)]
+    """The entries of ``names`` that exist in ``folder``; a special file among them is refused."""
+    existing = [name for name in names if os.path.lexists(folder / name)]
+    for name in existing:
+        mode = os.lstat(folder / name).st_mode
+        if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode) or stat.S_ISLNK(mode)):
+            raise NotARegularFileError(
+                f"{folder / name} exists and is not a regular file ({_special_kind(folder / name)}); "
+                "refusing to replace it"
+            )
+    return existing
 
 
 @contextmanager
-def staged_dir(folder: PathLike, owned: Sequence[str], overwrite: bool) -> Iterator[Path]:
+def staged_dir(folder: PathLike, owned: Sequence[str], overwrite: bool, *, inside: bool = False) -> Iterator[Path]:
     """Yield an empty staging folder; on success its entries replace those of ``folder``.
 
     Args:
@@ -96,9 +165,13 @@ def staged_dir(folder: PathLike, owned: Sequence[str], overwrite: bool) -> Itera
             ``overwrite``), all others are kept. Whatever the staging folder holds is owned as well.
         overwrite: replace existing owned entries; without it they raise ``FileExistsError`` before
             anything is written.
+        inside: keep the staging and backup folders inside ``folder`` (hidden, named
+            ``.{folder name}.{token}.partial`` and ``.old``) instead of beside it: for a folder the
+            writer holds a lock on, or whose parent it may not write to. ``owned`` must not name them.
 
     Raises:
         FileExistsError: owned entries exist and ``overwrite`` is False.
+        NotARegularFileError: an existing owned entry is a FIFO, a device node or a socket.
         NotADirectoryError: ``folder`` exists and is not a folder, or is a symbolic link.
 
     Example:
@@ -115,18 +188,19 @@ def staged_dir(folder: PathLike, owned: Sequence[str], overwrite: bool) -> Itera
     existing = _owned(folder, owned)
     if existing and not overwrite:
         raise FileExistsError(f"{folder / existing[0]} already exists; pass overwrite=True to replace {folder}")
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    staging = _sibling(folder, "partial")
+    (folder if inside else folder.parent).mkdir(parents=True, exist_ok=True)
+    within = folder if inside else None
+    staging = _sibling(folder, "partial", within)
     staging.mkdir()
     try:
         yield staging
-        _publish(staging, folder, owned, overwrite)
+        _publish(staging, folder, owned, overwrite, within)
     finally:
         if os.path.lexists(staging):
             _remove(staging)
 
 
-def _publish(staging: Path, folder: Path, owned: Sequence[str], overwrite: bool) -> None:
+def _publish(staging: Path, folder: Path, owned: Sequence[str], overwrite: bool, within: Optional[Path]) -> None:
     """Move the staged entries into ``folder``, the replaced ones aside, then delete those."""
     if not os.path.lexists(folder):
         try:
@@ -139,7 +213,7 @@ def _publish(staging: Path, folder: Path, owned: Sequence[str], overwrite: bool)
     replaced = _owned(folder, names)
     if replaced and not overwrite:
         raise FileExistsError(f"{folder / replaced[0]} already exists; pass overwrite=True to replace {folder}")
-    backup = _sibling(folder, "old")
+    backup = _sibling(folder, "old", within)
     backup.mkdir()
     moved_old, moved_new = [], []
     try:
