@@ -15,10 +15,13 @@ import subprocess
 import sys
 
 import pytest
+import torch
 from tests.reconstruct.scene_helpers import NUM_VIEWS, make_scene, write_colmap, write_eval_scan
 
 from mvsblocks.data.io import read_image, read_pair, write_image, write_pair
+from mvsblocks.models import DDRNet, DDRNetConfig
 from mvsblocks.reconstruct import ReconstructConfig, reconstruct
+from mvsblocks.settings import to_plain
 
 #: a fast plane sweep (64-pixel views, 3x3 census, box aggregation)
 FAST = ReconstructConfig(
@@ -290,6 +293,18 @@ def test_a_colmap_model_without_a_view_or_with_a_changed_photo_refuses_the_resum
     points.write_text("".join(" ".join(row) + "\n" for row in rows if len(row) > 8))  # and its observations
     with pytest.raises(FileExistsError, match=r"images\.txt.*--force"):
         reconstruct(workspace, out, FAST)
+
+
+def test_a_retrained_checkpoint_refuses_the_resume(scan, tmp_path):
+    config = DDRNetConfig(num_hypotheses=(16, 8, 8))
+    checkpoint = tmp_path / "tiny.pt"
+    torch.manual_seed(0)
+    torch.save({"config": to_plain(config), "model": DDRNet(config).state_dict()}, checkpoint)
+    run = ReconstructConfig(checkpoint=str(checkpoint), num_views=2, max_size=64, device="cpu")
+    reconstruct(scan, tmp_path / "out", run)
+    torch.save({"config": to_plain(config), "model": DDRNet(config).state_dict()}, checkpoint)  # other weights
+    with pytest.raises(FileExistsError, match=r"tiny\.pt changed\); pass --force"):
+        reconstruct(scan, tmp_path / "out", run)
 
 
 # 4. special files are never replaced

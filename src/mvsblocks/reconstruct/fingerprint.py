@@ -7,7 +7,8 @@ user's own (never a converted copy):
 - an evaluation-layout scan: ``pair.txt``, and the image and cam of every view a depth map is made
   from (each reference with a source view, and its first ``num_views - 1`` sources);
 - a COLMAP model: the ``cameras``, ``images`` and ``points3D`` files it is read from (``.txt`` if
-  ``cameras.txt`` exists, else ``.bin``) and every image the model names, in its image folder.
+  ``cameras.txt`` exists, else ``.bin``) and every image the model names, in its image folder;
+- and, for a network run with a ``checkpoint``, that file (the reconstruction adds it).
 
 Two fingerprints agree when they list the same files with the same size and ``sha256``; ``mtime_ns``
 is recorded for the reader but not compared, so a ``touch``, a copy or a checkout that keeps the

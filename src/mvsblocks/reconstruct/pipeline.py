@@ -61,6 +61,11 @@ def _check_sources(source: SceneInput, scene_dir: Path, views: SceneViews) -> No
     raise ValueError(f"{where}: no view has a source view, so no depth map can be made")
 
 
+def _weights_file(config: ReconstructConfig) -> list[Path]:
+    """The checkpoint file a network run reads (none for the shipped weights, ``checkpoint=None``)."""
+    return [Path(config.checkpoint)] if config.method == NETWORK and config.checkpoint is not None else []
+
+
 def _copy_once(source: Path, target: Path) -> None:
     if source.is_file() and not target.exists():
         with atomic_file(target, overwrite=False) as temporary:
@@ -139,7 +144,7 @@ def reconstruct(
             cache_size=2 * config.num_views + 2,
         )
         _check_sources(source, scene_dir, views)
-        inputs = fingerprint(input_files(source, views.pairs, config.num_views))
+        inputs = fingerprint(input_files(source, views.pairs, config.num_views) + _weights_file(config))
         target, resumed = stack.enter_context(
             open_out_dir(out_dir, _manifest(source, config), inputs, config.force)
         )  # target: out_dir, or the staging folder a --force run is swapped in from on success
