@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from _common import configure_malloc, median_time, mib, peak_memory
 
+import mvsblocks.metrics.pointcloud as pointcloud
 from mvsblocks.metrics import downsample_points
 from mvsblocks.metrics.nearest import require_scipy
 
@@ -44,7 +45,13 @@ def old_greedy_keep(points: np.ndarray, density: float, block: int = 65536) -> n
 
 
 def old_downsample(points: torch.Tensor, density: float) -> torch.Tensor:
-    return points[torch.from_numpy(old_greedy_keep(points.numpy(), density))]
+    """``downsample_points`` with the previous ``_greedy_keep`` (the same wrapper around it)."""
+    current = pointcloud._greedy_keep
+    pointcloud._greedy_keep = old_greedy_keep
+    try:
+        return downsample_points(points, density)
+    finally:
+        pointcloud._greedy_keep = current
 
 
 def make_cloud(n: int, kind: str, seed: int = 0) -> torch.Tensor:

@@ -45,7 +45,7 @@ from mvsblocks.metrics.nearest import as_points, nearest_distances, require_scip
 
 __all__ = ["DTUResult", "FScoreResult", "downsample_points", "dtu_metrics", "fscore"]
 
-#: candidate points counted per KD-tree query in :func:`downsample_points`
+#: the most candidate points counted per KD-tree query in :func:`downsample_points`
 _BLOCK = 65536
 #: the most (candidate, neighbour) pairs one ball query of :func:`downsample_points` returns, unless a
 #: single kept point has more neighbours (its own list, at most N, is then fetched alone)
@@ -157,8 +157,8 @@ def _greedy_keep(points: np.ndarray, density: float) -> np.ndarray:
     ball query never returns more than about :data:`_PAIRS` pairs (unless one point alone has more
     neighbours; its list is at most ``N``), and only the surviving candidates are queried. When the
     cell bound (:func:`_most_per_cell`) allows groups of :data:`_MIN_GROUP` points or more, candidates
-    go in groups of that size; otherwise (a dense cluster) their neighbours are counted first (no
-    lists) and grouped by the counts.
+    go in groups of that size; otherwise (a dense cluster) the candidates of chunks of 1, 2, 4, ... up to
+    :data:`_BLOCK` points have their neighbours counted first (no lists) and are grouped by the counts.
     """
     tree = require_scipy().cKDTree(points)
     radius = float(np.nextafter(density, 0.0))  # neighbours at exactly `density` are far enough
@@ -171,13 +171,17 @@ def _greedy_keep(points: np.ndarray, density: float) -> np.ndarray:
             if survivors.size:
                 _thin(tree, points, survivors, radius, state)
         return keep
-    for start in range(0, n, _BLOCK):
-        candidates = start + np.flatnonzero(~removed[start : start + _BLOCK])
-        counts = tree.query_ball_point(points[candidates], r=radius, workers=-1, return_length=True)
-        for group in _groups(np.asarray(counts), _PAIRS):
-            survivors = candidates[group][~removed[candidates[group]]]
-            if survivors.size:
-                _thin(tree, points, survivors, radius, state)
+    start, size = 0, 1
+    while start < n:  # chunks of 1, 2, 4, ... points up to _BLOCK: a cluster's first points drop the rest uncounted
+        stop = min(n, start + size)
+        candidates = start + np.flatnonzero(~removed[start:stop])
+        if candidates.size:
+            counts = tree.query_ball_point(points[candidates], r=radius, workers=-1, return_length=True)
+            for group in _groups(np.asarray(counts), _PAIRS):
+                survivors = candidates[group][~removed[candidates[group]]]
+                if survivors.size:
+                    _thin(tree, points, survivors, radius, state)
+        start, size = stop, min(2 * size, _BLOCK)
     return keep
 
 
