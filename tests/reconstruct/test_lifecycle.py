@@ -199,6 +199,7 @@ def test_the_writers_own_temporary_files_are_not_other_files(scan, tmp_path):
     out.mkdir()
     (out / ".pair.txt.0123456789ab.partial").write_text("left by a killed run")
     (out / ".fused.ply.ba9876543210.partial").write_text("left by a killed run")
+    (out / ".fused.ply.k3_9x0zq.tmp").write_text("left by a killed run")
     (out / f".out.{'c' * 12}.partial").mkdir()
     result = reconstruct(scan, out, FAST)
     assert len(result.depth_paths) == NUM_VIEWS
@@ -316,9 +317,24 @@ def test_force_never_replaces_a_special_file_in_the_output(scan, tmp_path):
     (out / "fused.ply").unlink()
     os.mkfifo(out / "fused.ply")
     before = _snapshot(out)
-    with pytest.raises(OSError, match=r"fused\.ply.*not a regular file"):
-        reconstruct(scan, out, FORCE)
+    for config in (FORCE, FAST):  # a resume would write the cloud anew: refused too
+        with pytest.raises(OSError, match=r"fused\.ply.*not a regular file"):
+            reconstruct(scan, out, config)
     assert (out / "fused.ply").is_fifo() and _snapshot(out) == before
+
+
+def test_force_never_replaces_a_folder_where_a_file_goes(scan, tmp_path):
+    out = tmp_path / "out"
+    reconstruct(scan, out, FAST)
+    (out / "fused.ply").unlink()
+    (out / "fused.ply").mkdir()
+    (out / "fused.ply" / "a user's file.txt").write_text("mine")
+    before = _snapshot(out)
+    with pytest.raises(IsADirectoryError, match=r"fused\.ply is a directory"):
+        reconstruct(scan, out, FORCE)
+    with pytest.raises(IsADirectoryError, match=r"fused\.ply is a directory"):
+        reconstruct(scan, out, FAST)  # the resume writes the cloud anew: refused too
+    assert _snapshot(out) == before
 
 
 # 5. undefined is not perfect: no view to reconstruct is an error

@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any, Mapping, NamedTuple
 
 from mvsblocks.data.io import atomic_file, staged_dir
+from mvsblocks.data.io.atomic import check_file_target
 from mvsblocks.reconstruct.fingerprint import changed_files, describe_changes
 from mvsblocks.reconstruct.lock import LOCK_NAME
 
@@ -55,8 +56,11 @@ MANIFEST = "reconstruct.json"
 INPUTS = "inputs"
 #: The entries a reconstruction owns inside its output folder (``force`` replaces only these).
 OWNED = (MANIFEST, "pair.txt", "image_names.txt", "images", "cams", "depths", "confidence", "previews", "fused.ply")
-#: The names of :func:`~mvsblocks.data.io.atomic_file`'s and :func:`~mvsblocks.data.io.staged_dir`'s temporaries.
-_TEMPORARY = re.compile(r"\..+\.[0-9a-f]{12}\.(partial|old)")
+#: The owned entries that are files (the others are folders).
+_OWNED_FILES = (MANIFEST, "pair.txt", "image_names.txt", "fused.ply")
+#: The names of the writers' temporaries: :func:`~mvsblocks.data.io.atomic_file`'s and
+#: :func:`~mvsblocks.data.io.staged_dir`'s (``.partial``, ``.old``), :func:`~mvsblocks.fusion.write_ply`'s (``.tmp``).
+_TEMPORARY = re.compile(r"\..+\.(?:[0-9a-f]{12}\.(?:partial|old)|[0-9a-z_]{8}\.tmp)")
 
 
 class OutputPaths(NamedTuple):
@@ -133,7 +137,7 @@ def _leftovers(out_dir: Path) -> Iterator[Path]:
 def _remove_leftovers(out_dir: Path) -> None:
     """Delete the ``.partial`` temporaries a killed run left in ``out_dir`` (the caller holds the lock)."""
     for entry in _leftovers(out_dir):
-        if entry.name.endswith(".old"):
+        if entry.name.endswith(".old"):  # staged_dir's backup: the swap of a --force run was cut short
             logger.warning("%s holds outputs an interrupted --force run moved aside; delete it if unneeded", entry)
             continue
         logger.info("removing %s, left by an interrupted run", entry)
@@ -141,6 +145,20 @@ def _remove_leftovers(out_dir: Path) -> None:
             shutil.rmtree(entry)
         else:
             entry.unlink()
+
+
+def _check_owned_kinds(out_dir: Path) -> None:
+    """Refuse, before anything is computed, owned names a run could not replace with what it writes there.
+
+    A file name (``fused.ply``) must hold a regular file (:func:`~mvsblocks.data.io.atomic.check_file_target`),
+    a folder name (``depths``) a folder: never a FIFO, a device node or a socket.
+    """
+    for name in OWNED:
+        path = out_dir / name
+        if name in _OWNED_FILES:
+            check_file_target(path, overwrite=True)
+        elif os.path.lexists(path) and not path.is_dir():
+            raise NotADirectoryError(f"{path} is not a folder, where a reconstruction writes one; move it away")
 
 
 def _write_manifest(folder: Path, manifest: Mapping[str, Any], overwrite: bool = False) -> None:
@@ -193,10 +211,13 @@ def open_out_dir(
     Raises:
         FileExistsError: ``out_dir`` is not empty and holds no run with this manifest, or its inputs
             changed since (the message names ``--force``).
-        NotARegularFileError: with ``force``, an owned entry is a FIFO, a device node or a socket.
+        NotARegularFileError: an owned entry is a FIFO, a device node or a socket (never replaced).
+        IsADirectoryError, NotADirectoryError: an owned file name holds a folder, or an owned folder
+            name something else.
     """
     manifest = json.loads(json.dumps({**manifest, INPUTS: inputs}))  # as it reads back
     _remove_leftovers(out_dir)
+    _check_owned_kinds(out_dir)
     entries = sorted(p.name for p in out_dir.iterdir() if not _is_temporary(p.name))
     previous = _read_manifest(out_dir / MANIFEST)
     if entries and not force and _can_resume(out_dir, previous, manifest):
