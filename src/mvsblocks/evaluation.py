@@ -76,7 +76,8 @@ class EvaluateConfig:
     gt_cloud_from_depths: bool = setting(
         True,
         "Without a GT cloud: back-project the GT depth maps of the GT scan (its masks and cams) into one GT "
-        "cloud, thinned at the density, and score the reconstruction's fused.ply against it.",
+        "cloud, thinned at the density, and score the reconstruction's fused.ply against it (every valid pixel "
+        "of every view: on large scans such as DTU give the GT cloud instead).",
     )
     obs_mask: Optional[str] = setting(None, "DTU ObsMask*.mat: only observed prediction points count for accuracy.")
     plane: Optional[str] = setting(None, "DTU Plane*.mat: only GT points above it count for completeness.")
