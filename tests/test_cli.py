@@ -88,7 +88,7 @@ def test_every_flag_of_every_subcommand_has_help_and_shows_its_default():
     assert set(commands) == {"demo", "generate", "reconstruct", "evaluate", "panel", "study", "average", "train"}
     for name, sub in [("mvsblocks", parser), *commands.items()]:
         for action in sub._actions:
-            if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
+            if isinstance(action, (argparse._HelpAction, argparse._VersionAction, argparse._SubParsersAction)):
                 continue
             assert action.help and action.help.strip(), (name, action.option_strings or action.dest)
             if action.option_strings and not action.required:  # required ones have no default to show

@@ -1,10 +1,15 @@
 """The ``mvsblocks`` command: ``demo``, ``generate``, ``reconstruct``, ``evaluate``, ``panel``, ``study``, ``average``,
 ``train``.
 
-Run ``mvsblocks --help`` or ``python -m mvsblocks --help``. Every option is a settings field
-(:mod:`mvsblocks.cli_options`, :class:`~mvsblocks.training.TrainConfig`), checked where the options are
-made, before anything is written; errors are reported with the flags' names
-(:func:`mvsblocks.settings.flag_message`) and exit status 2.
+Run ``mvsblocks --help`` or ``python -m mvsblocks --help``; ``mvsblocks --version`` prints the version.
+Every option is a settings field (:mod:`mvsblocks.cli_options`, :class:`~mvsblocks.training.TrainConfig`),
+checked where the options are made, before anything is written. Errors are reported on one line,
+``mvsblocks COMMAND: error: ...``, with the flags' names (:func:`mvsblocks.settings.flag_message`), and exit
+status 2; so are disk errors (no space, a read-only file system, a folder given as a file, no permission),
+which name the path (:mod:`mvsblocks.cli_errors`).
+
+Torch's CPU threads are set once per run (:func:`mvsblocks.threads.configure_threads`): ``--threads N``,
+else ``OMP_NUM_THREADS`` / ``MKL_NUM_THREADS`` when set, else the cores the process may run on.
 """
 
 from __future__ import annotations
@@ -13,14 +18,28 @@ import argparse
 import dataclasses
 import logging
 import sys
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Optional
 
 from mvsblocks import settings
-from mvsblocks.cli_options import GenerateOptions, options_from_args
+from mvsblocks.cli_errors import disk_error_message, is_write_failure
+from mvsblocks.cli_options import GenerateOptions, ProcessOptions, options_from_args
+from mvsblocks.threads import THREAD_VARIABLES, configure_threads
 
 __all__ = ["main"]
+
+#: the bars :func:`_progress` made, closed before an error is printed so that it gets a line of its own
+_BARS: weakref.WeakSet = weakref.WeakSet()
+#: the parsed arguments that name what a command writes (named by a disk error that names no path)
+_TARGETS = ("out", "output", "root")
+_EPILOG = (
+    f"CPU threads: torch's kernels use --threads N threads; without it, {' or '.join(THREAD_VARIABLES)} when "
+    "set, else the cores this process may run on (os.sched_getaffinity). On a busy or shared machine, fewer "
+    "threads than cores (--threads 1) keep the run from waiting on threads the system has paused. Errors are one "
+    "line on stderr, exit status 2."
+)
 
 
 def _progress(iterable, **kwargs):
@@ -28,7 +47,20 @@ def _progress(iterable, **kwargs):
         from tqdm.auto import tqdm
     except ImportError:  # tqdm is an optional extra: degrade to a plain iterator
         return iterable
-    return tqdm(iterable, **kwargs)
+    bar = tqdm(iterable, disable=None, **kwargs)  # None: a bar on a terminal only, not in logs or pipes
+    _BARS.add(bar)
+    return bar
+
+
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("mvsblocks")
+    except metadata.PackageNotFoundError:  # run from a source tree that is not installed
+        import mvsblocks
+
+        return str(getattr(mvsblocks, "__version__", "unknown"))
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -50,16 +82,20 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _subcommand(sub, name: str, help: str, func, flags: dict) -> argparse.ArgumentParser:
-    parser = sub.add_parser(name, help=help, description=help)
-    parser.set_defaults(func=func, flags=flags)
+    parser = sub.add_parser(name, help=help, description=help, epilog=_EPILOG)
+    parser.set_defaults(func=func, flags={**flags, **settings.flag_names(ProcessOptions)})
     return parser
 
 
 def _build_parser() -> argparse.ArgumentParser:
     from mvsblocks.training import TrainConfig, add_train_arguments
 
-    parser = argparse.ArgumentParser(prog="mvsblocks", description="Multi-view stereo building blocks (DDR-Net).")
+    parser = argparse.ArgumentParser(
+        prog="mvsblocks", description="Multi-view stereo building blocks (DDR-Net).", epilog=_EPILOG
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress details (default: off)")
+    parser.add_argument("--version", action="version", version=f"mvsblocks {_version()}")
+    settings.add_arguments(parser, ProcessOptions)
     sub = parser.add_subparsers(dest="command", required=True)
 
     from mvsblocks.report import DemoConfig
@@ -85,6 +121,8 @@ def _build_parser() -> argparse.ArgumentParser:
     text = "train DDRNet (or the fixed/variance baselines)"
     train = _subcommand(sub, "train", text, _train, {**settings.flag_names(TrainConfig), "config": "--config"})
     add_train_arguments(train)
+    for command in sub.choices.values():  # the process options also after the command's name, listed last
+        settings.add_arguments(command.add_argument_group("process"), ProcessOptions)
     return parser
 
 
@@ -120,7 +158,7 @@ def _add_evaluate(sub) -> None:
     from mvsblocks.evaluation import EvaluateConfig
 
     text = "depth maps against GT depth maps, and a fused cloud against GT points (DTU, F-score); writes JSON"
-    flags = {**settings.flag_names(EvaluateConfig), "reconstruction": "RECONSTRUCTION"}
+    flags = {**settings.flag_names(EvaluateConfig), "reconstruction": "RECONSTRUCTION", "pred_dir": "RECONSTRUCTION"}
     parser = _subcommand(sub, "evaluate", text, _evaluate, flags)
     parser.add_argument(
         "reconstruction", metavar="RECONSTRUCTION", help="a `mvsblocks reconstruct` folder, or a .ply point cloud"
@@ -228,17 +266,40 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _target(args: argparse.Namespace) -> Optional[str]:
+    """What the command writes (``--out``, ``--output``, ``OUT``), for a disk error that names no path."""
+    given = [getattr(args, name) for name in _TARGETS if getattr(args, name, None)]
+    return str(given[0]) if given else None
+
+
+def _run(args: argparse.Namespace) -> int:
+    configure_threads(options_from_args(ProcessOptions, args).threads)
+    return int(args.func(args) or 0)
+
+
+def _error(args: argparse.Namespace, message: str) -> int:
+    for bar in list(_BARS):
+        bar.close()  # end a bar's line before the error's
+    print(f"mvsblocks {args.command}: error: {settings.flag_message(message, args.flags)}", file=sys.stderr)
+    return 2
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the ``mvsblocks`` console script."""
     parser = _build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     try:
-        return int(args.func(args) or 0)
-    except (FileExistsError, FileNotFoundError, ValueError, ImportError, FloatingPointError) as error:
+        return _run(args)
+    except OSError as error:  # FileExistsError and FileNotFoundError of mvsblocks, and the disk's own errors
+        return _error(args, disk_error_message(error, _target(args)))
+    except RuntimeError as error:
+        if not is_write_failure(error):  # torch.save's for a failed write (the disk's OSError is its context)
+            raise
+        return _error(args, disk_error_message(error, _target(args)))
+    except (ValueError, ImportError, FloatingPointError) as error:
         # FloatingPointError: mvsblocks.training.NonFiniteError (a non-finite loss, gradient or weight)
-        print(f"mvsblocks {args.command}: error: {settings.flag_message(str(error), args.flags)}", file=sys.stderr)
-        return 2
+        return _error(args, str(error))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -25,14 +25,14 @@ import argparse
 import dataclasses
 import typing
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, Optional, TypeVar
 
 from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.models.config import DDRNetConfig
-from mvsblocks.option_checks import check_size_multiple
+from mvsblocks.option_checks import check_size_multiples
 from mvsblocks.settings import documented, field_choices, setting
 
-__all__ = ["GenerateOptions", "options_from_args"]
+__all__ = ["GenerateOptions", "ProcessOptions", "options_from_args"]
 
 T = TypeVar("T")
 
@@ -41,9 +41,7 @@ def _check_scene(options: Any) -> None:
     """The rig and sweep sizes shared by both commands: sizes the shipped network can take."""
     check_positive_int(options.num_views, "num_views", 2)
     check_positive_int(options.num_depth, "num_depth", 2)
-    multiple = DDRNetConfig().size_multiple
-    check_size_multiple(options.height, "height", multiple)
-    check_size_multiple(options.width, "width", multiple)
+    check_size_multiples({"height": options.height, "width": options.width}, DDRNetConfig().size_multiple)
     for field in dataclasses.fields(options):
         choices = field_choices(field)
         if choices is not None:
@@ -67,6 +65,32 @@ class GenerateOptions:
     def __post_init__(self) -> None:
         check_positive_int(self.num_scenes, "num_scenes", 1)
         _check_scene(self)
+
+
+@documented
+@dataclass(frozen=True)
+class ProcessOptions:
+    """Options of every ``mvsblocks`` command (given before or after the command's name): the process's CPU use.
+
+    Example:
+        >>> ProcessOptions().threads is None, ProcessOptions(threads=1).threads
+        (True, 1)
+        >>> ProcessOptions(threads=0)
+        Traceback (most recent call last):
+        ...
+        ValueError: `threads` must be an integer >= 1, got 0
+    """
+
+    threads: Optional[int] = setting(
+        None,
+        "CPU threads of torch's kernels (default: OMP_NUM_THREADS or MKL_NUM_THREADS when set, else the cores this "
+        "process may run on).",
+        metavar="N",
+    )
+
+    def __post_init__(self) -> None:
+        if self.threads is not None:
+            check_positive_int(self.threads, "threads", 1)
 
 
 def options_from_args(cls: type[T], args: argparse.Namespace) -> T:

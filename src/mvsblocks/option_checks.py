@@ -15,14 +15,20 @@ Example:
     Traceback (most recent call last):
     ...
     ValueError: `height` must be a multiple of 32, e.g. 96 or 128; got 100
+    >>> check_size_multiples({"height": 64, "width": 96}, 32)
+    >>> check_size_multiples({"height": 100, "width": 20}, 32)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: `height` must be a multiple of 32, ... got 100; `width` must be a multiple of 32, e.g. 32; got 20
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any, Optional
 
-__all__ = ["check_number", "check_size_multiple"]
+__all__ = ["check_number", "check_size_multiple", "check_size_multiples"]
 
 
 def _interval(low: Optional[float], high: Optional[float], low_closed: bool, high_closed: bool) -> str:
@@ -69,10 +75,28 @@ def check_size_multiple(value: Any, name: str, multiple: int, part: str = "") ->
         name: the option's name, quoted in the message; ``part`` follows it (e.g. ``" H"``).
         multiple: what the network needs (:attr:`mvsblocks.models.DDRNetConfig.size_multiple`).
     """
+    problem = _size_problem(value, name, multiple, part)
+    if problem:
+        raise ValueError(problem)
+
+
+def check_size_multiples(sizes: Mapping[str, Any], multiple: int) -> None:
+    """Like :func:`check_size_multiple` for several sizes at once; one ``ValueError`` names every bad one.
+
+    Args:
+        sizes: ``{option name: value}``, e.g. ``{"height": 100, "width": 20}``.
+        multiple: what the network needs.
+    """
+    problems = [_size_problem(value, name, multiple) for name, value in sizes.items()]
+    problems = [problem for problem in problems if problem]
+    if problems:
+        raise ValueError("; ".join(problems))
+
+
+def _size_problem(value: Any, name: str, multiple: int, part: str = "") -> str:
+    """The message of a size that is not a positive multiple of ``multiple`` (empty when it is one)."""
     if isinstance(value, int) and not isinstance(value, bool) and value >= multiple and value % multiple == 0:
-        return
+        return ""
     below = value // multiple * multiple if isinstance(value, (int, float)) and math.isfinite(value) else 0
     nearest = [s for s in (int(below), int(below) + multiple) if s >= multiple] or [multiple, 2 * multiple]
-    raise ValueError(
-        f"`{name}`{part} must be a multiple of {multiple}, e.g. {' or '.join(map(str, nearest))}; got {value!r}"
-    )
+    return f"`{name}`{part} must be a multiple of {multiple}, e.g. {' or '.join(map(str, nearest))}; got {value!r}"

@@ -36,6 +36,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, Callable, Optional, TypeVar, Union
 
 __all__ = [
+    "LIBRARY_KEYWORDS",
     "add_arguments",
     "coerce_fields",
     "documented",
@@ -52,6 +53,13 @@ __all__ = [
 
 T = TypeVar("T")
 _UNION_TYPES = (typing.Union,) + ((types.UnionType,) if hasattr(types, "UnionType") else ())
+
+#: a help text that already says what its default is ("... (default: the shipped weights).")
+_STATED_DEFAULT = re.compile(r"\(default[s]?\b", re.IGNORECASE)
+
+#: library keyword arguments that a setting of another name feeds (``force`` → ``overwrite=``): an error
+#: raised deep in the library that names the keyword is reported with the setting's flag
+LIBRARY_KEYWORDS = {"overwrite": "force"}
 
 #: ``metadata`` keys that :func:`setting` understands
 _HELP, _CHOICES, _FLAG, _CLI, _NARGS, _METAVAR = "help", "choices", "flag", "cli", "nargs", "metavar"
@@ -118,14 +126,21 @@ def flag_names(*classes: type) -> dict[str, str]:
 def flag_message(message: str, flags: Mapping[str, str]) -> str:
     """``message`` with the field names of ``flags`` (```max_steps```, ```resize[1]```, ``force=True``) as flags.
 
+    A library keyword of :data:`LIBRARY_KEYWORDS` (``overwrite=True``) becomes the flag of the setting that
+    feeds it (``--force``) when ``flags`` has that setting and not the keyword itself.
+
     Example:
         >>> flag_message("`max_steps` must be >= 1; pass overwrite=True; `imgs`", {"max_steps": "--max-steps",
         ...              "overwrite": "--force"})
         '--max-steps must be >= 1; pass --force; `imgs`'
+        >>> flag_message("out.json exists; pass overwrite=True to replace it", {"force": "--force"})
+        'out.json exists; pass --force to replace it'
     """
 
     def swap(match: re.Match) -> str:
         name = match.group(1) or match.group(3)
+        if name not in flags:
+            name = LIBRARY_KEYWORDS.get(name, name)
         return flags[name] + (match.group(2) or "") if name in flags else match.group(0)
 
     text = re.sub(r"`([A-Za-z_]\w*)((?:\[\d+\])*)`|\b([A-Za-z_]\w*)=True\b", swap, message)
@@ -251,11 +266,21 @@ def _default_text(field: dataclasses.Field) -> str:
     return str(value)
 
 
+def _help_with_default(field: dataclasses.Field) -> str:
+    """The help text, ending with ``(default: ...)`` unless it already says what the default is."""
+    text = field_help(field)
+    if _STATED_DEFAULT.search(text):
+        return text
+    return f"{text} (default: {_default_text(field)})"
+
+
 def add_arguments(parser: Union[argparse.ArgumentParser, Any], cls: type, skip: Iterable[str] = ()) -> None:
     """Add one option per :func:`setting` field of ``cls`` to ``parser`` (or an argument group).
 
     Options are absent from the parsed namespace unless given (``argparse.SUPPRESS``), so callers can
-    layer them over other sources. The destination is the field name.
+    layer them over other sources. The destination is the field name; each field has one flag
+    (:func:`field_flag`; a boolean its ``--x/--no-x`` pair). The help text gets ``(default: ...)``
+    appended unless it already states its default (``"... (default: the image size)."``).
     """
     hints = _hints(cls)
     skipped = set(skip)
@@ -266,7 +291,7 @@ def add_arguments(parser: Union[argparse.ArgumentParser, Any], cls: type, skip: 
         if dataclasses.is_dataclass(inner):
             continue  # nested settings get their own group from the caller
         kwargs: dict[str, Any] = {"dest": field.name, "default": argparse.SUPPRESS}
-        text = f"{field_help(field)} (default: {_default_text(field)})"
+        text = _help_with_default(field)
         if inner is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         elif typing.get_origin(inner) is tuple:
@@ -279,11 +304,7 @@ def add_arguments(parser: Union[argparse.ArgumentParser, Any], cls: type, skip: 
         choices = field_choices(field)
         if choices is not None:
             kwargs["choices"] = choices
-        flags = [field_flag(field)]
-        default_flag = "--" + field.name.replace("_", "-")
-        if flags[0] != default_flag:
-            flags.append(default_flag)
-        parser.add_argument(*flags, help=text.replace("%", "%%"), **kwargs)
+        parser.add_argument(field_flag(field), help=text.replace("%", "%%"), **kwargs)  # one flag (pair) each
 
 
 def options_table(cls: type, skip: Iterable[str] = ()) -> str:

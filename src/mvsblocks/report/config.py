@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from mvsblocks._checks import check_positive_int
 from mvsblocks.models.config import DDRNetConfig
-from mvsblocks.option_checks import check_size_multiple
+from mvsblocks.option_checks import check_size_multiple, check_size_multiples
 from mvsblocks.settings import documented, setting
 
 __all__ = ["DemoConfig"]
@@ -48,8 +48,7 @@ class DemoConfig:
         check_positive_int(self.views, "views", 3)  # fusion needs a reference and two consistent sources
         check_positive_int(self.planes, "planes", 2)
         multiple = DDRNetConfig().size_multiple
-        check_size_multiple(self.height, "height", multiple)
-        check_size_multiple(self.width, "width", multiple)
+        check_size_multiples({"height": self.height, "width": self.width}, multiple)
         if self.max_size != 0:
             check_size_multiple(self.max_size, "max_size", multiple)
 
