@@ -115,3 +115,14 @@ def test_evaluate_names_its_flags_not_the_library_keywords(tmp_path, capsys):
     assert main(["evaluate", str(tmp_path / "missing"), "--gt-depths", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "pred_dir" not in err and "missing" in err, err
+
+
+def test_evaluate_prints_the_evaluation_summary(tmp_path, capsys):
+    import json
+
+    from mvsblocks.evaluation import evaluation_summary
+
+    cloud, metrics = _cloud(tmp_path / "cloud.ply"), tmp_path / "metrics.json"
+    assert main(["evaluate", str(cloud), "--gt-cloud", str(cloud), "--output", str(metrics)]) == 0
+    written = {**json.loads(metrics.read_text()), "output": str(metrics)}
+    assert capsys.readouterr().out.strip() == evaluation_summary(written).strip()

@@ -36,9 +36,10 @@ _BARS: weakref.WeakSet = weakref.WeakSet()
 _TARGETS = ("out", "output", "root")
 _EPILOG = (
     f"CPU threads: torch's kernels use --threads N threads; without it, {' or '.join(THREAD_VARIABLES)} when "
-    "set, else the cores this process may run on (os.sched_getaffinity). On a busy or shared machine, fewer "
-    "threads than cores (--threads 1) keep the run from waiting on threads the system has paused. Errors are one "
-    "line on stderr, exit status 2."
+    "set, else at most the cores this process may run on (os.sched_getaffinity). On a busy or shared machine the "
+    "threads spin while they wait for each other: pass --threads 1, or start the command with "
+    "OMP_WAIT_POLICY=PASSIVE in its environment (read when torch loads). Errors are one line on stderr, exit "
+    "status 2."
 )
 
 
@@ -167,15 +168,10 @@ def _add_evaluate(sub) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from mvsblocks.evaluation import EvaluateConfig, run_evaluation
+    from mvsblocks.evaluation import EvaluateConfig, evaluation_summary, run_evaluation
 
     result = run_evaluation(args.reconstruction, options_from_args(EvaluateConfig, args))
-    for section in ("depth", "cloud"):
-        if section in result:
-            pooled = result[section].get("pooled", result[section])
-            shown = {k: v for k, v in pooled.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
-            print(f"{section}: " + ", ".join(f"{k} {v:.4g}" for k, v in shown.items()))
-    print(f"metrics written to {result['output']}")
+    print(evaluation_summary(result))  # units, thresholds, both sections, where the JSON went
     return 0
 
 
