@@ -139,14 +139,16 @@ def _acquire(folder: Path, path: Path, record: dict[str, Any]) -> None:
     raise _refusal(folder, path, holder)
 
 
-def _remove_if_held(path: Path, token: Any) -> None:
-    """Delete the lock if it still holds ``token`` (never a lock another run took meanwhile)."""
+def _remove_if_held(path: Path, token: Any) -> bool:
+    """Delete the lock if it still holds ``token`` (never a lock another run took meanwhile); whether it did."""
     try:
         current = _read(path)
     except FileNotFoundError:
-        return
-    if current is not None and current.get("token") == token:
-        path.unlink(missing_ok=True)
+        return False
+    if current is None or current.get("token") != token:
+        return False
+    path.unlink(missing_ok=True)
+    return True
 
 
 @contextmanager
@@ -189,14 +191,8 @@ def lock_folder(folder: PathLike) -> Iterator[Path]:
 
 
 def _release(path: Path, token: str) -> None:
-    try:
-        current = _read(path)
-    except FileNotFoundError:
-        current = None
-    if current is None or current.get("token") != token:
+    if not _remove_if_held(path, token):
         logger.warning("the lock %s is no longer this run's; leaving it", path)
-        return
-    path.unlink(missing_ok=True)
 
 
 def _remove_if_created(folder: Path, created: bool) -> None:
