@@ -14,6 +14,8 @@ Example:
     'Not a directory: notes.txt/scenes'
     >>> disk_error_message(OSError(errno.ENOSPC, "No space left on device"), target="soup.pt")
     'No space left on device: soup.pt'
+    >>> disk_error_message(IsADirectoryError(errno.EISDIR, "Is a directory", ".a.tmp", None, "soup.pt"), "soup.pt")
+    'Is a directory: soup.pt'
     >>> disk_error_message(FileExistsError("out.json exists; pass --force to replace it"))
     'out.json exists; pass --force to replace it'
 """
@@ -51,11 +53,17 @@ def disk_error_message(error: BaseException, target: Optional[str] = None) -> st
     if not cause.strerror:  # raised by mvsblocks with a message of its own
         return _first_line(cause)
     paths = [os.fsdecode(name) for name in (cause.filename, cause.filename2) if name is not None]
+    if len(paths) == 2 and target and _same_path(paths[1], target):
+        paths = paths[1:]  # a rename of a temporary onto the output: the output is what the user named
     if paths:
         return f"{cause.strerror}: {' -> '.join(paths)}"
     if target and cause.errno in _WRITE_ERRNOS:
         return f"{cause.strerror}: {target}"
     return cause.strerror
+
+
+def _same_path(a: str, b: str) -> bool:
+    return os.path.abspath(a) == os.path.abspath(b)
 
 
 def _os_error_in_chain(error: BaseException) -> Optional[OSError]:
