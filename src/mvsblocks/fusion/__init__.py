@@ -7,7 +7,15 @@ multi-view geometric consistency, then depth averaging), streaming over the view
 
 from mvsblocks.fusion.config import FusionConfig
 from mvsblocks.fusion.consistency import Consistency, consistent_depths, geometric_consistency, valid_depth
-from mvsblocks.fusion.fuse import check_pairs, check_view, fuse_depth_maps, fuse_view
+from mvsblocks.fusion.fuse import (
+    FilterCounts,
+    FusionResult,
+    check_pairs,
+    check_view,
+    fuse_and_count,
+    fuse_depth_maps,
+    fuse_view,
+)
 from mvsblocks.fusion.normals import depth_normals
 from mvsblocks.fusion.ply import PLY_TYPES, read_ply, write_ply
 from mvsblocks.fusion.types import FusionView, PointCloud, check_cloud, empty_cloud
@@ -15,7 +23,9 @@ from mvsblocks.fusion.types import FusionView, PointCloud, check_cloud, empty_cl
 __all__ = [
     "PLY_TYPES",
     "Consistency",
+    "FilterCounts",
     "FusionConfig",
+    "FusionResult",
     "FusionView",
     "PointCloud",
     "check_cloud",
@@ -24,6 +34,7 @@ __all__ = [
     "consistent_depths",
     "depth_normals",
     "empty_cloud",
+    "fuse_and_count",
     "fuse_depth_maps",
     "fuse_view",
     "geometric_consistency",

@@ -2,9 +2,10 @@
 
 This re-derives the official DDR-Net/CasMVSNet ``filter_depth``: a reference pixel is kept when its
 confidence is ``> conf_threshold`` and at least ``min_views`` of the views in its pair list are
-geometrically consistent with it (:mod:`mvsblocks.fusion.consistency`). Its fused depth is the mean
-of the reference depth and the reprojected depths ``d'`` of the consistent sources; it is lifted to
-the world and coloured from the reference image.
+geometrically consistent with it (by default three, or every source of a shorter list:
+:meth:`FusionConfig.required_views <mvsblocks.fusion.FusionConfig.required_views>`;
+:mod:`mvsblocks.fusion.consistency`). Its fused depth is the mean of the reference depth and the
+reprojected depths ``d'`` of the consistent sources; it is lifted to the world and coloured from the reference image.
 
 Memory is bounded by one reference view plus one source view at a time: ``views`` is indexed only when
 a view is needed (a lazy sequence loading from disk works) and each view is released after use. Only
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from typing import Any, Callable, Optional
+from typing import Any, Callable, NamedTuple, Optional
 
 import torch
 from kornia.geometry import create_meshgrid
@@ -27,7 +28,15 @@ from mvsblocks.fusion.normals import depth_normals
 from mvsblocks.fusion.types import FusionView, PointCloud, empty_cloud
 from mvsblocks.geometry import depth_to_points
 
-__all__ = ["check_pairs", "check_view", "fuse_depth_maps", "fuse_view"]
+__all__ = [
+    "FilterCounts",
+    "FusionResult",
+    "check_pairs",
+    "check_view",
+    "fuse_and_count",
+    "fuse_depth_maps",
+    "fuse_view",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -35,7 +44,10 @@ Progress = Callable[..., Any]
 
 
 def check_view(view: Any, name: str = "view") -> FusionView:
-    """Return ``view`` as a :class:`FusionView` after checking its shapes and dtypes."""
+    """Return ``view`` as a :class:`FusionView` after checking its shapes and dtypes.
+
+    Floating dtypes only; float16 and bfloat16 fields are upcast to float32 (documented upcast).
+    """
     try:
         view = FusionView(view.depth, view.confidence, view.image, view.intrinsics, view.extrinsics)
     except AttributeError as error:
@@ -48,7 +60,12 @@ def check_view(view: Any, name: str = "view") -> FusionView:
     check_shape(view.extrinsics, f"{name}.extrinsics", ["4", "4"])
     for field in FusionView._fields:
         check_floating(getattr(view, field), f"{name}.{field}")
-    return view
+    return FusionView(*(_at_least_float32(t) for t in view))
+
+
+def _at_least_float32(tensor: torch.Tensor) -> torch.Tensor:
+    """Half-precision maps are upcast to float32 (the geometry inverts matrices, which float16 cannot)."""
+    return tensor.float() if tensor.dtype in (torch.float16, torch.bfloat16) else tensor
 
 
 def check_pairs(pairs: Sequence[Sequence[int]], num_views: int) -> None:
@@ -62,6 +79,42 @@ def check_pairs(pairs: Sequence[Sequence[int]], num_views: int) -> None:
             raise ValueError(
                 f"`pairs[{i}]` must list distinct view indices in [0, {num_views}) other than {i}, got {sources}"
             )
+
+
+class FilterCounts(NamedTuple):
+    """What the filters of fusion removed, in pixels, each counted by the first filter that drops it.
+
+    Attributes:
+        pixels: reference pixels looked at.
+        no_depth: without a depth (``0`` or non-finite).
+        low_confidence: confidence ``<= conf_threshold`` (``--conf-threshold``); a range-aware confidence
+            is 0 at the bounds of the depth range, so these pixels count here too.
+        inconsistent: fewer consistent source views than required (``--min-views``, ``--pixel-threshold``,
+            ``--depth-threshold``).
+        kept: the fused points.
+    """
+
+    pixels: int = 0
+    no_depth: int = 0
+    low_confidence: int = 0
+    inconsistent: int = 0
+    kept: int = 0
+
+    def __add__(self, other: Any) -> FilterCounts:  # type: ignore[override]
+        return FilterCounts(*(a + b for a, b in zip(self, other)))
+
+    def largest_filter(self) -> tuple[str, str]:
+        """``(field, flag)`` of the filter that removed the most pixels (the flag to loosen)."""
+        flags = {"no_depth": "--depth-range", "low_confidence": "--conf-threshold", "inconsistent": "--min-views"}
+        field = max(flags, key=lambda name: getattr(self, name))
+        return field, flags[field]
+
+
+class FusionResult(NamedTuple):
+    """A fused cloud and what each filter removed (:func:`fuse_and_count`)."""
+
+    cloud: PointCloud
+    counts: FilterCounts
 
 
 def _config(config: Optional[FusionConfig]) -> FusionConfig:
@@ -91,20 +144,29 @@ def fuse_view(
     Returns:
         The reference's :class:`PointCloud` (``N`` kept pixels, row-major order).
     """
-    config = _config(config)
+    return _fuse_view(index, views, pairs, _config(config)).cloud
+
+
+def _fuse_view(index: int, views: Sequence[Any], pairs: Sequence[Sequence[int]], config: FusionConfig) -> FusionResult:
     ref = check_view(views[index], f"views[{index}]")
     depth = ref.depth
-    keep = valid_depth(depth) & (ref.confidence.to(depth.device) > config.conf_threshold)
+    has_depth = valid_depth(depth)
+    keep = has_depth & (ref.confidence.to(depth.device) > config.conf_threshold)
+    confident = int(keep.sum())
     sources = list(pairs[index])[: config.max_sources]
+    required = config.required_views(len(sources))
     fused = torch.where(keep, depth, torch.zeros_like(depth))
-    if config.min_views > 0 and bool(keep.any()):
-        fused = _average(ref, keep, views, sources, config)
+    if required > 0 and confident > 0:
+        fused = _average(ref, keep, views, sources, required, config)
         keep = fused > 0
     points = depth_to_points(torch.where(keep, fused, torch.ones_like(fused))[None], *_cams(ref))[0][keep]
     normals = None
     if config.normals:
         normals = depth_normals(fused, keep, ref.intrinsics, ref.extrinsics)[keep].to(torch.float32)
-    return PointCloud(points.to(torch.float32), _colors(ref.image.to(depth.device), keep), normals)
+    cloud = PointCloud(points.to(torch.float32), _colors(ref.image.to(depth.device), keep), normals)
+    valid, kept = int(has_depth.sum()), int(keep.sum())
+    counts = FilterCounts(depth.numel(), depth.numel() - valid, valid - confident, confident - kept, kept)
+    return FusionResult(cloud, counts)
 
 
 def _cams(view: FusionView) -> tuple[torch.Tensor, torch.Tensor]:
@@ -113,7 +175,7 @@ def _cams(view: FusionView) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def _average(
-    ref: FusionView, keep: torch.Tensor, views: Sequence[Any], sources: list[int], config: FusionConfig
+    ref: FusionView, keep: torch.Tensor, views: Sequence[Any], sources: list[int], required: int, config: FusionConfig
 ) -> torch.Tensor:
     """``(H, W)`` mean of the reference and consistent source depths where enough sources agree, else 0."""
     H, W = ref.depth.shape
@@ -137,7 +199,7 @@ def _average(
         total += out.depth
         count += out.mask
         del src, out
-    enough = count >= config.min_views
+    enough = count >= required
     fused = torch.zeros(H * W, dtype=depth.dtype, device=depth.device)
     fused[flat] = torch.where(enough, total / (count + 1), torch.zeros_like(total))
     return fused.view(H, W)
@@ -153,7 +215,7 @@ def fuse_depth_maps(
     config: Optional[FusionConfig] = None,
     progress: Optional[Progress] = None,
 ) -> PointCloud:
-    """Filter and fuse per-view depth maps into one coloured point cloud.
+    """Filter and fuse per-view depth maps into one coloured point cloud (:func:`fuse_and_count`'s cloud).
 
     Args:
         views: ``V`` :class:`FusionView` items; may be lazy (``len`` + ``__getitem__``, e.g. loading
@@ -180,13 +242,36 @@ def fuse_depth_maps(
         >>> cloud.points.shape[1], bool((cloud.points[:, 2] - 100).abs().max() < 1e-3)
         (3, True)
     """
+    return fuse_and_count(views, pairs, config, progress).cloud
+
+
+def fuse_and_count(
+    views: Sequence[FusionView],
+    pairs: Sequence[Sequence[int]],
+    config: Optional[FusionConfig] = None,
+    progress: Optional[Progress] = None,
+) -> FusionResult:
+    """:func:`fuse_depth_maps`, with the pixels each filter removed (:class:`FilterCounts`, summed over views).
+
+    Example:
+        >>> from mvsblocks.data.synthetic import Plane, horizontal_rig, render_depth
+        >>> K, E = horizontal_rig(2, 8, 8, focal=20.0, baseline=1.0)
+        >>> depth, _ = render_depth([Plane((0, 0, 50.0), (0, 0, -1.0))], K, E, 8, 8)
+        >>> confidence = torch.ones(8, 8); confidence[:2] = 0.0   # two rows not trusted
+        >>> views = [FusionView(d, confidence, torch.rand(3, 8, 8), k.float(), e.float())
+        ...          for d, k, e in zip(depth, K, E)]
+        >>> fuse_and_count(views, [[1], [0]]).counts.low_confidence   # 2 views x 2 rows x 8 pixels
+        32
+    """
     config = _config(config)
     check_pairs(pairs, len(views))
-    parts = []
+    parts, counts = [], FilterCounts()
     for index in _wrap(progress, range(len(views)), desc="fusion", unit="view"):
-        part = fuse_view(index, views, pairs, config)
-        logger.debug("view %d: %d fused points", index, part.points.shape[0])
+        part, view_counts = _fuse_view(index, views, pairs, config)
+        logger.debug("view %d: %d fused points (%s)", index, part.points.shape[0], view_counts)
         parts.append(PointCloud(*(None if t is None else t.cpu() for t in part)))
+        counts = counts + view_counts
     if not parts:
-        return empty_cloud(config.normals)
-    return PointCloud(*(None if parts[0][k] is None else torch.cat([p[k] for p in parts]) for k in range(3)))
+        return FusionResult(empty_cloud(config.normals), counts)
+    cloud = PointCloud(*(None if parts[0][k] is None else torch.cat([p[k] for p in parts]) for k in range(3)))
+    return FusionResult(cloud, counts)

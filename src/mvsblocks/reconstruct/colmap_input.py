@@ -3,7 +3,11 @@
 The conversion is :func:`mvsblocks.data.io.import_colmap`'s (depth ranges from the sparse points,
 MVSNet's view-selection score, COLMAP's +0.5 pixel centres). It reads TEXT models of undistorted
 cameras, so a BINARY model, or one with distortion, is first written as a TEXT model into a work folder,
-with its images undistorted by kornia (:mod:`mvsblocks.data.io.undistort`) and stored as PNG.
+with its images undistorted by kornia (:mod:`mvsblocks.data.io.undistort`), cropped to the rectangle
+that every undistorted pixel sees (no black border reaches the estimator) and stored as PNG.
+
+:func:`colmap_scene` also returns, per view, what the sparse points say about its depths
+(:class:`~mvsblocks.reconstruct.depth_range.SparseEvidence`), from which the pipeline sets the range.
 """
 
 from __future__ import annotations
@@ -11,7 +15,9 @@ from __future__ import annotations
 import logging
 import warnings
 from pathlib import Path, PurePosixPath
-from typing import Dict
+from typing import Dict, NamedTuple
+
+import numpy as np
 
 from mvsblocks.data.io import (
     ColmapModel,
@@ -22,9 +28,17 @@ from mvsblocks.data.io import (
 )
 from mvsblocks.data.io.colmap_binary import read_sparse_model
 from mvsblocks.data.io.colmap_write import write_colmap_text as write_text_model
-from mvsblocks.data.io.undistort import has_distortion, pinhole_camera, undistort_colmap_image, undistort_keypoints
+from mvsblocks.data.io.undistort import (
+    crop_camera,
+    crop_keypoints,
+    has_distortion,
+    undistort_colmap_image,
+    undistort_keypoints,
+    valid_crop,
+)
+from mvsblocks.reconstruct.depth_range import SparseEvidence, sparse_evidence
 
-__all__ = ["SCENE_NAME", "colmap_scene", "write_colmap_text"]
+__all__ = ["SCENE_NAME", "ColmapScene", "colmap_scene", "convert_colmap", "sparse_evidences", "write_colmap_text"]
 
 logger = logging.getLogger(__name__)
 
@@ -56,10 +70,41 @@ def _check_model(model: ColmapModel, sparse_dir: Path) -> None:
         )
 
 
+class ColmapScene(NamedTuple):
+    """A converted COLMAP model.
+
+    Attributes:
+        path: the evaluation-layout scene folder.
+        evidence: per view id, :class:`~mvsblocks.reconstruct.depth_range.SparseEvidence` of its sparse points.
+    """
+
+    path: Path
+    evidence: Dict[int, SparseEvidence]
+
+
+def sparse_evidences(model: ColmapModel) -> Dict[int, SparseEvidence]:
+    """Per view (numbered in image-name order, as :func:`~mvsblocks.data.io.import_colmap` does) its evidence."""
+    out = {}
+    for view, image in enumerate(sorted(model.images.values(), key=lambda im: im.name)):
+        camera = model.cameras[image.camera_id]
+        ids = np.asarray(image.point3d_ids, dtype=np.int64)
+        seen = [i for i, pid in enumerate(ids.tolist()) if pid in model.points3d]
+        xyz = np.array([model.points3d[int(ids[i])].xyz for i in seen], dtype=np.float64).reshape(-1, 3)
+        E = image.extrinsic()
+        depths = xyz @ E[2, :3] + E[2, 3]
+        pixels = np.asarray(image.xys, dtype=np.float64).reshape(-1, 2)[seen]
+        out[view] = sparse_evidence(depths, pixels, camera.width, camera.height, f"image {image.name!r}")
+    return out
+
+
 def _undistort(model: ColmapModel, sparse_dir: Path, image_dir: Path, work: Path) -> ColmapModel:
-    """Undistort every image of a distorted camera into ``work/images`` (PNG) and return the PINHOLE model."""
+    """Undistort every image of a distorted camera into ``work/images`` (PNG, cropped to its valid pixels).
+
+    Returns the PINHOLE model of the cropped images (keypoints moved with them).
+    """
     names: Dict[str, str] = {}
     images = {}
+    crops = {camera_id: valid_crop(camera) for camera_id, camera in model.cameras.items()}
     for image_id, image in model.images.items():
         camera = model.cameras[image.camera_id]
         source = confined_path(image_dir, image.name, what=f"image {image.name!r}", source=(sparse_dir, None))
@@ -69,13 +114,24 @@ def _undistort(model: ColmapModel, sparse_dir: Path, image_dir: Path, work: Path
         if name in names:
             raise ValueError(f"images {names[name]!r} and {image.name!r} of {sparse_dir} differ only in their suffix")
         names[name] = image.name
-        write_image(work / "images" / name, undistort_colmap_image(read_image(source), camera))
-        images[image_id] = undistort_keypoints(image, camera)._replace(name=name)
-    cameras = {camera_id: pinhole_camera(camera) for camera_id, camera in model.cameras.items()}
+        x0, y0, x1, y1 = crops[image.camera_id]
+        write_image(work / "images" / name, undistort_colmap_image(read_image(source), camera)[y0:y1, x0:x1])
+        moved = crop_keypoints(undistort_keypoints(image, camera), crops[image.camera_id])
+        images[image_id] = moved._replace(name=name)
+    for camera_id, crop in crops.items():
+        if crop != (0, 0, model.cameras[camera_id].width, model.cameras[camera_id].height):
+            logger.info("camera %d: undistorted images cropped to x %d-%d, y %d-%d (no black border)",
+                        camera_id, crop.x0, crop.x1, crop.y0, crop.y1)  # fmt: skip
+    cameras = {camera_id: crop_camera(camera, crops[camera_id]) for camera_id, camera in model.cameras.items()}
     return ColmapModel(cameras, images, model.points3d)
 
 
 def colmap_scene(sparse_dir: Path, image_dir: Path, work: Path, num_src: int, num_depth: int) -> Path:
+    """The scene folder of :func:`convert_colmap` (without the sparse evidence)."""
+    return convert_colmap(sparse_dir, image_dir, work, num_src, num_depth).path
+
+
+def convert_colmap(sparse_dir: Path, image_dir: Path, work: Path, num_src: int, num_depth: int) -> ColmapScene:
     """Convert the COLMAP model in ``sparse_dir`` into the evaluation layout ``work/scene``.
 
     Args:
@@ -86,7 +142,8 @@ def colmap_scene(sparse_dir: Path, image_dir: Path, work: Path, num_src: int, nu
         num_depth: ``depth_num`` of the cams.
 
     Returns:
-        The scene folder, with ``image_names.txt`` mapping view ids to the model's image names.
+        :class:`ColmapScene`: the scene folder (with ``image_names.txt`` mapping view ids to the model's
+        image names) and the sparse evidence of each view.
 
     Raises:
         FileNotFoundError: a missing model file or image.
@@ -103,4 +160,5 @@ def colmap_scene(sparse_dir: Path, image_dir: Path, work: Path, num_src: int, nu
         images = work / "images"
     if distorted or not (sparse_dir / "cameras.txt").is_file():
         text_dir = write_text_model(work / "sparse", model, overwrite=True)
-    return import_colmap(text_dir, images, work, SCENE_NAME, num_src=num_src, num_depth=num_depth)
+    scene = import_colmap(text_dir, images, work, SCENE_NAME, num_src=num_src, num_depth=num_depth)
+    return ColmapScene(scene, sparse_evidences(model))

@@ -8,6 +8,7 @@ with the ``sweep_*`` fields (whose rules are the function's, checked here under 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple, Optional
@@ -61,6 +62,18 @@ class ReconstructConfig:
     num_views: int = setting(5, "Views per depth map: the reference and its best source views.")
     num_depth: int = setting(192, "Planes of the initial sweep when the cams give no depth_num (and for COLMAP).")
     images: Optional[str] = setting(None, "Image folder of a bare COLMAP sparse model given as INPUT.")
+    model: Optional[int] = setting(
+        None,
+        "Which numbered model of a COLMAP workspace's sparse/ folder (sparse/N) to use "
+        "(default: the one with the most registered images).",
+    )
+    depth_range: Optional[tuple[float, float]] = setting(
+        None,
+        "Depth range of every view, NEAR FAR in scene units (default: from the sparse points of a COLMAP model, "
+        "widened by a low-resolution probe where the points leave the scene open; an evaluation-layout scan's cams).",
+        nargs=2,
+        metavar=("NEAR", "FAR"),
+    )
     force: bool = setting(False, "Replace the outputs of another run in the output folder.")
     device: Optional[str] = setting(None, "Torch device (default: cuda if available, else cpu).")
     sweep_cost: str = setting(
@@ -96,10 +109,24 @@ class ReconstructConfig:
             value = getattr(self, name)
             if value is not None and not (isinstance(value, str) and value):
                 raise ValueError(f"`{name}` must be a non-empty string or None, got {value!r}")
+        _check_depth_range(self.depth_range)
+        if self.model is not None and (
+            isinstance(self.model, bool) or not isinstance(self.model, int) or self.model < 0
+        ):
+            raise ValueError(f"`model` must be an integer >= 0 (the N of sparse/N) or None, got {self.model!r}")
         if not isinstance(self.force, bool):
             raise ValueError(f"`force` must be a bool, got {self.force!r}")
         if not isinstance(self.fusion, FusionConfig):
             raise ValueError(f"`fusion` must be a FusionConfig, got {type(self.fusion).__name__}")
+
+
+def _check_depth_range(depth_range: object) -> None:
+    if depth_range is None:
+        return
+    numbers = isinstance(depth_range, tuple) and len(depth_range) == 2
+    numbers = numbers and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in depth_range)
+    if not (numbers and all(math.isfinite(v) for v in depth_range) and 0 < depth_range[0] < depth_range[1]):
+        raise ValueError(f"`depth_range` must be two finite numbers 0 < NEAR < FAR (scene units), got {depth_range!r}")
 
 
 class ReconstructResult(NamedTuple):

@@ -19,6 +19,7 @@ from mvsblocks.data.io import ViewPair, write_cam, write_image, write_pfm
 from mvsblocks.models import DDRNet
 from mvsblocks.reconstruct.out_dir import OutputPaths
 from mvsblocks.reconstruct.previews import colorize_depth
+from mvsblocks.reconstruct.range_confidence import range_aware_confidence
 from mvsblocks.reconstruct.views import SceneViews, ViewBatch
 
 __all__ = ["DepthStageResult", "Estimate", "estimate_depth", "run_depth_stage"]
@@ -43,7 +44,11 @@ class DepthStageResult(NamedTuple):
 
 
 def estimate_depth(model: DDRNet, batch: ViewBatch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-    """The final depth and photometric confidence ``(H, W)`` (float32, CPU) of one batch.
+    """The final depth and its range-aware photometric confidence ``(H, W)`` (float32, CPU) of one batch.
+
+    The confidence is the last stage's photometric confidence, zeroed where the first stage's probability
+    piles up at an end of its sweep or the depth sits at a bound of the range
+    (:func:`~mvsblocks.reconstruct.range_confidence.range_aware_confidence`).
 
     Example:
         >>> from mvsblocks.geometry import Cameras
@@ -61,7 +66,12 @@ def estimate_depth(model: DDRNet, batch: ViewBatch, device: torch.device) -> tup
             batch.cameras.to(device),
             batch.depth_values.to(device),
         )
-        return out.depth[0].float().cpu(), out.confidence[0].float().cpu()
+        first = out.stages[0]
+        depth = out.depth[0].float().cpu()
+        planes = first.hypotheses[0, :, 0, 0].float().cpu()
+        probability = first.probability[0].float().cpu()
+        confidence = range_aware_confidence(out.confidence[0].float().cpu(), depth, planes, probability)
+        return depth, confidence
 
 
 def _write_view(paths: OutputPaths, batch: ViewBatch, depth: torch.Tensor, confidence: torch.Tensor) -> None:

@@ -25,6 +25,7 @@ from mvsblocks.baselines import classical_plane_sweep
 from mvsblocks.models import DDRNetConfig
 from mvsblocks.reconstruct.config import NETWORK, ReconstructConfig
 from mvsblocks.reconstruct.depth_stage import estimate_depth
+from mvsblocks.reconstruct.range_confidence import range_aware_confidence
 from mvsblocks.reconstruct.views import ViewBatch
 from mvsblocks.reconstruct.weights import load_network
 
@@ -38,17 +39,24 @@ class DepthEstimator(NamedTuple):
         estimate: ``estimate(batch) -> (depth, confidence)``, both ``(H, W)`` float32 on the CPU.
         size_multiple: the fitted views' sides are multiples of this.
         stage_scales: every scale must map the fitted size to whole pixels.
+        inverse_first_stage: the first sweep is uniform in inverse depth (the plane sweep takes the planes as
+            given, so a caller that passes inverse-spaced planes gets that too), which makes a far bound near
+            infinity cheap.
     """
 
     estimate: Callable[[ViewBatch], tuple[torch.Tensor, torch.Tensor]]
     size_multiple: int
     stage_scales: tuple[float, ...]
+    inverse_first_stage: bool = True
 
 
 def estimate_sweep_depth(
     batch: ViewBatch, config: ReconstructConfig, device: torch.device
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """The plane sweep's depth and confidence ``(H, W)`` (float32, CPU) of one batch.
+    """The plane sweep's depth and range-aware confidence ``(H, W)`` (float32, CPU) of one batch.
+
+    The confidence is 0 where the depth lies within one plane of either end of the sweep
+    (:func:`~mvsblocks.reconstruct.range_confidence.range_aware_confidence`).
 
     Example:
         >>> from mvsblocks.geometry import Cameras
@@ -72,7 +80,9 @@ def estimate_sweep_depth(
         eps=config.sweep_eps,
         subpixel=config.sweep_subpixel,
     )
-    return out.depth[0].float().cpu(), out.confidence[0].float().cpu()
+    depth = out.depth[0].float().cpu()
+    planes = batch.depth_values[0].float().cpu()
+    return depth, range_aware_confidence(out.confidence[0].float().cpu(), depth, planes)
 
 
 def depth_estimator(config: ReconstructConfig, device: torch.device) -> DepthEstimator:
@@ -84,7 +94,8 @@ def depth_estimator(config: ReconstructConfig, device: torch.device) -> DepthEst
     if config.method == NETWORK:
         model = load_network(config.checkpoint, device)
         estimate = functools.partial(estimate_depth, model, device=device)
-        return DepthEstimator(estimate, model.config.size_multiple, tuple(model.config.stage_scales))
+        scales = tuple(model.config.stage_scales)
+        return DepthEstimator(estimate, model.config.size_multiple, scales, bool(model.config.inverse_depth))
     network = DDRNetConfig()  # the views the default network would get
     estimate = functools.partial(estimate_sweep_depth, config=config, device=device)
     return DepthEstimator(estimate, network.size_multiple, tuple(network.stage_scales))

@@ -8,6 +8,7 @@ user's own (never a converted copy):
   from (each reference with a source view, and its first ``num_views - 1`` sources);
 - a COLMAP model: the ``cameras``, ``images`` and ``points3D`` files it is read from (``.txt`` if
   ``cameras.txt`` exists, else ``.bin``) and every image the model names, in its image folder;
+- a folder of photos: every photo (the SfM model made from them is an output, in ``{out}/sfm``);
 - and, for a network run with a ``checkpoint``, that file (the reconstruction adds it).
 
 Two fingerprints agree when they list the same files with the same size and ``sha256``; ``mtime_ns``
@@ -24,7 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from mvsblocks.data.io import ViewPair, eval_view_files, read_images_binary, read_images_text
-from mvsblocks.reconstruct.sources import COLMAP, SceneInput
+from mvsblocks.reconstruct.sfm import find_photos
+from mvsblocks.reconstruct.sources import COLMAP, PHOTOS, SceneInput
 
 __all__ = ["MODEL_NAMES", "changed_files", "describe_changes", "fingerprint", "input_files"]
 
@@ -123,4 +125,6 @@ def input_files(source: SceneInput, pairs: Sequence[ViewPair], num_views: int) -
     """
     if source.kind == COLMAP:
         return _model_files(Path(source.path), Path(source.images))
+    if source.kind == PHOTOS:
+        return [Path(source.path) / name for name in find_photos(Path(source.path))]
     return _eval_files(Path(source.path), pairs, num_views)

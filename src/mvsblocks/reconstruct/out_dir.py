@@ -2,8 +2,11 @@
 
 Layout (view ids are those of the input's ``pair.txt``)::
 
-    {out}/reconstruct.json              what produced the folder (input, options)
+    {out}/reconstruct.json              what produced the folder (input, options, inputs) and, under
+                                        "report", what the run found (ranges, fusion filter counts, time)
     {out}/pair.txt, image_names.txt     the view selection used (and the COLMAP image names)
+    {out}/ranges.json                   the depth range of each view and how it was chosen
+    {out}/sfm/                          a photo folder's SfM: database.db and the model sparse/0
     {out}/images/{view:08d}.png         the reference image at the network resolution
     {out}/cams/{view:08d}_cam.txt       its camera at that resolution (and its depth sweep)
     {out}/depths/{view:08d}.pfm         the estimated depth
@@ -46,7 +49,10 @@ from mvsblocks.data.io.atomic import check_file_target
 from mvsblocks.reconstruct.fingerprint import changed_files, describe_changes
 from mvsblocks.reconstruct.lock import LOCK_NAME
 
-__all__ = ["INPUTS", "MANIFEST", "OWNED", "OutputFolder", "OutputPaths", "check_out_dir", "open_out_dir"]
+__all__ = [
+    "INPUTS", "MANIFEST", "OWNED", "REPORT", "OutputFolder", "OutputPaths", "check_out_dir", "open_out_dir",
+    "write_report",
+]  # fmt: skip
 
 logger = logging.getLogger(__name__)
 
@@ -54,10 +60,16 @@ logger = logging.getLogger(__name__)
 MANIFEST = "reconstruct.json"
 #: The manifest's key for the fingerprint of the inputs (left out when runs are compared).
 INPUTS = "inputs"
+#: The manifest's key for what the run found (ranges, fusion counts, timings), added when it ends; also
+#: left out when runs are compared.
+REPORT = "report"
 #: The entries a reconstruction owns inside its output folder (``force`` replaces only these).
-OWNED = (MANIFEST, "pair.txt", "image_names.txt", "images", "cams", "depths", "confidence", "previews", "fused.ply")
+OWNED = (
+    MANIFEST, "pair.txt", "image_names.txt", "ranges.json", "images", "cams", "depths", "confidence", "previews",
+    "fused.ply", "sfm",
+)  # fmt: skip
 #: The owned entries that are files (the others are folders).
-_OWNED_FILES = (MANIFEST, "pair.txt", "image_names.txt", "fused.ply")
+_OWNED_FILES = (MANIFEST, "pair.txt", "image_names.txt", "ranges.json", "fused.ply")
 #: The names of the writers' temporaries: :func:`~mvsblocks.data.io.atomic_file`'s and
 #: :func:`~mvsblocks.data.io.staged_dir`'s (``.partial``, ``.old``), :func:`~mvsblocks.fusion.write_ply`'s (``.tmp``).
 _TEMPORARY = re.compile(r"\..+\.(?:[0-9a-f]{12}\.(?:partial|old)|[0-9a-z_]{8}\.tmp)")
@@ -166,9 +178,17 @@ def _write_manifest(folder: Path, manifest: Mapping[str, Any], overwrite: bool =
         temporary.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
 
 
+def write_report(folder: Path, report: Mapping[str, Any]) -> None:
+    """Add ``report`` (JSON-ready) to the manifest in ``folder`` under :data:`REPORT` (atomically)."""
+    manifest = _read_manifest(folder / MANIFEST)
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{folder / MANIFEST} is missing or unreadable; cannot record the run's report")
+    _write_manifest(folder, {**manifest, REPORT: json.loads(json.dumps(report))}, overwrite=True)
+
+
 def _run_of(manifest: Mapping[str, Any]) -> dict[str, Any]:
-    """The manifest without the fingerprint of the inputs: what a run is."""
-    return {key: value for key, value in manifest.items() if key != INPUTS}
+    """The manifest without the fingerprint of the inputs and the report: what a run is."""
+    return {key: value for key, value in manifest.items() if key not in (INPUTS, REPORT)}
 
 
 def _can_resume(out_dir: Path, previous: Any, manifest: Mapping[str, Any]) -> bool:

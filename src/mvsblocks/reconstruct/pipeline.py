@@ -5,21 +5,25 @@ from __future__ import annotations
 import logging
 import shutil
 import tempfile
+import time
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Any, Callable, Iterable, Optional, Union
+from typing import Any, Callable, Iterable, Mapping, NamedTuple, Optional, Union
 
 from mvsblocks.data.io import atomic_file, write_pair
-from mvsblocks.fusion import fuse_depth_maps, read_ply, write_ply
-from mvsblocks.reconstruct.colmap_input import colmap_scene
+from mvsblocks.fusion import FilterCounts, fuse_and_count, read_ply, write_ply
+from mvsblocks.reconstruct.colmap_input import convert_colmap
 from mvsblocks.reconstruct.config import NETWORK, ReconstructConfig, ReconstructResult
+from mvsblocks.reconstruct.depth_range import SparseEvidence
 from mvsblocks.reconstruct.depth_stage import run_depth_stage
-from mvsblocks.reconstruct.estimators import depth_estimator
+from mvsblocks.reconstruct.estimators import DepthEstimator, depth_estimator
 from mvsblocks.reconstruct.fingerprint import fingerprint, input_files
 from mvsblocks.reconstruct.fused_views import DiskViews, fusion_pairs
 from mvsblocks.reconstruct.lock import lock_folder
-from mvsblocks.reconstruct.out_dir import OutputPaths, check_out_dir, open_out_dir
-from mvsblocks.reconstruct.sources import COLMAP, SceneInput, detect_input
+from mvsblocks.reconstruct.out_dir import OutputPaths, check_out_dir, open_out_dir, write_report
+from mvsblocks.reconstruct.range_pass import choose_ranges
+from mvsblocks.reconstruct.sfm import run_sfm
+from mvsblocks.reconstruct.sources import COLMAP, PHOTOS, SceneInput, detect_input
 from mvsblocks.reconstruct.views import SceneViews
 from mvsblocks.reconstruct.weights import resolve_device
 from mvsblocks.settings import to_plain
@@ -45,12 +49,24 @@ def _manifest(source: SceneInput, config: ReconstructConfig) -> dict[str, Any]:
     return {"format": 1, "input": str(source.path.resolve()), "kind": source.kind, "images": images, "options": options}
 
 
-def _scene_dir(source: SceneInput, config: ReconstructConfig, stack: ExitStack) -> Path:
+class _Scene(NamedTuple):
+    """The evaluation-layout scene a run reads, and what the sparse points say per view (COLMAP only)."""
+
+    path: Path
+    evidence: Optional[Mapping[int, SparseEvidence]]
+
+
+def _scene(source: SceneInput, config: ReconstructConfig, stack: ExitStack) -> _Scene:
     if source.kind != COLMAP:
-        return source.path
+        return _Scene(source.path, None)
     work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="mvsblocks-reconstruct-")))
     num_src = max(MIN_SOURCES, config.num_views - 1)
-    return colmap_scene(source.path, source.images, work, num_src, config.num_depth)
+    return _Scene(*convert_colmap(source.path, source.images, work, num_src, config.num_depth))
+
+
+def _views(scene: _Scene, config: ReconstructConfig, estimator: DepthEstimator) -> SceneViews:
+    return SceneViews(scene.path, config.max_size, estimator.size_multiple, estimator.stage_scales,
+                      config.num_depth, cache_size=2 * config.num_views + 2)  # fmt: skip
 
 
 def _check_sources(source: SceneInput, scene_dir: Path, views: SceneViews) -> None:
@@ -128,38 +144,80 @@ def reconstruct(
     if not isinstance(config, ReconstructConfig):
         raise TypeError(f"`config` must be a ReconstructConfig, got {type(config).__name__}")
     out_dir = Path(out_dir)
-    source = detect_input(input_path, config.images)
-    device = resolve_device(config.device)
-    estimator = depth_estimator(config, device)
+    source = detect_input(input_path, config.images, config.model)
+    estimator = depth_estimator(config, resolve_device(config.device))
     check_out_dir(out_dir, source.path)
     with ExitStack() as stack:
         stack.enter_context(lock_folder(out_dir))
-        scene_dir = _scene_dir(source, config, stack)
-        views = SceneViews(
-            scene_dir,
-            config.max_size,
-            estimator.size_multiple,
-            estimator.stage_scales,
-            config.num_depth,
-            cache_size=2 * config.num_views + 2,
-        )
-        _check_sources(source, scene_dir, views)
-        inputs = fingerprint(input_files(source, views.pairs, config.num_views) + _weights_file(config))
-        target, resumed = stack.enter_context(
-            open_out_dir(out_dir, _manifest(source, config), inputs, config.force)
-        )  # target: out_dir, or the staging folder a --force run is swapped in from on success
-        if not (target / "pair.txt").exists():
-            write_pair(target / "pair.txt", views.pairs)
-        _copy_once(scene_dir / "image_names.txt", target / "image_names.txt")
-        stage = run_depth_stage(estimator.estimate, views, target, config.num_views, progress)
-        ply = target / "fused.ply"
-        if resumed and stage.skipped == len(stage.done) and ply.is_file():
-            num_points = len(read_ply(ply).points)
+        if source.kind == PHOTOS:  # the inputs are the photos; SfM writes its model into the output folder
+            target, resumed = _open(stack, out_dir, source, input_files(source, [], config.num_views), config)
+            sfm = run_sfm(source.path, target / "sfm", progress)
+            source = SceneInput(COLMAP, sfm.model_dir, source.images)
+            scene = _scene(source, config, stack)
+            views = _views(scene, config, estimator)
+            _check_sources(source, scene.path, views)
         else:
-            cloud = fuse_depth_maps(DiskViews(target, stage.done), fusion_pairs(views.pairs, stage.done),
-                                    config.fusion, progress)  # fmt: skip
-            write_ply(ply, cloud, overwrite=True)
-            num_points = len(cloud.points)
-    logger.info("%s: %d depth maps, %d fused points", out_dir, len(stage.done), num_points)
-    depth_paths = [OutputPaths.of(out_dir, view).depth for view in stage.done]
-    return ReconstructResult(out_dir, depth_paths, out_dir / "fused.ply", num_points, stage.skipped)
+            scene = _scene(source, config, stack)
+            views = _views(scene, config, estimator)
+            _check_sources(source, scene.path, views)
+            files = input_files(source, views.pairs, config.num_views)
+            target, resumed = _open(stack, out_dir, source, files, config)
+        ranges = choose_ranges(scene.path, scene.evidence, config, estimator, target, progress)
+        views.ranges = {view: (r.lo, r.hi) for view, r in ranges.items() if r.how != "cams"}
+        report = _depth_and_fusion(views, scene.path, target, estimator, config, resumed, progress)
+        write_report(target, {**report, "ranges": {str(v): r.to_json() for v, r in sorted(ranges.items())}})
+    logger.info("%s: %d depth maps, %d fused points", out_dir, len(report["views"]), report["points"])
+    depth_paths = [OutputPaths.of(out_dir, view).depth for view in report["views"]]
+    return ReconstructResult(out_dir, depth_paths, out_dir / "fused.ply", report["points"], report["skipped"])
+
+
+def _open(stack: ExitStack, out_dir: Path, source: SceneInput, files: list[Path], config: ReconstructConfig):
+    """``(target, resumed)``: where the run writes (``out_dir``, or a ``--force`` run's staging folder)."""
+    inputs = fingerprint(files + _weights_file(config))
+    return stack.enter_context(open_out_dir(out_dir, _manifest(source, config), inputs, config.force))
+
+
+def _depth_and_fusion(
+    views: SceneViews,
+    scene_dir: Path,
+    target: Path,
+    estimator: DepthEstimator,
+    config: ReconstructConfig,
+    resumed: bool,
+    progress: Optional[Progress],
+) -> dict[str, Any]:
+    """Write the depth maps and the fused cloud into ``target``; return the run's report."""
+    if not (target / "pair.txt").exists():
+        write_pair(target / "pair.txt", views.pairs)
+    _copy_once(scene_dir / "image_names.txt", target / "image_names.txt")
+    start = time.perf_counter()
+    stage = run_depth_stage(estimator.estimate, views, target, config.num_views, progress)
+    seconds = time.perf_counter() - start
+    new = len(stage.done) - stage.skipped
+    if new:
+        logger.info("depth maps: %.2f s per view (%d views)", seconds / new, new)
+    ply = target / "fused.ply"
+    report: dict[str, Any] = {"views": stage.done, "skipped": stage.skipped,
+                              "depth_seconds_per_view": seconds / new if new else None}  # fmt: skip
+    if resumed and stage.skipped == len(stage.done) and ply.is_file():
+        return {**report, "points": len(read_ply(ply).points), "fusion": None}
+    pairs = fusion_pairs(views.pairs, stage.done)
+    fused = fuse_and_count(DiskViews(target, stage.done), pairs, config.fusion, progress)
+    write_ply(ply, fused.cloud, overwrite=True)
+    required = sorted({config.fusion.required_views(len(p[: config.fusion.max_sources])) for p in pairs})
+    logger.info("fusion: %s; consistent source views required: %s", _counts_text(fused.counts), required)
+    if not fused.cloud.points.shape[0]:
+        _warn_empty(ply, fused.counts)
+    fusion = {"counts": fused.counts._asdict(), "required_views": required}
+    return {**report, "points": int(fused.cloud.points.shape[0]), "fusion": fusion}
+
+
+def _counts_text(counts: FilterCounts) -> str:
+    return (f"{counts.kept} of {counts.pixels} pixels kept ({counts.no_depth} without depth, {counts.low_confidence} "
+            f"below the confidence threshold, {counts.inconsistent} without enough consistent views)")  # fmt: skip
+
+
+def _warn_empty(ply: Path, counts: FilterCounts) -> None:
+    field, flag = counts.largest_filter()
+    logger.warning("%s holds no point: %s; the %s filter removed the most, loosen %s", ply.name,
+                   _counts_text(counts), field.replace("_", " "), flag)  # fmt: skip

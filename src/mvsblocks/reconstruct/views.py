@@ -8,14 +8,15 @@ Convention:
     ``K`` likewise), so every view of a batch shares one ``(H, W)``. The sweep of a reference is its
     cam's ``depth_min + depth_interval · arange(depth_num)``; cams without ``depth_num`` (the two-value
     DTU cams) get ``num_depth`` planes and CasMVSNet's DTU interval factor 1.06, as
-    :class:`~mvsblocks.data.MVSDataset` does.
+    :class:`~mvsblocks.data.MVSDataset` does. A view given a range in ``ranges`` is swept uniformly from
+    its ``lo`` to its ``hi`` instead, with its cam's ``depth_num`` (or ``num_depth``) planes.
 """
 
 from __future__ import annotations
 
 import functools
 from pathlib import Path
-from typing import NamedTuple, Optional, Sequence, Tuple
+from typing import Mapping, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
@@ -70,6 +71,7 @@ class SceneViews:
         stage_scales: the network's stage scales (each must map the size to whole pixels).
         num_depth: planes for cams without ``depth_num``.
         cache_size: fitted views kept in memory (a reference and its sources are read once).
+        ranges: optional ``{view: (lo, hi)}`` sweeps that replace the cams' (see the module).
 
     Raises:
         FileNotFoundError: no ``pair.txt``; images or cams are checked when a view is read.
@@ -84,6 +86,7 @@ class SceneViews:
         stage_scales: Sequence[float],
         num_depth: int,
         cache_size: int = 16,
+        ranges: Optional[Mapping[int, Tuple[float, float]]] = None,
     ) -> None:
         self.scan_dir = Path(scan_dir).resolve()
         self.pairs: list[ViewPair] = read_pair(self.scan_dir / "pair.txt")
@@ -91,6 +94,7 @@ class SceneViews:
         self.size_multiple = size_multiple
         self.stage_scales = tuple(stage_scales)
         self.num_depth = num_depth
+        self.ranges = dict(ranges or {})
         self._fitted = functools.lru_cache(maxsize=cache_size)(self._read_fitted)
 
     @property
@@ -125,9 +129,13 @@ class SceneViews:
         """View ``view`` fitted as a reference (``out_hw=None``) or to a reference's ``out_hw``."""
         return self._fitted(int(view), out_hw)
 
-    def sweep(self, cam: CamFile) -> Tuple[torch.Tensor, CamFile]:
-        """The depth hypotheses ``(D,)`` of a reference cam, and the cam's depth fields that describe them."""
-        if cam.depth_num is not None:
+    def sweep(self, cam: CamFile, view: Optional[int] = None) -> Tuple[torch.Tensor, CamFile]:
+        """The depth hypotheses ``(D,)`` of a reference cam (of ``view``), and the cam's depth fields for them."""
+        if view is not None and view in self.ranges:
+            lo, hi = self.ranges[view]
+            num = cam.depth_num if cam.depth_num is not None else self.num_depth
+            values = make_depth_values(lo, (hi - lo) / (num - 1), num)
+        elif cam.depth_num is not None:
             values = make_depth_values(cam.depth_min, cam.depth_interval, cam.depth_num)
         else:
             values = make_depth_values(cam.depth_min, cam.depth_interval, self.num_depth, DTU_INTERVAL_SCALE)
@@ -148,7 +156,7 @@ class SceneViews:
         views = [reference] + [self.view(src, out_hw) for src in sources]
         K = torch.stack([v.intrinsic for v in views])[None]
         E = torch.stack([torch.from_numpy(v.cam.extrinsic.astype(np.float32)) for v in views])[None]
-        values, cam = self.sweep(reference.cam)
+        values, cam = self.sweep(reference.cam, pair.ref_view)
         cam = cam._replace(intrinsic=reference.intrinsic.double().numpy())
         imgs = torch.stack([v.image for v in views])[None]
         return ViewBatch(imgs, Cameras(K, E), values[None], reference, cam)

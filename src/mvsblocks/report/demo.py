@@ -98,7 +98,7 @@ def _reconstruct(config: DemoConfig, folder: Path, device: torch.device, progres
     from mvsblocks.reconstruct import ReconstructConfig, reconstruct
 
     # a pixel needs min_views consistent sources, and a view has views - 1 of them
-    fusion = FusionConfig(min_views=min(FusionConfig().min_views, config.views - 1))
+    fusion = FusionConfig(min_views=FusionConfig().required_views(config.views - 1))
     options = ReconstructConfig(
         max_size=config.resolved_max_size, num_views=config.views, num_depth=config.planes, force=config.force,
         device=str(device), fusion=fusion,
