@@ -65,11 +65,14 @@ def test_distorted_colmap_model_is_undistorted(scene, eval_run, tmp_path):
     workspace = write_colmap(scene, tmp_path / "ws", binary=True, model="OPENCV", dist=dist)
     result = reconstruct(workspace, tmp_path / "out", CONFIG)
     depth = _depths(result)
-    valid = (scene.depth > 0) & (_depths(eval_run) > 0)
-    valid[:, :4], valid[:, -4:], valid[:, :, :4], valid[:, :, -4:] = False, False, False, False
-    relative = np.abs(depth - scene.depth)[valid] / scene.depth[valid]
+    # the undistorted images are cropped to their valid pixels (same focal length): slice the truth alike
+    cam = read_cam(result.out_dir / "cams" / "00000000_cam.txt")
+    dx, dy = (int(round(scene.K[0][i, 2] - cam.intrinsic[i, 2])) for i in (0, 1))
+    truth = scene.depth[:, dy : dy + depth.shape[1], dx : dx + depth.shape[2]]
+    valid = truth > 0
+    relative = np.abs(depth - truth)[valid] / truth[valid]
     assert np.median(relative) < 0.015  # an un-undistorted image would be off by pixels at the borders
-    assert result.num_points > 0.8 * eval_run.num_points
+    assert result.num_points / depth.size > 0.8 * eval_run.num_points / _depths(eval_run).size  # share kept
 
 
 def test_bare_sparse_model_needs_images(scene, tmp_path):

@@ -42,7 +42,7 @@ __all__ = ["PHOTO_REALISM", "make_photo_scene", "run_check", "score_reconstructi
 
 #: Scenes SfM can register: the held-out orbit rig beside arcs and lines, few texture-less surfaces, no
 #: dark or noisy captures (SIFT finds too few features there at these sizes); every other knob is the default.
-PHOTO_REALISM = Realism(rigs=("arc", "orbit"), textureless=0.05, low_light=0.0, noisy=0.0)
+PHOTO_REALISM = Realism(rigs=("arc", "orbit"), angle=(12.0, 30.0), textureless=0.05, low_light=0.0, noisy=0.0)
 
 
 def make_photo_scene(seed: int, num_views: int, height: int, width: int) -> SyntheticSample:

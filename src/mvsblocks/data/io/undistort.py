@@ -75,7 +75,7 @@ def _valid_pixels(camera: ColmapCamera) -> torch.Tensor:
     v, u = torch.meshgrid(torch.arange(H, dtype=torch.float64), torch.arange(W, dtype=torch.float64), indexing="ij")
     source = distort_points(torch.stack([u.reshape(-1), v.reshape(-1)], -1), K, dist).view(H, W, 2)
     x, y = source[..., 0], source[..., 1]
-    return (x >= -0.5) & (x <= W - 0.5) & (y >= -0.5) & (y <= H - 0.5)
+    return (x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)  # bilinear taps all inside
 
 
 def valid_crop(camera: ColmapCamera) -> Crop:
