@@ -54,11 +54,10 @@ __all__ = [
 T = TypeVar("T")
 _UNION_TYPES = (typing.Union,) + ((types.UnionType,) if hasattr(types, "UnionType") else ())
 
-#: a help text that already says what its default is ("... (default: the shipped weights).")
+#: a help text that states its own default ("... (default: the shipped weights).")
 _STATED_DEFAULT = re.compile(r"\(default[s]?\b", re.IGNORECASE)
 
-#: library keyword arguments that a setting of another name feeds (``force`` → ``overwrite=``): an error
-#: raised deep in the library that names the keyword is reported with the setting's flag
+#: library keywords that a setting of another name feeds: errors naming them get that setting's flag
 LIBRARY_KEYWORDS = {"overwrite": "force"}
 
 #: ``metadata`` keys that :func:`setting` understands
@@ -126,8 +125,7 @@ def flag_names(*classes: type) -> dict[str, str]:
 def flag_message(message: str, flags: Mapping[str, str]) -> str:
     """``message`` with the field names of ``flags`` (```max_steps```, ```resize[1]```, ``force=True``) as flags.
 
-    A library keyword of :data:`LIBRARY_KEYWORDS` (``overwrite=True``) becomes the flag of the setting that
-    feeds it (``--force``) when ``flags`` has that setting and not the keyword itself.
+    A keyword of :data:`LIBRARY_KEYWORDS` (``overwrite=True``) gets the flag of the setting feeding it (``--force``).
 
     Example:
         >>> flag_message("`max_steps` must be >= 1; pass overwrite=True; `imgs`", {"max_steps": "--max-steps",
@@ -139,8 +137,7 @@ def flag_message(message: str, flags: Mapping[str, str]) -> str:
 
     def swap(match: re.Match) -> str:
         name = match.group(1) or match.group(3)
-        if name not in flags:
-            name = LIBRARY_KEYWORDS.get(name, name)
+        name = name if name in flags else LIBRARY_KEYWORDS.get(name, name)
         return flags[name] + (match.group(2) or "") if name in flags else match.group(0)
 
     text = re.sub(r"`([A-Za-z_]\w*)((?:\[\d+\])*)`|\b([A-Za-z_]\w*)=True\b", swap, message)
@@ -266,21 +263,12 @@ def _default_text(field: dataclasses.Field) -> str:
     return str(value)
 
 
-def _help_with_default(field: dataclasses.Field) -> str:
-    """The help text, ending with ``(default: ...)`` unless it already says what the default is."""
-    text = field_help(field)
-    if _STATED_DEFAULT.search(text):
-        return text
-    return f"{text} (default: {_default_text(field)})"
-
-
 def add_arguments(parser: Union[argparse.ArgumentParser, Any], cls: type, skip: Iterable[str] = ()) -> None:
     """Add one option per :func:`setting` field of ``cls`` to ``parser`` (or an argument group).
 
     Options are absent from the parsed namespace unless given (``argparse.SUPPRESS``), so callers can
-    layer them over other sources. The destination is the field name; each field has one flag
-    (:func:`field_flag`; a boolean its ``--x/--no-x`` pair). The help text gets ``(default: ...)``
-    appended unless it already states its default (``"... (default: the image size)."``).
+    layer them over other sources. The destination is the field name; one flag per field (a boolean's
+    ``--x/--no-x``), whose help ends ``(default: ...)`` unless the text states its default itself.
     """
     hints = _hints(cls)
     skipped = set(skip)
@@ -291,7 +279,8 @@ def add_arguments(parser: Union[argparse.ArgumentParser, Any], cls: type, skip: 
         if dataclasses.is_dataclass(inner):
             continue  # nested settings get their own group from the caller
         kwargs: dict[str, Any] = {"dest": field.name, "default": argparse.SUPPRESS}
-        text = _help_with_default(field)
+        text = field_help(field)
+        text += "" if _STATED_DEFAULT.search(text) else f" (default: {_default_text(field)})"
         if inner is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         elif typing.get_origin(inner) is tuple:
