@@ -77,6 +77,7 @@ nav:
       - REM in your own network: guides/rem_in_your_net.md
       - The loss in CasMVSNet-style training: guides/loss_dropin.md
       - Official checkpoints: guides/official_checkpoints.md
+      - "Your photos → point cloud": guides/photos.md
       - Reconstructing your data: reconstruction.md
       - Training: training.md
   - Results:

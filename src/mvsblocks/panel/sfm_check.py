@@ -175,7 +175,7 @@ def run_check(
     result["sfm_seconds"] = time.perf_counter() - start
     result["sfm"] = score_reconstruction(root / "sfm", sample)
     manifest = json.loads((root / "sfm" / "reconstruct.json").read_text(encoding="utf-8"))
-    result["ranges"] = manifest.get("ranges")
+    result["ranges"] = manifest.get("report", {}).get("ranges")
     start = time.perf_counter()
     reconstruct(write_true_scan(sample, root / "scans"), root / "true", config)
     result["true_seconds"] = time.perf_counter() - start

@@ -97,10 +97,13 @@ def sparse_evidences(model: ColmapModel) -> Dict[int, SparseEvidence]:
     return out
 
 
-def _undistort(model: ColmapModel, sparse_dir: Path, image_dir: Path, work: Path) -> ColmapModel:
+def _undistort(
+    model: ColmapModel, sparse_dir: Path, image_dir: Path, work: Path
+) -> tuple[ColmapModel, Dict[str, str]]:
     """Undistort every image of a distorted camera into ``work/images`` (PNG, cropped to its valid pixels).
 
-    Returns the PINHOLE model of the cropped images (keypoints moved with them).
+    Returns the PINHOLE model of the cropped images (keypoints moved with them) and, per new image name,
+    the model's original one.
     """
     names: Dict[str, str] = {}
     images = {}
@@ -123,7 +126,7 @@ def _undistort(model: ColmapModel, sparse_dir: Path, image_dir: Path, work: Path
             logger.info("camera %d: undistorted images cropped to x %d-%d, y %d-%d (no black border)",
                         camera_id, crop.x0, crop.x1, crop.y0, crop.y1)  # fmt: skip
     cameras = {camera_id: crop_camera(camera, crops[camera_id]) for camera_id, camera in model.cameras.items()}
-    return ColmapModel(cameras, images, model.points3d)
+    return ColmapModel(cameras, images, model.points3d), names
 
 
 def colmap_scene(sparse_dir: Path, image_dir: Path, work: Path, num_src: int, num_depth: int) -> Path:
@@ -154,11 +157,20 @@ def convert_colmap(sparse_dir: Path, image_dir: Path, work: Path, num_src: int, 
     _check_model(model, sparse_dir)
     distorted = [c.camera_id for c in model.cameras.values() if has_distortion(c)]
     text_dir, images = sparse_dir, image_dir
+    original: Dict[str, str] = {}
     if distorted:
         logger.info("undistorting the images of cameras %s of %s", distorted, sparse_dir)
-        model = _undistort(model, sparse_dir, image_dir, work)
+        model, original = _undistort(model, sparse_dir, image_dir, work)
         images = work / "images"
     if distorted or not (sparse_dir / "cameras.txt").is_file():
         text_dir = write_text_model(work / "sparse", model, overwrite=True)
     scene = import_colmap(text_dir, images, work, SCENE_NAME, num_src=num_src, num_depth=num_depth)
+    if distorted:
+        _restore_names(scene / "image_names.txt", original)
     return ColmapScene(scene, sparse_evidences(model))
+
+
+def _restore_names(path: Path, original: Dict[str, str]) -> None:
+    """``image_names.txt`` with the user's image names, not those of the undistorted copies."""
+    rows = [line.split(" ", 1) for line in path.read_text(encoding="utf-8").splitlines() if line]
+    path.write_text("".join(f"{view} {original.get(name, name)}\n" for view, name in rows), encoding="utf-8")

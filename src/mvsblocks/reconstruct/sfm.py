@@ -10,7 +10,10 @@ Convention:
     A two-view set cannot be initialised with COLMAP's default 16° initial triangulation angle when the
     photos are a narrow-baseline pair: the mapper then retries with :data:`INIT_ANGLES` (the angle of the
     ``colmap mapper --Mapper.init_min_tri_angle`` flag) until a model registers every photo or the
-    list ends; the best model is kept and the angle used is logged and returned.
+    list ends; the best model is kept and the angle used is logged and returned. On the two-photo
+    synthetic scenes of :mod:`mvsblocks.panel.sfm_check` (12-30° apart, 900-2500 features per photo,
+    46-194 verified matches) pycolmap 4.2's mapper still finds no initial pair at any of these angles; the
+    error then says what to do instead.
 """
 
 from __future__ import annotations
@@ -148,7 +151,9 @@ def run_sfm(photos: Path, work: Path, progress: Optional[Progress] = None) -> Sf
     if best is None or best_count < 2:
         raise ValueError(
             f"structure from motion found no model in {photos}: the photos share too few matching features "
-            "(take them with more overlap and texture)"
+            "(take them with more overlap and texture). A set of two photos often cannot be initialised even at "
+            f"{INIT_ANGLES[-1]:g} degrees: add photos, or give the cameras (a COLMAP model with known poses, or "
+            "an evaluation-layout scan) and run reconstruct on that"
         )
     staging = model_dir.with_name(".0.partial")
     if staging.exists():
