@@ -36,8 +36,13 @@ COVERAGES = np.linspace(0.05, 1.0, 20)
 def _batches(scenes: int, conditions: list[str], height: int, width: int):
     for index, name in enumerate(conditions):
         data = RealisticMVSDataset(
-            scenes, seed=item_seed(1000, tuple(CONDITIONS).index(name)), split="heldout",
-            num_views=2 if name == "stereo" else 3, height=height, width=width, num_depth=192,
+            scenes,
+            seed=item_seed(1000, tuple(CONDITIONS).index(name)),
+            split="heldout",
+            num_views=2 if name == "stereo" else 3,
+            height=height,
+            width=width,
+            num_depth=192,
             realism=CONDITIONS[name],
         )  # fmt: skip  (the panel's scenes: mvsblocks.panel.run.panel_datasets)
         for item in range(scenes):
@@ -53,7 +58,7 @@ def _curve(error_ok: np.ndarray, confidence: np.ndarray) -> dict:
     kept = np.arange(1, bad.size + 1)
     risk = np.cumsum(bad) / kept
     oracle = np.cumsum(np.sort(bad)) / kept
-    at = [float(risk[max(0, int(round(c * bad.size)) - 1)]) for c in COVERAGES]
+    at = [float(risk[max(0, round(c * bad.size) - 1)]) for c in COVERAGES]
     good, bad_c = confidence[error_ok], confidence[~error_ok]
     ranks = np.argsort(np.argsort(np.concatenate([good, bad_c]), kind="stable"), kind="stable") + 1.0
     auroc = (ranks[: good.size].sum() - good.size * (good.size + 1) / 2) / max(1, good.size * bad_c.size)
@@ -88,8 +93,10 @@ def main() -> None:
     for name, (oks, confs) in pooled.items():
         result["methods"][name] = _curve(np.concatenate(oks), np.concatenate(confs))
         row = result["methods"][name]
-        print(f"{name:22s} bad@tau {100 * row['bad_rate']:5.1f} %  AURC {row['aurc']:.4f}  "
-              f"E-AURC {row['e_aurc']:.4f}  AUROC {row['auroc']:.3f}  risk at 50 % kept {100 * row['risk'][9]:.1f} %")
+        print(
+            f"{name:22s} bad@tau {100 * row['bad_rate']:5.1f} %  AURC {row['aurc']:.4f}  "
+            f"E-AURC {row['e_aurc']:.4f}  AUROC {row['auroc']:.3f}  risk at 50 % kept {100 * row['risk'][9]:.1f} %"
+        )
     args.out.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
     if args.figure is not None:
         _figure(result, args.figure)

@@ -13,7 +13,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from tests.reconstruct.scene_helpers import H, NUM_VIEWS, W, Scene, write_colmap
+from tests.reconstruct.scene_helpers import NUM_VIEWS, H, Scene, W, write_colmap
 
 from mvsblocks.data.io import read_pfm
 from mvsblocks.data.synthetic import Plane, horizontal_rig, render_scene
@@ -78,7 +78,7 @@ def test_background_beyond_the_sparse_points_comes_out_right(workspace, tmp_path
 
 
 def test_given_depth_range_is_used_and_recorded(workspace, tmp_path):
-    scene, ws = workspace
+    _, ws = workspace
     config = ReconstructConfig(method="plane-sweep", num_views=4, depth_range=(80.0, 500.0), device="cpu")
     result = reconstruct(ws, tmp_path / "out", config)
     ranges = json.loads((result.out_dir / "reconstruct.json").read_text())["report"]["ranges"]

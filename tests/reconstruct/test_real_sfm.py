@@ -40,6 +40,7 @@ def test_two_views_give_a_cloud_with_the_defaults(tmp_path):
     assert score_reconstruction(tmp_path / "out", sample)["accuracy"] < 20.0  # mm
 
 
+@pytest.mark.slow  # about a minute and a half on 2 cores; CI runs the slow set (python -m pytest -q -m slow)
 def test_photos_to_cloud_with_defaults(tmp_path):
     views = 8
     sample = make_photo_scene(1, views, 288, 384)

@@ -67,7 +67,7 @@ def test_distorted_colmap_model_is_undistorted(scene, eval_run, tmp_path):
     depth = _depths(result)
     # the undistorted images are cropped to their valid pixels (same focal length): slice the truth alike
     cam = read_cam(result.out_dir / "cams" / "00000000_cam.txt")
-    dx, dy = (int(round(scene.K[0][i, 2] - cam.intrinsic[i, 2])) for i in (0, 1))
+    dx, dy = (round(scene.K[0][i, 2] - cam.intrinsic[i, 2]) for i in (0, 1))
     truth = scene.depth[:, dy : dy + depth.shape[1], dx : dx + depth.shape[2]]
     valid = truth > 0
     relative = np.abs(depth - truth)[valid] / truth[valid]

@@ -18,6 +18,7 @@ from typing import Union
 import numpy as np
 import torch
 
+from mvsblocks.data.io.atomic import check_file_target
 from mvsblocks.data.io.errors import DataFormatError
 from mvsblocks.fusion.types import PointCloud, check_cloud
 
@@ -84,6 +85,7 @@ def write_ply(path: PathLike, cloud: PointCloud, *, overwrite: bool = False) -> 
     path = Path(path)
     if path.exists() and not overwrite:
         raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
+    check_file_target(path, overwrite=True)  # never a folder, FIFO, device node or socket
     data = _vertex_array(cloud)
     handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:

@@ -97,9 +97,7 @@ def sparse_evidences(model: ColmapModel) -> Dict[int, SparseEvidence]:
     return out
 
 
-def _undistort(
-    model: ColmapModel, sparse_dir: Path, image_dir: Path, work: Path
-) -> tuple[ColmapModel, Dict[str, str]]:
+def _undistort(model: ColmapModel, sparse_dir: Path, image_dir: Path, work: Path) -> tuple[ColmapModel, Dict[str, str]]:
     """Undistort every image of a distorted camera into ``work/images`` (PNG, cropped to its valid pixels).
 
     Returns the PINHOLE model of the cropped images (keypoints moved with them) and, per new image name,

@@ -83,6 +83,8 @@ def _depth_sums(outputs: Any, scene: EvalScene) -> torch.Tensor:
     depth = outputs["depth"][0].float().cpu()
     errors = tolerance_errors(depth, gt, mask, tolerance, (1.0,))
     n = float((mask & (gt > 0)).sum())
+    if n == 0:  # no valid pixel: undefined metrics (NaN) add nothing to the sums
+        return torch.zeros(4, dtype=torch.float64)
     return torch.tensor([n, errors.mae * n, errors.relative_mae * n, (1 - errors.bad[0]) * n], dtype=torch.float64)
 
 

@@ -37,6 +37,7 @@ import numpy as np
 import torch
 
 from mvsblocks.checksum import verify_checksum, with_checksum
+from mvsblocks.data.io.atomic import check_file_target
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.settings import from_plain, to_plain
 from mvsblocks.training.guard import NonFiniteError, nonfinite_names
@@ -171,10 +172,13 @@ def atomic_save(payload: Mapping[str, Any], path: Union[str, os.PathLike], force
 
     Raises:
         FileExistsError: ``path`` exists and ``force`` is False.
+        IsADirectoryError, NotARegularFileError: ``path`` is a folder, a FIFO, a device node or a socket
+            (never replaced, ``force`` or not; :func:`mvsblocks.data.io.atomic.check_file_target`).
     """
     path = Path(path)
     if path.exists() and not force:
         raise FileExistsError(f"checkpoint {path} already exists; pass --force (force=True) to overwrite it")
+    check_file_target(path, overwrite=True)
     path.parent.mkdir(parents=True, exist_ok=True)
     with _temporary_beside(path, "wb") as handle:
         torch.save(dict(payload), handle)
@@ -183,8 +187,9 @@ def atomic_save(payload: Mapping[str, Any], path: Union[str, os.PathLike], force
 
 
 def atomic_write_text(text: str, path: Union[str, os.PathLike]) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
+    """Write ``text`` to ``path`` through a temporary file and ``os.replace`` (a special file is refused)."""
     path = Path(path)
+    check_file_target(path, overwrite=True)
     with _temporary_beside(path, "w") as handle:
         handle.write(text)
     return path

@@ -123,19 +123,24 @@ def _accumulate(sums: torch.Tensor, loss: float, out: Any, batch: Mapping[str, A
         interval = float(dv[1] - dv[0])
         thresholds = [t * interval for t in THRESHOLDS]
         errors = depth_errors(out.depth[b], batch["depth"][last][b], batch["mask"][last][b], thresholds)
+        if errors.count == 0:  # no valid pixel: its metrics are undefined (NaN) and it adds nothing
+            continue
         sums[2] += errors.mae * errors.count
         sums[3] += errors.count
         for i, within in enumerate(errors.within):
             sums[4 + i] += round(within * errors.count)
         tail = _range_base(num_stages - 1)
         sums[tail] += errors.nonfinite
-        sums[tail + 1] += errors.finite_mae * (errors.count - errors.nonfinite)
+        if errors.count > errors.nonfinite:  # finite_mae is NaN when no prediction is finite
+            sums[tail + 1] += errors.finite_mae * (errors.count - errors.nonfinite)
     for k in range(num_stages - 1):
         stage = out.stages[k]
         if stage.lo is None or stage.hi is None:
             continue
         key = f"stage{k + 1}"
         stats = range_stats(stage.lo, stage.hi, batch["depth"][key], batch["mask"][key])
+        if stats.count == 0:
+            continue
         base = _range_base(k)
         sums[base] += round(stats.coverage * stats.count)
         sums[base + 1] += stats.mean_length * stats.count
