@@ -11,7 +11,7 @@ from typing import Optional
 
 from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.data.synthetic import CONDITIONS, TEXTURE_SOURCES
-from mvsblocks.option_checks import check_size_multiple
+from mvsblocks.option_checks import check_size_multiples
 from mvsblocks.settings import documented, setting
 
 __all__ = ["BASELINES", "PanelConfig"]
@@ -71,5 +71,4 @@ class PanelConfig:
         check_positive_int(self.views, "views", 2)
         check_positive_int(self.num_depth, "num_depth", 2)
         check_choice(self.split, "split", tuple(TEXTURE_SOURCES))
-        check_size_multiple(self.height, "height", 32)
-        check_size_multiple(self.width, "width", 32)
+        check_size_multiples({"height": self.height, "width": self.width}, 32)

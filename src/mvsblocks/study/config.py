@@ -22,7 +22,7 @@ from typing import Any, Optional
 from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.data.synthetic import TEXTURE_SOURCES
 from mvsblocks.data.synthetic.realism import SCENE_PRESETS
-from mvsblocks.option_checks import check_number, check_size_multiple
+from mvsblocks.option_checks import check_number, check_size_multiples
 from mvsblocks.settings import documented, setting
 from mvsblocks.study.variants import VARIANTS
 
@@ -88,8 +88,9 @@ class StudyConfig:
         check_number(self.max_distance, "max_distance", low=0)
         if self.steps % self.epochs:
             raise ValueError(f"`steps` ({self.steps}) must be a multiple of `epochs` ({self.epochs})")
-        for name in ("height", "width", "eval_height", "eval_width"):
-            check_size_multiple(getattr(self, name), name, 32)
+        check_size_multiples(
+            {name: getattr(self, name) for name in ("height", "width", "eval_height", "eval_width")}, 32
+        )
         for name in ("init", "data"):
             if not (isinstance(getattr(self, name), str) and getattr(self, name)):
                 raise ValueError(f"`{name}` must be a non-empty string, got {getattr(self, name)!r}")

@@ -29,7 +29,7 @@ from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.data.synthetic.realism import SCENE_PRESETS
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.nn.kernels import KERNEL_MODES
-from mvsblocks.option_checks import check_number, check_size_multiple
+from mvsblocks.option_checks import check_number, check_size_multiple, check_size_multiples
 from mvsblocks.ranges.registry import SAMPLERS
 from mvsblocks.settings import coerce_fields, documented, field_choices, setting, to_plain
 
@@ -272,8 +272,7 @@ class TrainConfig:
         if not self.data:
             raise ValueError("`data` must be `synthetic` or a dataset folder, got an empty string")
         multiple = self.model.size_multiple
-        check_size_multiple(self.height, "height", multiple)
-        check_size_multiple(self.width, "width", multiple)
+        check_size_multiples({"height": self.height, "width": self.width}, multiple)
         if self.resize is not None:
             if len(self.resize) != 2:
                 raise ValueError(f"`resize` must be two sizes, H W, got {self.resize}")
