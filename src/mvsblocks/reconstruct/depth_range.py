@@ -11,7 +11,7 @@ of the background. The rule here:
    :data:`CLOSED_COVERAGE` of the cells of a :data:`GRID` × :data:`GRID` grid over the image hold a
    point) or when a few points lie far beyond the bulk (the farthest beyond :data:`FAR_TAIL` × P99).
 3. **Probe (open views only).** The depth estimator runs once on the view at a small size
-   (:data:`PROBE_SIZE`) over a range that reaches near infinity: from half the sparse near bound to
+   (:data:`PROBE_SIZE`, with :data:`PROBE_VIEWS` views) over a range that reaches near infinity: from half the sparse near bound to
    :data:`PROBE_FAR` times it, sampled in inverse depth (so a far bound near infinity costs few planes).
    The pixels the probe trusts (range-aware confidence above :data:`PROBE_CONFIDENCE`, see
    :mod:`~mvsblocks.reconstruct.range_confidence`) give their 2nd and 98th depth percentiles, widened by
@@ -37,6 +37,7 @@ __all__ = [
     "PROBE_FAR",
     "PROBE_FAR_LINEAR",
     "PROBE_SIZE",
+    "PROBE_VIEWS",
     "SparseEvidence",
     "ViewRange",
     "probe_extent",
@@ -59,7 +60,9 @@ PROBE_FAR = 100.0
 #: ... and for networks whose first stage samples uniformly in depth (e.g. official checkpoints).
 PROBE_FAR_LINEAR = 8.0
 #: The probe's longest image side (pixels), at most the run's ``max_size``.
-PROBE_SIZE = 192
+PROBE_SIZE = 128
+#: The views of a probe batch: the reference and its best sources, at most the run's ``num_views``.
+PROBE_VIEWS = 3
 #: Pixels of the probe with a range-aware confidence above this set the range.
 PROBE_CONFIDENCE = 0.3
 

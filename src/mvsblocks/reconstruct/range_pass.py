@@ -19,6 +19,7 @@ from mvsblocks.reconstruct.depth_range import (
     PROBE_FAR,
     PROBE_FAR_LINEAR,
     PROBE_SIZE,
+    PROBE_VIEWS,
     SparseEvidence,
     ViewRange,
     probe_extent,
@@ -109,7 +110,8 @@ def choose_ranges(
             _, cam = views.sweep(views.view(view).cam)
             ranges[view] = ViewRange(float(cam.depth_min), float(cam.depth_max), "cams")
         elif evidence[view].open and pair.src_views:
-            ranges[view] = view_range(evidence[view], _probe(views, estimator, pair, evidence[view], config.num_views))
+            probe = _probe(views, estimator, pair, evidence[view], min(PROBE_VIEWS, config.num_views))
+            ranges[view] = view_range(evidence[view], probe)
         else:
             ranges[view] = view_range(evidence[view], None)
         logger.debug("view %d: depth range %.4g-%.4g (%s)", view, ranges[view].lo, ranges[view].hi, ranges[view].how)
