@@ -1,8 +1,8 @@
 """An analytic scene written as a COLMAP model (TEXT or BINARY, pinhole or distorted) and as an eval scan.
 
 The writers here are independent of the library's: COLMAP's documented text and binary layouts, and
-the reconstruction's documented rules (depth percentiles 1/99 widened by 25 % each way for a view whose
-points cover the image, MVSNet's view score).
+the reconstruction's documented rules (depth percentiles 1/99 widened by 10 % of their spread for a view
+whose points cover the image, MVSNet's view score).
 """
 
 from __future__ import annotations
@@ -163,8 +163,9 @@ def write_eval_scan(scene: Scene, root: Path) -> Path:
         z = (scene.E[v, :3, :3] @ scene.xyz[scene.visibility[v]].T + scene.E[v, :3, 3:])[2]
         lo, hi = np.percentile(z, (1.0, 99.0))
         assert z.max() <= 1.5 * hi  # a closed view: no probe widens its range
-        d_min.append(0.75 * lo)
-        d_max.append(1.25 * hi)
+        width = max(hi - lo, 1e-2 * hi)
+        d_min.append(max(lo - 0.1 * width, 0.5 * lo))
+        d_max.append(hi + 0.1 * width)
     d_min, d_max = np.array(d_min), np.array(d_max)
     centres = np.stack([-e[:3, :3].T @ e[:3, 3] for e in scene.E])
     scores = view_selection_scores(centres, scene.xyz, scene.visibility)

@@ -26,13 +26,17 @@ def _grid_pixels(width: int, height: int, cells: int) -> np.ndarray:
     return np.array(centres)
 
 
-def test_sparse_range_is_colmaps_percentile_rule():
+def test_sparse_range_is_the_importers_percentile_rule():
     rng = np.random.default_rng(0)
     z = rng.uniform(50.0, 80.0, 4000)
     xy = rng.uniform(0, 1, (4000, 2)) * [320, 240]
     e = sparse_evidence(z, xy, 320, 240, "v")
     p1, p99 = np.percentile(z, (1, 99))
-    assert e.lo == pytest.approx(0.75 * p1) and e.hi == pytest.approx(1.25 * p99)
+    assert e.lo == pytest.approx(p1 - 0.1 * (p99 - p1)) and e.hi == pytest.approx(p99 + 0.1 * (p99 - p1))
+    flat = sparse_evidence(np.full(50, 40.0), xy[:50], 320, 240, "v")  # no spread: 1 % of the depth
+    assert flat.lo == pytest.approx(40.0 - 0.04) and flat.hi == pytest.approx(40.0 + 0.04)
+    near = sparse_evidence(np.r_[np.full(50, 1.0), np.full(50, 100.0)], xy[:100], 320, 240, "v")
+    assert near.lo == pytest.approx(0.5)  # never below half the 1st percentile
     assert e.coverage == 1.0 and not e.open and e.points == 4000
 
 

@@ -4,9 +4,13 @@ COLMAP keeps only well-triangulated points (about 1.5° of triangulation angle a
 baselines the far scene often has no sparse point at all, and a range read from the points stops short
 of the background. The rule here:
 
-1. **Sparse range.** The camera-z of the points the view observes: the 1st and 99th percentiles, widened
-   by :data:`MARGIN` (25 %) on each side, as COLMAP's own dense stereo does
-   (``lo = 0.75 P1``, ``hi = 1.25 P99``).
+1. **Sparse range.** The camera-z of the points the view observes: the 1st and 99th percentiles ``P1``,
+   ``P99``, widened on each side by :data:`SPREAD_MARGIN` (10 %) of their spread
+   ``w = max(P99 − P1, 0.01 P99)``, never below ``P1 / 2`` (the importer's rule,
+   :func:`~mvsblocks.data.io.import_colmap`). COLMAP's dense stereo widens by 25 % of the depth instead;
+   that margin costs the network precision (its later stages' ranges scale with the sweep's length: the
+   COLMAP example's overall error rose from 0.97 to 1.19 mm with it), and the probe below covers what the
+   points miss.
 2. **Open or closed.** The view is *open* when the points leave a part of the image empty (fewer than
    :data:`CLOSED_COVERAGE` of the cells of a :data:`GRID` × :data:`GRID` grid over the image hold a
    point) or when a few points lie far beyond the bulk (the farthest beyond :data:`FAR_TAIL` × P99).
@@ -38,6 +42,7 @@ __all__ = [
     "PROBE_FAR_LINEAR",
     "PROBE_SIZE",
     "PROBE_VIEWS",
+    "SPREAD_MARGIN",
     "SparseEvidence",
     "ViewRange",
     "probe_extent",
@@ -46,8 +51,10 @@ __all__ = [
     "view_range",
 ]
 
-#: The relative widening of each bound (COLMAP's dense stereo uses 25 %).
+#: The relative widening of each bound of the probe's extent.
 MARGIN = 0.25
+#: The sparse range's widening on each side, as a share of the spread of the points' depths.
+SPREAD_MARGIN = 0.1
 #: Cells per side of the coverage grid.
 GRID = 8
 #: A view is closed when at least this share of the grid cells hold a sparse point.
@@ -71,8 +78,8 @@ class SparseEvidence(NamedTuple):
     """What the sparse points say about one view's depths.
 
     Attributes:
-        lo: ``0.75 · P1`` of the points' camera-z.
-        hi: ``1.25 · P99``.
+        lo: ``max(P1 − 0.1 w, P1 / 2)`` of the points' camera-z (``w`` the spread, see the module).
+        hi: ``P99 + 0.1 w``.
         points: points in front of the camera.
         coverage: share of the :data:`GRID` × :data:`GRID` image cells holding a point.
         farthest: the largest camera-z.
@@ -132,7 +139,7 @@ def sparse_evidence(depths: np.ndarray, pixels: np.ndarray, width: int, height: 
         >>> xy = np.stack(np.meshgrid(np.arange(0, 64, 4.0), np.arange(0, 64, 4.0)), -1).reshape(-1, 2)[:101]
         >>> e = sparse_evidence(z, xy, 64, 64, "view 0")
         >>> round(e.lo, 3), round(e.hi, 3), e.open   # the points fill only the top of the image
-        (7.575, 24.875, True)
+        (9.12, 20.88, True)
     """
     depths = np.asarray(depths, dtype=np.float64).reshape(-1)
     pixels = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
@@ -146,7 +153,9 @@ def sparse_evidence(depths: np.ndarray, pixels: np.ndarray, width: int, height: 
     coverage = len(set(zip(cx.tolist(), cy.tolist()))) / GRID**2
     farthest = float(z.max())
     is_open = coverage < CLOSED_COVERAGE or farthest > FAR_TAIL * p99
-    return SparseEvidence(float((1 - MARGIN) * p1), float((1 + MARGIN) * p99), int(z.size), coverage, farthest, is_open)
+    spread = max(p99 - p1, 0.01 * p99)
+    lo, hi = max(p1 - SPREAD_MARGIN * spread, 0.5 * p1), p99 + SPREAD_MARGIN * spread
+    return SparseEvidence(float(lo), float(hi), int(z.size), coverage, farthest, is_open)
 
 
 def probe_planes(evidence: SparseEvidence, num: int, far: float = PROBE_FAR) -> torch.Tensor:
