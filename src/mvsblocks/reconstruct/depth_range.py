@@ -16,7 +16,8 @@ of the background. The rule here:
    point) or when a few points lie far beyond the bulk (the farthest beyond :data:`FAR_TAIL` × P99).
 3. **Probe (open views only).** The depth estimator runs once on the view at a small size
    (:data:`PROBE_SIZE`, with :data:`PROBE_VIEWS` views) over a range that reaches near infinity: from
-   half the sparse near bound to :data:`PROBE_FAR` times it, sampled in inverse depth (so a far bound near infinity costs few planes).
+   half the sparse near bound to :data:`PROBE_FAR` times it, sampled in inverse depth (so a far bound
+   near infinity costs few planes).
    The pixels the probe trusts (range-aware confidence above :data:`PROBE_CONFIDENCE`, see
    :mod:`~mvsblocks.reconstruct.range_confidence`) give their 2nd and 98th depth percentiles, widened by
    :data:`MARGIN`; the view's range is the union of the sparse range and that one.
