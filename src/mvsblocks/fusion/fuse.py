@@ -100,9 +100,6 @@ class FilterCounts(NamedTuple):
     inconsistent: int = 0
     kept: int = 0
 
-    def __add__(self, other: Any) -> FilterCounts:  # type: ignore[override]
-        return FilterCounts(*(a + b for a, b in zip(self, other)))
-
     def largest_filter(self) -> tuple[str, str]:
         """``(field, flag)`` of the filter that removed the most pixels (the flag to loosen)."""
         flags = {"no_depth": "--depth-range", "low_confidence": "--conf-threshold", "inconsistent": "--min-views"}
@@ -111,10 +108,18 @@ class FilterCounts(NamedTuple):
 
 
 class FusionResult(NamedTuple):
-    """A fused cloud and what each filter removed (:func:`fuse_and_count`)."""
+    """A fused cloud, what each filter removed, and the consistent views required (:func:`fuse_and_count`).
+
+    Attributes:
+        cloud: the :class:`PointCloud`.
+        counts: :class:`FilterCounts`, summed over the reference views.
+        required_views: the distinct numbers of consistent source views the references needed, sorted
+            (:meth:`FusionConfig.required_views <mvsblocks.fusion.FusionConfig.required_views>`).
+    """
 
     cloud: PointCloud
     counts: FilterCounts
+    required_views: tuple[int, ...] = ()
 
 
 def _config(config: Optional[FusionConfig]) -> FusionConfig:
@@ -166,7 +171,7 @@ def _fuse_view(index: int, views: Sequence[Any], pairs: Sequence[Sequence[int]],
     cloud = PointCloud(points.to(torch.float32), _colors(ref.image.to(depth.device), keep), normals)
     valid, kept = int(has_depth.sum()), int(keep.sum())
     counts = FilterCounts(depth.numel(), depth.numel() - valid, valid - confident, confident - kept, kept)
-    return FusionResult(cloud, counts)
+    return FusionResult(cloud, counts, (required,))
 
 
 def _cams(view: FusionView) -> tuple[torch.Tensor, torch.Tensor]:
@@ -265,13 +270,15 @@ def fuse_and_count(
     """
     config = _config(config)
     check_pairs(pairs, len(views))
-    parts, counts = [], FilterCounts()
+    parts, counts, required = [], [], set()
     for index in _wrap(progress, range(len(views)), desc="fusion", unit="view"):
-        part, view_counts = _fuse_view(index, views, pairs, config)
+        part, view_counts, view_required = _fuse_view(index, views, pairs, config)
         logger.debug("view %d: %d fused points (%s)", index, part.points.shape[0], view_counts)
         parts.append(PointCloud(*(None if t is None else t.cpu() for t in part)))
-        counts = counts + view_counts
+        counts.append(view_counts)
+        required.update(view_required)
+    total = FilterCounts(*(sum(column) for column in zip(*counts))) if counts else FilterCounts()
     if not parts:
-        return FusionResult(empty_cloud(config.normals), counts)
+        return FusionResult(empty_cloud(config.normals), total)
     cloud = PointCloud(*(None if parts[0][k] is None else torch.cat([p[k] for p in parts]) for k in range(3)))
-    return FusionResult(cloud, counts)
+    return FusionResult(cloud, total, tuple(sorted(required)))

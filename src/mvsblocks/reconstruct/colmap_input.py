@@ -84,12 +84,15 @@ class ColmapScene(NamedTuple):
 
 def sparse_evidences(model: ColmapModel) -> Dict[int, SparseEvidence]:
     """Per view (numbered in image-name order, as :func:`~mvsblocks.data.io.import_colmap` does) its evidence."""
+    point_ids = np.array(sorted(model.points3d), dtype=np.int64)
+    xyz_all = np.array([model.points3d[int(pid)].xyz for pid in point_ids], dtype=np.float64).reshape(-1, 3)
     out = {}
     for view, image in enumerate(sorted(model.images.values(), key=lambda im: im.name)):
         camera = model.cameras[image.camera_id]
         ids = np.asarray(image.point3d_ids, dtype=np.int64)
-        seen = [i for i, pid in enumerate(ids.tolist()) if pid in model.points3d]
-        xyz = np.array([model.points3d[int(ids[i])].xyz for i in seen], dtype=np.float64).reshape(-1, 3)
+        column = np.searchsorted(point_ids, ids).clip(0, max(len(point_ids) - 1, 0))
+        seen = np.flatnonzero(point_ids[column] == ids) if len(point_ids) else np.zeros(0, dtype=np.int64)
+        xyz = xyz_all[column[seen]]
         E = image.extrinsic()
         depths = xyz @ E[2, :3] + E[2, 3]
         pixels = np.asarray(image.xys, dtype=np.float64).reshape(-1, 2)[seen]

@@ -117,7 +117,7 @@ class ViewRange(NamedTuple):
         """A JSON-ready dict."""
         out = {"range": [self.lo, self.hi], "how": self.how}
         if self.sparse is not None:
-            out["sparse"] = {k: (bool(v) if k == "open" else v) for k, v in self.sparse._asdict().items()}
+            out["sparse"] = self.sparse._asdict()
         out["probe"] = None if self.probe is None else list(self.probe)
         return out
 
@@ -153,7 +153,7 @@ def sparse_evidence(depths: np.ndarray, pixels: np.ndarray, width: int, height: 
     cy = np.clip((xy[:, 1] / height * GRID).astype(int), 0, GRID - 1)
     coverage = len(set(zip(cx.tolist(), cy.tolist()))) / GRID**2
     farthest = float(z.max())
-    is_open = coverage < CLOSED_COVERAGE or farthest > FAR_TAIL * p99
+    is_open = bool(coverage < CLOSED_COVERAGE or farthest > FAR_TAIL * p99)
     spread = max(p99 - p1, 0.01 * p99)
     lo, hi = max(p1 - SPREAD_MARGIN * spread, 0.5 * p1), p99 + SPREAD_MARGIN * spread
     return SparseEvidence(float(lo), float(hi), int(z.size), coverage, farthest, is_open)

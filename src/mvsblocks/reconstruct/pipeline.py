@@ -204,7 +204,7 @@ def _depth_and_fusion(
     pairs = fusion_pairs(views.pairs, stage.done)
     fused = fuse_and_count(DiskViews(target, stage.done), pairs, config.fusion, progress)
     write_ply(ply, fused.cloud, overwrite=True)
-    required = sorted({config.fusion.required_views(len(p[: config.fusion.max_sources])) for p in pairs})
+    required = list(fused.required_views)
     logger.info("fusion: %s; consistent source views required: %s", _counts_text(fused.counts), required)
     if not fused.cloud.points.shape[0]:
         _warn_empty(ply, fused.counts)

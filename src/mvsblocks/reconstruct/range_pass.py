@@ -107,7 +107,7 @@ def choose_ranges(
         if config.depth_range is not None:
             ranges[view] = ViewRange(*map(float, config.depth_range), "depth_range")
         elif evidence is None:
-            _, cam = views.sweep(views.view(view).cam)
+            _, cam = views.sweep(views.cam(view))
             ranges[view] = ViewRange(float(cam.depth_min), float(cam.depth_max), "cams")
         elif evidence[view].open and pair.src_views:
             probe = _probe(views, estimator, pair, evidence[view], min(PROBE_VIEWS, config.num_views))

@@ -130,10 +130,10 @@ def run_sfm(photos: Path, work: Path, progress: Optional[Progress] = None) -> Sf
     database = Path(work) / "database.db"
     if database.exists():
         database.unlink()  # an interrupted run's partial database
-    steps = ["features", "matching"] + [f"mapping ({angle:g} deg)" for angle in INIT_ANGLES]
+    steps = [("features", None), ("matching", None)] + [("mapping", angle) for angle in INIT_ANGLES]
     best, best_count, best_angle = None, 0, None
     scratch = Path(work) / "mapper"
-    for step in _wrap(progress, steps, desc="structure from motion", unit="step"):
+    for step, angle in _wrap(progress, steps, desc="structure from motion", unit="step"):
         if step == "features":
             extraction = pycolmap.FeatureExtractionOptions()
             extraction.num_threads = max(1, len(os.sched_getaffinity(0)))
@@ -143,7 +143,6 @@ def run_sfm(photos: Path, work: Path, progress: Optional[Progress] = None) -> Sf
         elif step == "matching":
             pycolmap.match_exhaustive(str(database), device=pycolmap.Device.cpu)
         elif best_count < len(names):
-            angle = float(step.split("(")[1].split()[0])
             model, count = _map(pycolmap, database, photos, scratch, angle)
             logger.info("mapper with init_min_tri_angle %g: %d of %d photos registered", angle, count, len(names))
             if count > best_count:

@@ -125,6 +125,10 @@ class SceneViews:
         fitted, K = fit_image(image, torch.from_numpy(cam.intrinsic), fit)
         return FittedView(fitted, K, cam)
 
+    def cam(self, view: int) -> CamFile:
+        """The cam file of ``view`` as stored (no image is read)."""
+        return read_cam(self._files(view).cam)
+
     def view(self, view: int, out_hw: Optional[Tuple[int, int]] = None) -> FittedView:
         """View ``view`` fitted as a reference (``out_hw=None``) or to a reference's ``out_hw``."""
         return self._fitted(int(view), out_hw)
