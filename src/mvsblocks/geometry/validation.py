@@ -1,29 +1,27 @@
-"""The one validator of cameras, projection matrices and depth hypotheses.
+"""The camera rules of :mod:`mvsblocks.validation.cameras`, under the path the warp and the cost volume import.
 
-Every public entry point that takes cameras (:class:`~mvsblocks.geometry.Cameras`, the projection
-helpers, :func:`~mvsblocks.geometry.homography_warp`, :func:`~mvsblocks.cost.cost_volume`,
-:class:`~mvsblocks.models.DDRNet`) checks them with these rules, so they all accept and refuse the same
-inputs with the same messages:
-
-- intrinsics ``K (..., 3, 3)``: finite, ``fx > 0`` and ``fy > 0``, last row ``[0, 0, 1]``, invertible;
-- extrinsics and projection matrices ``(..., 4, 4)``: finite, last row ``[0, 0, 0, 1]``, invertible;
-- depth hypotheses: finite and ``> 0``; an initial sweep ``depth_values`` also strictly increasing;
-- feature maps: non-empty and at least :data:`MIN_SIZE` pixels on each side (the warp normalises by
-  ``W - 1`` and ``H - 1``).
-
-The ``*_rules`` functions return :class:`mvsblocks._checks.Rule` lists, so a caller can check all of
-them with one device synchronisation (:func:`mvsblocks._checks.check_rules`); internal hot loops take
-the unchecked forms. A CasMVSNet stage tensor ``(B, V, 2, 4, 4)`` passed where 4×4 matrices are
-expected, or the reverse, gets an error that names the adapter to call.
+Transitional: the rules live in :mod:`mvsblocks.validation` (the one validation module). This module
+only re-exports them while ``cost/`` and ``baselines/`` still import ``mvsblocks.geometry.validation``;
+delete it once they import :mod:`mvsblocks.validation`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 
 import torch
 
-from mvsblocks._checks import Rule, check_dim_size, check_floating, check_nonempty, check_shape, singular
+from mvsblocks.validation.cameras import (
+    MIN_SIZE,
+    check_layout_shape,
+    depth_values_rules,
+    extrinsics_rules,
+    hypotheses_rules,
+    intrinsics_rules,
+    projection_rules,
+)
+from mvsblocks.validation.cameras import validate_sweep_inputs as _validate_sweep_inputs
+from mvsblocks.validation.tensors import Rule
 
 __all__ = [
     "MIN_SIZE",
@@ -36,117 +34,6 @@ __all__ = [
     "validate_sweep_inputs",
 ]
 
-#: the smallest feature-map height and width the warp and the cost volume accept
-MIN_SIZE = 2
-_TOL = 1e-6
-
-_TO_MATRICES = (
-    "this looks like one stage of the CasMVSNet layout (B, V, 2, 4, 4); convert it with "
-    "casmvsnet_projection_matrices(...) for (B, V, 4, 4) projection matrices or cameras_from_casmvsnet(...) "
-    "for Cameras"
-)
-_TO_LAYOUT = (
-    "this looks like 4x4 matrices, not the CasMVSNet layout (B, V, 2, 4, 4) ([..., 0] extrinsic, "
-    "[..., 1, :3, :3] K); build the layout with cameras_to_casmvsnet(Cameras(K, E)), or pass Cameras"
-)
-
-
-def _hint(x: torch.Tensor, patterns: Sequence[Sequence[str]]) -> str:
-    wants_layout = any(tuple(p[-3:]) == ("2", "4", "4") for p in patterns)
-    if wants_layout:
-        return _TO_LAYOUT if x.dim() >= 2 and tuple(x.shape[-2:]) == (4, 4) else ""
-    if all(len(p) == 3 for p in patterns) and x.dim() == 4 and tuple(x.shape[-2:]) == (4, 4):
-        return (
-            "pass one view's (B, 4, 4) matrices, e.g. proj[:, v] of (B, V, 4, 4) projection matrices, or "
-            "casmvsnet_projection_matrices(stage)[:, v] of a CasMVSNet stage (B, V, 2, 4, 4)"
-        )
-    if x.dim() >= 3 and tuple(x.shape[-3:]) == (2, 4, 4):
-        return _TO_MATRICES
-    return ""
-
-
-def check_layout_shape(x: torch.Tensor, name: str, *patterns: Sequence[str]) -> None:
-    """:func:`mvsblocks._checks.check_shape` that names the CasMVSNet adapter when the layouts are mixed up.
-
-    Example:
-        >>> check_layout_shape(torch.zeros(1, 3, 2, 4, 4), "proj", ["B", "V", "4", "4"])
-        Traceback (most recent call last):
-        ...
-        ValueError: `proj` must have shape (B, V, 4, 4), got (1, 3, 2, 4, 4); this looks like one stage of ...
-    """
-    try:
-        check_shape(x, name, *patterns)
-    except ValueError as error:
-        hint = _hint(x, patterns)
-        if not hint:
-            raise
-        raise ValueError(f"{error}; {hint}") from None
-
-
-def _last_row_off(matrix: torch.Tensor) -> torch.Tensor:
-    n = matrix.shape[-1]
-    expected = torch.zeros(n, dtype=matrix.dtype, device=matrix.device)
-    expected[-1] = 1.0
-    return (matrix[..., -1, :] - expected).abs().amax(dim=-1) > _TOL
-
-
-def _finite(x: torch.Tensor, dims: tuple[int, ...]) -> torch.Tensor:
-    return ~torch.isfinite(x).all(dim=dims) if dims else ~torch.isfinite(x)
-
-
-def intrinsics_rules(intrinsics: torch.Tensor, name: str = "intrinsics") -> list[Rule]:
-    """Rules for ``K (..., 3, 3)``: finite, ``fx, fy > 0``, last row ``[0, 0, 1]``, invertible."""
-    K = intrinsics.detach()
-    return [
-        Rule(_finite(K, (-2, -1)), f"`{name}` must be finite, but it contains NaN or inf"),
-        Rule(~((K[..., 0, 0] > 0) & (K[..., 1, 1] > 0)), f"`{name}` must have positive focal lengths fx, fy > 0"),
-        Rule(_last_row_off(K), f"`{name}` must have the last row [0, 0, 1]"),
-        Rule(singular(K), f"`{name}` must be invertible, but a matrix is singular"),
-    ]
-
-
-def _matrix_rules(matrix: torch.Tensor, name: str) -> list[Rule]:
-    M = matrix.detach()
-    return [
-        Rule(_finite(M, (-2, -1)), f"`{name}` must be finite, but it contains NaN or inf"),
-        Rule(singular(M), f"`{name}` must be invertible, but a matrix is singular"),
-        Rule(_last_row_off(M), f"`{name}` must have the last row [0, 0, 0, 1]"),
-    ]
-
-
-def extrinsics_rules(extrinsics: torch.Tensor, name: str = "extrinsics") -> list[Rule]:
-    """Rules for world→camera ``E (..., 4, 4)``: finite, invertible, last row ``[0, 0, 0, 1]``."""
-    return _matrix_rules(extrinsics, name)
-
-
-def projection_rules(proj: torch.Tensor, name: str = "proj") -> list[Rule]:
-    """Rules for projection matrices ``pad(K) @ E (..., 4, 4)``: finite, invertible, last row ``[0, 0, 0, 1]``."""
-    return _matrix_rules(proj, name)
-
-
-def hypotheses_rules(hypotheses: torch.Tensor, name: str = "hypotheses") -> list[Rule]:
-    """Rules for depth hypotheses: finite and strictly positive (camera z in front of the reference)."""
-    h = hypotheses.detach()
-    return [
-        Rule(_finite(h, ()), f"`{name}` must be finite, but it contains NaN or inf"),
-        Rule(~(h > 0), f"`{name}` must be strictly positive"),
-    ]
-
-
-def depth_values_rules(depth_values: torch.Tensor, name: str = "depth_values") -> list[Rule]:
-    """Rules for an initial sweep ``(B, D0)``: finite, positive and strictly increasing along ``D0``."""
-    d = depth_values.detach()
-    return [*hypotheses_rules(d, name), Rule(~(d.diff(dim=-1) > 0), f"`{name}` must be strictly increasing")]
-
-
-def _check_min_size(x: torch.Tensor, name: str, letters: Sequence[str]) -> None:
-    check_nonempty(x, name, letters)
-    if x.shape[-1] < MIN_SIZE or x.shape[-2] < MIN_SIZE:
-        raise ValueError(
-            f"`{name}` must be at least {MIN_SIZE}x{MIN_SIZE} pixels (the warp normalises by W - 1 and H - 1), "
-            f"got {'(' + ', '.join(letters) + ')'}={tuple(x.shape)}"
-        )
-
 
 def validate_sweep_inputs(
     features: tuple[str, torch.Tensor],
@@ -155,39 +42,9 @@ def validate_sweep_inputs(
     views: bool,
     check_values: bool = True,
 ) -> list[Rule]:
-    """The shared checks of the warp and the cost volume; raises for shapes and dtypes, returns value rules.
+    """:func:`mvsblocks.validation.validate_sweep_inputs`; ``check_values=False`` drops the value rules.
 
-    Args:
-        features: ``(name, tensor)``: ``(B, C, H, W)``, or ``(B, V, C, H, W)`` when ``views``.
-        projections: name → ``(B, 4, 4)``, or ``(B, V, 4, 4)`` when ``views``.
-        hypotheses: ``(name, tensor)``: ``(B, D)`` or ``(B, D, H, W)``.
-        views: whether the tensors carry a view dimension ``V``.
-        check_values: also return the value rules (finite, invertible, positive hypotheses).
-
-    Returns:
-        The value rules, for :func:`mvsblocks._checks.check_rules` (empty without ``check_values``).
+    The ``check_values`` argument goes with this module, once ``cost/volume.py`` stops passing it.
     """
-    feature_name, feats = features
-    letters = ["B", "V", "C", "H", "W"] if views else ["B", "C", "H", "W"]
-    check_shape(feats, feature_name, letters)
-    check_floating(feats, feature_name)
-    _check_min_size(feats, feature_name, letters)
-    pattern = ["B", "V", "4", "4"] if views else ["B", "4", "4"]
-    for name, proj in projections.items():
-        check_layout_shape(proj, name, pattern)
-        check_floating(proj, name)
-        for dim in range(len(pattern) - 2):
-            check_dim_size(proj, name, dim, feats.shape[dim], letters[dim], feature_name)
-    hyp_name, hyp = hypotheses
-    check_shape(hyp, hyp_name, ["B", "D"], ["B", "D", "H", "W"])
-    check_floating(hyp, hyp_name)
-    check_dim_size(hyp, hyp_name, 0, feats.shape[0], "B", feature_name)
-    if hyp.dim() == 4:
-        _check_min_size(hyp, hyp_name, ["B", "D", "H", "W"])
-    check_nonempty(hyp, hyp_name, ["B", "D", "H", "W"])
-    if not check_values:
-        return []
-    rules = hypotheses_rules(hyp, hyp_name)
-    for name, proj in projections.items():
-        rules += projection_rules(proj, name)
-    return rules
+    rules = _validate_sweep_inputs(features, projections, hypotheses, views)
+    return rules if check_values else []

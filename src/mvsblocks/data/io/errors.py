@@ -1,7 +1,7 @@
-"""The one error type of every reader, and the strict text and number parsing they share.
+"""The strict text and number parsing every reader shares, and their one error type.
 
 Every reader in :mod:`mvsblocks.data.io` (PFM, ``cam.txt``, ``pair.txt``, images, the COLMAP TEXT
-model, scan list files) raises :class:`DataFormatError` for a malformed file: truncated or corrupt
+model, scan list files) raises :class:`~mvsblocks.validation.DataFormatError` for a malformed file: truncated or corrupt
 data, text that is not UTF-8, numbers that overflow or are not finite, values out of their range,
 duplicate ids, inconsistent counts. It is a :class:`ValueError`, so ``except ValueError`` keeps
 working. A missing file is a :class:`FileNotFoundError`, as before.
@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import math
 import re
-from pathlib import Path
 from typing import List, Optional, Tuple
 
 from mvsblocks.data.io._common import PathLike, existing_file
+from mvsblocks.validation.core import DataFormatError
 
 __all__ = ["MAX_INT", "DataFormatError", "parse_float", "parse_int", "read_text_lines"]
 
@@ -27,38 +27,6 @@ MAX_INT = 2**63 - 1
 _INT = re.compile(r"[+-]?[0-9]{1,19}")
 _NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
 _FLOAT = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-
-
-class DataFormatError(ValueError):
-    """A malformed data file; the message names the file and, where it applies, the 1-based line.
-
-    Args:
-        path: the file.
-        message: what is wrong and what was expected.
-        line: the 1-based line number, or ``None`` for binary data or a whole-file problem.
-
-    Attributes:
-        path: the file, as a :class:`~pathlib.Path` (``None`` if unknown).
-        line: the 1-based line number or ``None``.
-        reason: ``message`` without the file and line prefix.
-
-    Example:
-        >>> error = DataFormatError("scan1/pair.txt", "expected an integer", line=3)
-        >>> str(error), error.line, isinstance(error, ValueError)
-        ('scan1/pair.txt: line 3: expected an integer', 3, True)
-    """
-
-    def __init__(self, path: Optional[PathLike], message: str, line: Optional[int] = None) -> None:
-        self.path = None if path is None else Path(path)
-        self.line = line
-        self.reason = message
-        where = f"{path}: " if path is not None else ""
-        if line is not None:
-            where += f"line {line}: "
-        super().__init__(where + message)
-
-    def __reduce__(self):  # picklable (DataLoader workers), although __init__ takes several arguments
-        return type(self), (self.path, self.reason, self.line)
 
 
 def read_text_lines(path: PathLike, keep_blank: bool = False) -> List[Tuple[int, str]]:
