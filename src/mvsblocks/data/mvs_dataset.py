@@ -35,7 +35,6 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.data.image_fit import ImageFit, fit_image, fit_map, plan_image_fit, stride_sample
 from mvsblocks.data.io import CamFile, ViewFiles, read_cam, read_image, read_mask, read_pfm
 from mvsblocks.data.mvs_samples import (
@@ -50,6 +49,7 @@ from mvsblocks.data.mvs_samples import (
     sample_view_files,
 )
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet, scale_intrinsics
+from mvsblocks.validation import check_choice, check_positive_int
 
 # ``stride_sample`` is defined in mvsblocks.data.image_fit and re-exported here, where it used to live.
 __all__ = ["DEFAULT_NUM_DEPTH", "DTU_INTERVAL_SCALE", "MVSDataset", "make_depth_values", "stride_sample"]

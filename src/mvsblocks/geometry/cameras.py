@@ -1,4 +1,13 @@
-"""Pinhole cameras: a small typed structure, intrinsics scaling and the CasMVSNet adapter.
+"""Pinhole cameras: the one camera type, and the adapters from and to the other camera forms.
+
+:class:`Cameras` (``K`` and world→camera ``E``) is what every block takes. The other forms in
+circulation are converted here, at the edges, and back:
+
+- the CasMVSNet ``proj_matrices`` dict ``{"stage1": (B, V, 2, 4, 4), ...}``: :func:`cameras_to_casmvsnet`,
+  :func:`stage_cameras_from_casmvsnet`; one stage: :func:`cameras_from_casmvsnet`,
+  :func:`casmvsnet_projection_matrices`, :func:`check_casmvsnet_layout`;
+- raw projection matrices ``pad(K) @ E (B, V, 4, 4)``: :func:`projection_matrices` and back
+  :func:`cameras_from_projection_matrices`; ``(K, E)`` pairs: ``Cameras(K, E)`` and its fields.
 
 Convention:
     - ``intrinsics`` ``K`` is ``(B, V, 3, 3)``, valid at the resolution of the tensor it is applied to.
@@ -9,7 +18,7 @@ Convention:
       ``P @ [X, Y, Z, 1] = [u z, v z, z, 1]``.
     - CasMVSNet layout: ``proj_matrices (B, V, 2, 4, 4)``; ``[..., 0, :, :]`` is the extrinsic and
       ``[..., 1, :3, :3]`` is ``K`` at that stage's resolution.
-    - Valid cameras (checked by every public function here, see :mod:`mvsblocks.geometry.validation`):
+    - Valid cameras (checked by every public function here, see :mod:`mvsblocks.validation.cameras`):
       finite, ``fx, fy > 0``, ``K``'s last row ``[0, 0, 1]``, ``E``'s last row ``[0, 0, 0, 1]``, invertible.
     - ``K`` and ``E`` are combined, so they must share one floating dtype and one device (checked where they
       are passed in, naming both; cast with ``.to()``).
@@ -19,50 +28,47 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Union
 
 import torch
+from kornia.geometry.linalg import inverse_transformation
 
-from mvsblocks._checks import check_choice, check_floating, check_like, check_nonempty, check_rules, check_shape
-from mvsblocks.geometry.validation import check_layout_shape, extrinsics_rules, intrinsics_rules
+from mvsblocks.geometry.intrinsics import Scale, scale_intrinsics
+from mvsblocks.geometry.intrinsics import pad_intrinsics as pad_intrinsics  # mvsblocks.geometry imports it here
+from mvsblocks.validation import (
+    DTypeError,
+    check_floating,
+    check_layout_shape,
+    check_like,
+    check_nonempty,
+    check_rules,
+    extrinsics_rules,
+    intrinsics_rules,
+    projection_rules,
+)
 
 __all__ = [
     "Cameras",
     "cameras_from_casmvsnet",
+    "cameras_from_projection_matrices",
     "cameras_to_casmvsnet",
     "casmvsnet_projection_matrices",
     "check_casmvsnet_layout",
-    "pad_intrinsics",
     "projection_matrices",
     "relative_pose",
-    "scale_intrinsics",
     "stage_cameras_from_casmvsnet",
 ]
-
-Scale = Union[float, Sequence[float]]
-
-
-def pad_intrinsics(intrinsics: torch.Tensor) -> torch.Tensor:
-    """Pad ``K (..., 3, 3)`` to ``(..., 4, 4)`` with a unit bottom-right entry."""
-    check_shape(intrinsics, "intrinsics", ["*", "3", "3"])
-    padded = torch.zeros(*intrinsics.shape[:-2], 4, 4, dtype=intrinsics.dtype, device=intrinsics.device)
-    padded[..., :3, :3] = intrinsics
-    padded[..., 3, 3] = 1.0
-    return padded
 
 
 def _check_cameras(intrinsics: torch.Tensor, extrinsics: torch.Tensor, names: tuple[str, str]) -> None:
     check_rules(intrinsics_rules(intrinsics, names[0]) + extrinsics_rules(extrinsics, names[1]))
 
 
-def projection_matrices(
-    intrinsics: torch.Tensor, extrinsics: torch.Tensor, *, check_values: bool = True
-) -> torch.Tensor:
+def projection_matrices(intrinsics: torch.Tensor, extrinsics: torch.Tensor) -> torch.Tensor:
     """4×4 projection matrices ``P = pad(K) @ E`` for ``K (..., 3, 3)`` and world→camera ``E (..., 4, 4)``.
 
     Only the top three rows of ``E`` are used, exactly like CasMVSNet's ``K @ E[:3, :4]``; the bottom
-    row of the result is copied from ``E``. ``check_values`` validates both (one device sync; callers
-    that validated them once may skip it).
+    row of the result is copied from ``E``. Both are validated (one device sync; a value check, see
+    :func:`mvsblocks.validation.set_checks`). :func:`cameras_from_projection_matrices` is the inverse.
 
     Example:
         >>> K = torch.tensor([[100.0, 0, 32], [0, 100, 24], [0, 0, 1]])
@@ -73,50 +79,26 @@ def projection_matrices(
     check_layout_shape(intrinsics, "intrinsics", ["*", "3", "3"])
     check_layout_shape(extrinsics, "extrinsics", ["*", "4", "4"])
     check_like(extrinsics, "extrinsics", intrinsics, "intrinsics")
-    if check_values:
-        _check_cameras(intrinsics, extrinsics, ("intrinsics", "extrinsics"))
-    proj = extrinsics.clone()
-    proj[..., :3, :4] = intrinsics @ extrinsics[..., :3, :4]
-    return proj
+    _check_cameras(intrinsics, extrinsics, ("intrinsics", "extrinsics"))
+    return _compose(intrinsics, extrinsics)
 
 
-def scale_intrinsics(intrinsics: torch.Tensor, scale: Scale, mode: str = "stride") -> torch.Tensor:
-    """Intrinsics for an image resampled by ``scale`` (``(sx, sy)`` or one factor for both).
-
-    Args:
-        intrinsics: ``K (..., 3, 3)``.
-        scale: new size / old size, e.g. ``0.25`` for the 1/4 pyramid level.
-        mode: ``"stride"`` multiplies the first two rows by the scale (``c' = s c``). That is exact for
-            features made by strided convolutions, whose pixel ``i`` sits on input pixel ``i / s``, and it
-            is the DTU/CasMVSNet convention. ``"resize"`` is exact for an image resized with
-            half-pixel-centred interpolation (``align_corners=False``): ``c' = s (c + 0.5) - 0.5``.
-
-    Returns:
-        The scaled ``K (..., 3, 3)``.
-    """
-    check_shape(intrinsics, "intrinsics", ["*", "3", "3"])
-    check_choice(mode, "mode", ("stride", "resize"))
-    sx, sy = (float(scale), float(scale)) if isinstance(scale, (int, float)) else map(float, scale)
-    if not (0 < sx < float("inf") and 0 < sy < float("inf")):
-        raise ValueError(f"`scale` must be positive, got {scale!r}")
-    scaled = intrinsics.clone()
-    scaled[..., 0, :] = intrinsics[..., 0, :] * sx
-    scaled[..., 1, :] = intrinsics[..., 1, :] * sy
-    if mode == "resize":
-        scaled[..., 0, 2] += 0.5 * (sx - 1.0)
-        scaled[..., 1, 2] += 0.5 * (sy - 1.0)
-    return scaled
+def _inverse(extrinsics: torch.Tensor) -> torch.Tensor:  # of rigid (..., 4, 4) transforms: [Rᵀ, -Rᵀt]
+    return inverse_transformation(extrinsics.reshape(-1, 4, 4)).reshape(extrinsics.shape)
 
 
-def relative_pose(
-    ref_extrinsics: torch.Tensor, src_extrinsics: torch.Tensor, *, check_values: bool = True
-) -> torch.Tensor:
+def _compose(intrinsics: torch.Tensor, extrinsics: torch.Tensor) -> torch.Tensor:
+    return torch.cat([intrinsics @ extrinsics[..., :3, :4], extrinsics[..., 3:, :]], dim=-2)
+
+
+def relative_pose(ref_extrinsics: torch.Tensor, src_extrinsics: torch.Tensor) -> torch.Tensor:
     """The rigid transform ``src_T_ref = E_src @ inv(E_ref)`` that maps reference-camera points to the source.
 
     Args:
         ref_extrinsics: world→reference ``(..., 4, 4)``, rigid (``inv(R) = Rᵀ``).
         src_extrinsics: world→source ``(..., 4, 4)``.
-        check_values: check both extrinsics (finite, invertible, last row ``[0, 0, 0, 1]``).
+
+    Both are validated (finite, invertible, last row ``[0, 0, 0, 1]``; a value check).
 
     Returns:
         ``src_T_ref (..., 4, 4)``.
@@ -124,17 +106,8 @@ def relative_pose(
     check_layout_shape(ref_extrinsics, "ref_extrinsics", ["*", "4", "4"])
     check_layout_shape(src_extrinsics, "src_extrinsics", ["*", "4", "4"])
     check_like(src_extrinsics, "src_extrinsics", ref_extrinsics, "ref_extrinsics")
-    if check_values:
-        check_rules(
-            extrinsics_rules(ref_extrinsics, "ref_extrinsics") + extrinsics_rules(src_extrinsics, "src_extrinsics")
-        )
-    rot = ref_extrinsics[..., :3, :3]
-    trans = ref_extrinsics[..., :3, 3:]
-    ref_inv = torch.zeros_like(ref_extrinsics)
-    ref_inv[..., :3, :3] = rot.transpose(-1, -2)
-    ref_inv[..., :3, 3:] = -rot.transpose(-1, -2) @ trans
-    ref_inv[..., 3, 3] = 1.0
-    return src_extrinsics @ ref_inv
+    check_rules(extrinsics_rules(ref_extrinsics, "ref_extrinsics") + extrinsics_rules(src_extrinsics, "src_extrinsics"))
+    return src_extrinsics @ _inverse(ref_extrinsics)
 
 
 def check_casmvsnet_layout(proj_matrices: torch.Tensor, name: str = "proj_matrices", check_values: bool = True) -> None:
@@ -147,18 +120,18 @@ def check_casmvsnet_layout(proj_matrices: torch.Tensor, name: str = "proj_matric
         _check_cameras(proj_matrices[:, :, 1, :3, :3], proj_matrices[:, :, 0], names)
 
 
-def casmvsnet_projection_matrices(proj_matrices: torch.Tensor, *, check_values: bool = True) -> torch.Tensor:
+def casmvsnet_projection_matrices(proj_matrices: torch.Tensor) -> torch.Tensor:
     """Combine the CasMVSNet layout ``(B, V, 2, 4, 4)`` into 4×4 projection matrices ``(B, V, 4, 4)``.
 
-    ``check_values`` validates the cameras in the layout (see :func:`check_casmvsnet_layout`).
+    The cameras in the layout are validated (see :func:`check_casmvsnet_layout`).
 
     Example:
         >>> layout = torch.eye(4).repeat(1, 2, 2, 1, 1)
         >>> casmvsnet_projection_matrices(layout).shape
         torch.Size([1, 2, 4, 4])
     """
-    check_casmvsnet_layout(proj_matrices, check_values=check_values)
-    return projection_matrices(proj_matrices[:, :, 1, :3, :3], proj_matrices[:, :, 0], check_values=False)
+    check_casmvsnet_layout(proj_matrices)
+    return _compose(proj_matrices[:, :, 1, :3, :3], proj_matrices[:, :, 0])
 
 
 @dataclass(frozen=True)
@@ -231,11 +204,7 @@ class Cameras:
         return self.intrinsics.shape[1]
 
     def to(self, *args, **kwargs) -> Cameras:
-        """Move or cast both tensors, like :meth:`torch.Tensor.to`.
-
-        A move that keeps the dtypes keeps the values, so it is not validated again; a cast is (it may
-        overflow, e.g. to float16).
-        """
+        """Move or cast both tensors, like :meth:`torch.Tensor.to`; a cast (it may overflow) is validated again."""
         K, E = self.intrinsics.to(*args, **kwargs), self.extrinsics.to(*args, **kwargs)
         if K.dtype == self.intrinsics.dtype and E.dtype == self.extrinsics.dtype:
             return Cameras.unchecked(K, E)
@@ -247,17 +216,25 @@ class Cameras:
 
     def projection_matrices(self) -> torch.Tensor:
         """``(B, V, 4, 4)`` projection matrices; see :func:`projection_matrices`."""
-        return projection_matrices(self.intrinsics, self.extrinsics, check_values=False)
+        return _compose(self.intrinsics, self.extrinsics)
 
     def relative_poses(self) -> torch.Tensor:
         """``src_T_ref (B, V, 4, 4)`` for every view (identity at view 0)."""
-        return relative_pose(self.extrinsics[:, :1], self.extrinsics, check_values=False)
+        return self.extrinsics @ _inverse(self.extrinsics[:, :1])
 
     def centers(self) -> torch.Tensor:
         """Camera centres in world coordinates, ``(B, V, 3)``."""
         rot = self.extrinsics[..., :3, :3]
         trans = self.extrinsics[..., :3, 3:]
         return (-rot.transpose(-1, -2) @ trans).squeeze(-1)
+
+    @classmethod
+    def cat(cls, cameras: Sequence[Cameras]) -> Cameras:
+        """Several batches of cameras (same ``V``, dtype and device) concatenated along ``B`` (to collate items)."""
+        if not cameras or not all(isinstance(c, Cameras) for c in cameras):
+            raise DTypeError("`cameras` must be a non-empty sequence of Cameras", argument="cameras")
+        K = torch.cat([c.intrinsics for c in cameras])  # raises for another V (torch names the sizes)
+        return cls.unchecked(K, torch.cat([c.extrinsics for c in cameras]))
 
     def select_views(self, index: Sequence[int]) -> Cameras:
         """Cameras for a subset/reordering of views (the first index becomes the reference)."""
@@ -269,6 +246,43 @@ def cameras_from_casmvsnet(proj_matrices: torch.Tensor) -> Cameras:
     """Build :class:`Cameras` from one stage of the CasMVSNet layout ``(B, V, 2, 4, 4)`` (validated)."""
     check_casmvsnet_layout(proj_matrices)
     return Cameras.unchecked(proj_matrices[:, :, 1, :3, :3].contiguous(), proj_matrices[:, :, 0].contiguous())
+
+
+def cameras_from_projection_matrices(proj: torch.Tensor) -> Cameras:
+    """The :class:`Cameras` whose :func:`projection_matrices` are ``proj (B, V, 4, 4)`` (validated).
+
+    The inverse of ``pad(K) @ E`` for a rigid ``E``: the RQ decomposition of ``proj[..., :3, :3] = K R``
+    with ``K`` upper triangular, positive on its diagonal and scaled to ``K[2, 2] = 1``, then
+    ``t = K⁻¹ proj[..., :3, 3]``. A projection known only up to a non-zero scale gives the same cameras.
+    Computed in float64, returned in ``proj``'s dtype.
+
+    Raises:
+        ShapeError: ``proj`` is not ``(B, V, 4, 4)`` (a CasMVSNet stage names its adapter).
+        RangeError: not finite or singular (a value check).
+
+    Example:
+        >>> K = torch.tensor([[100.0, 0, 32], [0, 100, 24], [0, 0, 1]]).expand(1, 2, 3, 3)
+        >>> E = torch.eye(4).repeat(1, 2, 1, 1); E[0, 1, 0, 3] = -0.5
+        >>> cams = cameras_from_projection_matrices(projection_matrices(K, E))
+        >>> torch.allclose(cams.intrinsics, K) and torch.allclose(cams.extrinsics, E, atol=1e-6)
+        True
+    """
+    check_layout_shape(proj, "proj", ["B", "V", "4", "4"])
+    check_floating(proj, "proj")
+    check_nonempty(proj, "proj", ["B", "V"])
+    check_rules(projection_rules(proj, "proj")[:2])  # finite and invertible: the last row is not used
+    P = proj.double()
+    flip = torch.eye(3, dtype=P.dtype, device=P.device).flip(0)
+    q, u = torch.linalg.qr((flip @ P[..., :3, :3]).transpose(-1, -2))
+    K, R = flip @ u.transpose(-1, -2) @ flip, flip @ q.transpose(-1, -2)  # P[:3, :3] = K R, K upper triangular
+    signs = torch.sign(torch.diagonal(K, dim1=-2, dim2=-1))
+    K, R = K * signs[..., None, :], R * signs[..., :, None]
+    negative = torch.linalg.det(R) < 0  # P given with a negative scale: K R = (-K)(-R)
+    K, R = torch.where(negative[..., None, None], -K, K), torch.where(negative[..., None, None], -R, R)
+    t = torch.linalg.solve(K, P[..., :3, 3:])
+    E = torch.zeros_like(P)
+    E[..., :3, :3], E[..., :3, 3:], E[..., 3, 3] = R, t, 1.0
+    return Cameras((K / K[..., 2:, 2:]).to(proj.dtype), E.to(proj.dtype))
 
 
 def cameras_to_casmvsnet(

@@ -10,11 +10,18 @@ from __future__ import annotations
 
 import torch
 from kornia.geometry import create_meshgrid
-from kornia.geometry.linalg import transform_points
+from kornia.geometry.linalg import inverse_transformation, transform_points
 
-from mvsblocks._checks import check_dim_size, check_floating, check_like, check_rules, check_shape
-from mvsblocks.geometry.cameras import relative_pose
-from mvsblocks.geometry.validation import check_layout_shape, extrinsics_rules, intrinsics_rules
+from mvsblocks.validation import (
+    check_dim_size,
+    check_floating,
+    check_layout_shape,
+    check_like,
+    check_rules,
+    check_shape,
+    extrinsics_rules,
+    intrinsics_rules,
+)
 
 __all__ = ["depth_to_points", "project_points"]
 
@@ -54,8 +61,7 @@ def depth_to_points(depth: torch.Tensor, intrinsics: torch.Tensor, extrinsics: t
     homogeneous = torch.cat([pixels, torch.ones_like(pixels[..., :1])], dim=-1)
     rays = torch.einsum("bij,bhwj->bhwi", torch.linalg.inv(intrinsics), homogeneous)
     cam_points = rays * depth[..., None]
-    eye = torch.eye(4, dtype=depth.dtype, device=depth.device).expand(B, 4, 4)
-    world_T_cam = relative_pose(extrinsics, eye, check_values=False)
+    world_T_cam = inverse_transformation(extrinsics)
     return transform_points(world_T_cam, cam_points.reshape(B, H * W, 3)).reshape(B, H, W, 3)
 
 

@@ -23,9 +23,9 @@ import math
 
 import torch
 
-from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.data.synthetic.draws import uniform
 from mvsblocks.data.synthetic.rigs import dtu_like_rig, horizontal_rig, look_at, pinhole_intrinsics
+from mvsblocks.validation import check_choice, check_positive_int
 
 __all__ = ["HELDOUT_RIGS", "RIG_KINDS", "TRAIN_RIGS", "capture_rig"]
 

@@ -23,11 +23,11 @@ from typing import Optional
 import torch
 from torch.utils.data import Dataset
 
-from mvsblocks._checks import check_positive_int
 from mvsblocks.data.synthetic.render import DEFAULT_WAVELENGTH_PX
 from mvsblocks.data.synthetic.sample import STAGE_SCALES, SyntheticSample, check_image_size, make_sample
 from mvsblocks.data.synthetic.scene import Difficulty
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet
+from mvsblocks.validation import check_positive_int
 
 __all__ = ["SyntheticMVSDataset", "item_seed", "sample_to_casmvsnet"]
 

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mvsblocks._checks import check_choice, check_positive_int
+from mvsblocks.validation import check_choice, check_positive_int
 
 __all__ = [
     "FAMILIES",

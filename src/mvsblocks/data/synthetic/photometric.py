@@ -21,8 +21,8 @@ import torch
 from kornia.enhance import jpeg_codec_differentiable
 from kornia.filters import gaussian_blur2d
 
-from mvsblocks._checks import check_shape
 from mvsblocks.data.synthetic.draws import uniform
+from mvsblocks.validation import check_shape
 
 __all__ = ["CameraEffects", "apply_camera_effects", "random_camera_effects"]
 

@@ -13,9 +13,9 @@ from typing import Optional, Union
 
 import torch
 
-from mvsblocks._checks import check_shape
 from mvsblocks.data.synthetic.raycast import intersect_box, intersect_plane, intersect_sphere
 from mvsblocks.data.synthetic.textures import ConstantTexture, Texture
+from mvsblocks.validation import check_shape
 
 __all__ = ["Box", "Plane", "Primitive", "Sphere", "as_vector", "plane_axes"]
 

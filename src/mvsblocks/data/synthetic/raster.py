@@ -27,8 +27,8 @@ from typing import Optional
 import torch
 import torch.nn.functional as F
 
-from mvsblocks._checks import check_shape
 from mvsblocks.data.synthetic.primitives import Vector, as_vector
+from mvsblocks.validation import check_shape
 
 __all__ = ["RasterTexture", "mip_pyramid", "texel_for_footprint"]
 

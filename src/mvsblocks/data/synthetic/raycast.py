@@ -18,7 +18,7 @@ from typing import NamedTuple, Optional
 
 import torch
 
-from mvsblocks._checks import check_positive_int, check_shape
+from mvsblocks.validation import check_positive_int, check_shape
 
 __all__ = [
     "Hits",

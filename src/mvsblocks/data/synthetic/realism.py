@@ -15,8 +15,8 @@ from typing import Union
 
 import torch
 
-from mvsblocks._checks import check_positive_int
 from mvsblocks.data.synthetic.capture_rigs import RIG_KINDS, TRAIN_RIGS
+from mvsblocks.validation import check_positive_int
 
 __all__ = ["CONDITIONS", "SCENE_PRESETS", "Realism", "RealismMix", "condition"]
 

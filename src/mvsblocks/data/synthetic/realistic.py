@@ -22,7 +22,6 @@ from typing import Optional, Union
 import torch
 from torch.utils.data import Dataset
 
-from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.data.synthetic.capture_rigs import capture_rig
 from mvsblocks.data.synthetic.cluttered import cluttered_scene
 from mvsblocks.data.synthetic.dataset import item_seed, sample_to_casmvsnet
@@ -34,6 +33,7 @@ from mvsblocks.data.synthetic.render import cast_views, render_depth
 from mvsblocks.data.synthetic.sample import STAGE_SCALES, SyntheticSample, check_image_size
 from mvsblocks.data.synthetic.shading import shade_view
 from mvsblocks.geometry import depth_to_points, scale_intrinsics
+from mvsblocks.validation import check_choice, check_positive_int
 
 __all__ = ["PLANE_COUNTS", "RealisticMVSDataset", "make_realistic_sample", "realistic_shape"]
 

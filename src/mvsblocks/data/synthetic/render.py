@@ -18,11 +18,11 @@ from typing import NamedTuple, Optional, Union
 
 import torch
 
-from mvsblocks._checks import check_choice, check_dim_size, check_positive_int, check_shape
 from mvsblocks.data.synthetic.primitives import Plane, Primitive, as_vector
 from mvsblocks.data.synthetic.raycast import Hits, RayBundle, camera_rays, closest_hit, surface_footprint
 from mvsblocks.data.synthetic.scene import Scene
 from mvsblocks.data.synthetic.textures import Texture, make_texture
+from mvsblocks.validation import check_choice, check_dim_size, check_positive_int, check_shape
 
 __all__ = [
     "DEFAULT_LIGHT_DIRECTION",

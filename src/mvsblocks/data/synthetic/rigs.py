@@ -15,8 +15,8 @@ from typing import Optional
 
 import torch
 
-from mvsblocks._checks import check_positive_int
 from mvsblocks.data.synthetic.primitives import Vector, as_vector
+from mvsblocks.validation import check_positive_int
 
 __all__ = ["DTU_FOCAL_PER_WIDTH", "dtu_like_rig", "horizontal_rig", "look_at", "pinhole_intrinsics"]
 

@@ -18,11 +18,11 @@ from typing import NamedTuple, Optional
 
 import torch
 
-from mvsblocks._checks import check_positive_int
 from mvsblocks.data.synthetic.render import DEFAULT_WAVELENGTH_PX, render_depth, render_scene
 from mvsblocks.data.synthetic.rigs import DTU_FOCAL_PER_WIDTH, dtu_like_rig
 from mvsblocks.data.synthetic.scene import Difficulty, Scene, random_scene
 from mvsblocks.geometry import depth_to_points, scale_intrinsics
+from mvsblocks.validation import check_positive_int
 
 __all__ = [
     "STAGE_SCALES",

@@ -17,9 +17,9 @@ from typing import Optional
 
 import torch
 
-from mvsblocks._checks import check_positive_int
 from mvsblocks.data.synthetic.primitives import Box, Plane, Primitive, Sphere, as_vector
 from mvsblocks.data.synthetic.textures import ConstantTexture, Texture, make_texture
+from mvsblocks.validation import check_positive_int
 
 __all__ = ["Difficulty", "Scene", "random_rotation", "random_scene"]
 

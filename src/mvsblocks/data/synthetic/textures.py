@@ -23,7 +23,7 @@ from typing import Optional, Protocol, runtime_checkable
 
 import torch
 
-from mvsblocks._checks import check_positive_int, check_shape
+from mvsblocks.validation import check_positive_int, check_shape
 
 __all__ = ["ConstantTexture", "ProceduralTexture", "Texture", "make_texture"]
 
