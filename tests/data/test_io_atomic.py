@@ -8,7 +8,15 @@ import pytest
 import mvsblocks.data.io.atomic as atomic_module
 import mvsblocks.data.io.colmap as colmap_module
 import mvsblocks.data.io.layout as layout_module
-from mvsblocks.data.io import atomic_file, import_colmap, staged_dir, write_eval_layout, write_image, write_pfm
+from mvsblocks.data.io import (
+    atomic_file,
+    atomic_write_text,
+    import_colmap,
+    staged_dir,
+    write_eval_layout,
+    write_image,
+    write_pfm,
+)
 
 
 def _snapshot(folder):
@@ -216,3 +224,34 @@ def test_staged_dir_inside_the_folder_keeps_its_temporaries_there(tmp_path):
     with staged_dir(scene, ["pair.txt", "cams", "images"], overwrite=True, inside=True) as stage:
         (stage / "pair.txt").write_text("1\n0\n0\n")
     assert sorted(os.listdir(scene)) == ["notes.txt", "pair.txt"] and os.listdir(tmp_path) == ["scene"]
+
+
+def test_atomic_file_without_overwrite_never_replaces_a_file_that_appeared_meanwhile(tmp_path):
+    target = tmp_path / "cloud.ply"
+    with pytest.raises(FileExistsError, match="overwrite=True"), atomic_file(target, overwrite=False) as tmp:
+        tmp.write_text("ours")
+        target.write_text("someone else's")  # created while ours is written
+    assert target.read_text() == "someone else's"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cloud.ply"]  # no temporary left
+
+
+def test_atomic_file_fsyncs_the_file_and_on_request_the_folder(tmp_path, monkeypatch):
+    synced = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(os.path.isdir(f"/proc/self/fd/{fd}")), real(fd)))
+    with atomic_file(tmp_path / "a.txt", overwrite=False) as tmp:
+        tmp.write_text("a")
+    assert synced == [False]  # the file only
+    synced.clear()
+    with atomic_file(tmp_path / "b.ckpt", overwrite=False, sync_folder=True) as tmp:
+        tmp.write_bytes(b"b")
+    assert synced == [False, True]  # the file, then its folder
+
+
+def test_atomic_write_text_writes_utf8_and_honours_overwrite(tmp_path):
+    path = atomic_write_text('{"name": "é"}\n', tmp_path / "config.json")
+    assert path.read_bytes() == '{"name": "é"}\n'.encode()
+    with pytest.raises(FileExistsError, match="overwrite=True"):
+        atomic_write_text("{}", path, overwrite=False)
+    assert atomic_write_text("{}", path).read_text() == "{}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["config.json"]

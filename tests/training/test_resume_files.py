@@ -59,16 +59,17 @@ def test_the_train_loss_of_an_epoch_resumed_inside_it_covers_the_whole_epoch(tmp
 def test_stale_temporaries_of_a_killed_save_are_removed_on_resume(tmp_path):
     run = tmp_path / "run"
     train(TOY.replace(out=str(run), max_steps=2, val_every=0))
-    stale = [".model_000001.ckpt.4242.0123abcd.tmp", ".model_000000_step00000003.ckpt.7.deadbeef.tmp"]
-    stale += [".config.json.99.cafef00d.tmp"]
-    kept = [".notes.txt.1.0123abcd.tmp", "model_000001.ckpt.tmp", ".model_000001.ckpt.x.0123abcd.tmp"]
+    # the names of mvsblocks.data.io.atomic_file's temporaries: .{name}.{12 hex digits}.partial
+    stale = [".model_000001.ckpt.0123456789ab.partial", ".model_000000_step00000003.ckpt.deadbeef0123.partial"]
+    stale += [".config.json.99cafef00d12.partial"]
+    kept = [".notes.txt.0123456789ab.partial", "model_000001.ckpt.partial", ".model_000001.ckpt.x123456789ab.partial"]
     for name in stale + kept:
         (run / name).write_bytes(b"partial")
-    (tmp_path / ".model_000001.ckpt.1.0123abcd.tmp").write_bytes(b"not in the run folder")
+    (tmp_path / ".model_000001.ckpt.0123456789ab.partial").write_bytes(b"not in the run folder")
     train(TOY.replace(out=str(run), resume=str(run), val_every=0))
     names = {p.name for p in run.iterdir()}
     assert not names & set(stale)
-    assert set(kept) <= names and (tmp_path / ".model_000001.ckpt.1.0123abcd.tmp").is_file()
+    assert set(kept) <= names and (tmp_path / ".model_000001.ckpt.0123456789ab.partial").is_file()
 
 
 def _flip_a_weight_byte(path: Path) -> None:

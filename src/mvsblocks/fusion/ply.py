@@ -11,14 +11,13 @@ malformed file raises :class:`~mvsblocks.data.io.errors.DataFormatError` naming 
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Union
 
 import numpy as np
 import torch
 
-from mvsblocks.data.io.atomic import check_file_target
+from mvsblocks.data.io.atomic import atomic_file
 from mvsblocks.data.io.errors import DataFormatError
 from mvsblocks.fusion.types import PointCloud, check_cloud
 
@@ -60,8 +59,8 @@ def _vertex_array(cloud: PointCloud) -> np.ndarray:
 def write_ply(path: PathLike, cloud: PointCloud, *, overwrite: bool = False) -> Path:
     """Write ``cloud`` as a binary little-endian PLY, atomically.
 
-    The file is written to a temporary sibling and moved into place, so ``path`` never holds a partial
-    file; on failure the temporary file is removed.
+    Through :func:`mvsblocks.data.io.atomic_file`: a temporary sibling, fsynced and moved into place,
+    so ``path`` never holds a partial file; on failure the temporary file is removed.
 
     Args:
         path: destination ``.ply``.
@@ -82,47 +81,16 @@ def write_ply(path: PathLike, cloud: PointCloud, *, overwrite: bool = False) -> 
     for name, tensor in (("cloud.points", cloud.points), ("cloud.normals", cloud.normals)):
         if tensor is not None and not bool(torch.isfinite(tensor).all()):
             raise ValueError(f"`{name}` must be finite, but it contains NaN or inf")
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
-    check_file_target(path, overwrite=True)  # never a folder, FIFO, device node or socket
     data = _vertex_array(cloud)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "wb") as f:
-            f.write(_header(len(data), cloud.normals is not None))
-            f.write(data.tobytes())
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(temporary, 0o666 & ~_umask())  # mkstemp makes 0600; a written file gets the usual mode
-        _publish(temporary, path, overwrite)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    with atomic_file(path, overwrite) as temporary:  # never a folder, FIFO, device node or socket
+        _write(temporary, _header(len(data), cloud.normals is not None), data)
+    return Path(path)
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _publish(temporary: str, path: Path, overwrite: bool) -> None:
-    """Move the finished file into place; without ``overwrite`` never replace a file created meanwhile."""
-    if overwrite:
-        os.replace(temporary, path)
-        return
-    try:
-        os.link(temporary, path)  # atomic and fails if `path` exists
-    except FileExistsError:
-        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it") from None
-    except OSError:  # no hard links on this file system
-        if path.exists():
-            raise FileExistsError(f"{path} exists; pass overwrite=True to replace it") from None
-        os.replace(temporary, path)
-        return
-    os.unlink(temporary)
+def _write(path: Path, header: bytes, data: np.ndarray) -> None:
+    with open(path, "wb") as f:
+        f.write(header)
+        f.write(data.tobytes())
 
 
 def _header_lines(path: Path, raw: bytes) -> tuple[list[str], int]:

@@ -23,21 +23,20 @@ A payload with non-finite weights is never built, so never written.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import random
 import re
-import secrets
 import zipfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from pathlib import Path
-from typing import IO, Any, Optional, Union
+from typing import Any, Optional, Union
 
 import numpy as np
 import torch
 
 from mvsblocks.checksum import verify_checksum, with_checksum
-from mvsblocks.data.io.atomic import check_file_target
+from mvsblocks.data.io.atomic import atomic_file
+from mvsblocks.data.io.atomic import atomic_write_text as atomic_write_text  # tests/test_special_targets.py
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.settings import from_plain, to_plain
 from mvsblocks.training.guard import NonFiniteError, nonfinite_names
@@ -45,7 +44,6 @@ from mvsblocks.training.guard import NonFiniteError, nonfinite_names
 __all__ = [
     "CHECKPOINT_FORMAT",
     "atomic_save",
-    "atomic_write_text",
     "checkpoint_files",
     "checkpoint_name",
     "checkpoint_payload",
@@ -61,8 +59,8 @@ __all__ = [
 
 CHECKPOINT_FORMAT = "mvsblocks.train/1"
 _NAME = re.compile(r"^model_(\d{6})(?:_step(\d{8}))?\.ckpt$")
-#: the temporary files of :func:`atomic_save` / :func:`atomic_write_text` for the trainer's own files
-_TEMPORARY = re.compile(r"^\.(model_\d{6}(?:_step\d{8})?\.ckpt|config\.json|metrics\.jsonl)\.\d+\.[0-9a-f]{8}\.tmp$")
+#: the temporaries :func:`~mvsblocks.data.io.atomic_file` leaves for the trainer's own files when killed
+_TEMPORARY = re.compile(r"^\.(model_\d{6}(?:_step\d{8})?\.ckpt|config\.json|metrics\.jsonl)\.[0-9a-f]{12}\.partial$")
 
 
 def checkpoint_name(epoch: int, complete: bool, step: int) -> str:
@@ -141,34 +139,15 @@ def checkpoint_payload(
 
 
 def stale_temporaries(folder: Union[str, os.PathLike]) -> list[Path]:
-    """Temporary files a killed save of the trainer left in ``folder`` (``.model_*.ckpt.PID.HEX.tmp``, ...)."""
+    """Temporary files a killed save of the trainer left in ``folder`` (``.model_*.ckpt.{token}.partial``, ...)."""
     folder = Path(folder)
     if not folder.is_dir():
         return []
     return sorted(p for p in folder.iterdir() if _TEMPORARY.match(p.name) and p.is_file() and not p.is_symlink())
 
 
-@contextlib.contextmanager
-def _temporary_beside(path: Path, mode: str) -> Iterator[IO[Any]]:
-    """A new temporary file in ``path``'s folder that replaces ``path`` (flushed, fsynced) on success.
-
-    The file is created with mode ``0o666`` minus the umask, like a plain ``open``.
-    """
-    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with open(fd, mode, **({"encoding": "utf-8"} if "b" not in mode else {})) as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def atomic_save(payload: Mapping[str, Any], path: Union[str, os.PathLike], force: bool = False) -> Path:
-    """``torch.save`` into a temporary file of the same folder, flush, fsync, then ``os.replace``.
+    """``torch.save`` through :func:`~mvsblocks.data.io.atomic_file`: temporary file, fsync, rename, folder fsync.
 
     Raises:
         FileExistsError: ``path`` exists and ``force`` is False.
@@ -178,34 +157,9 @@ def atomic_save(payload: Mapping[str, Any], path: Union[str, os.PathLike], force
     path = Path(path)
     if path.exists() and not force:
         raise FileExistsError(f"checkpoint {path} already exists; pass --force (force=True) to overwrite it")
-    check_file_target(path, overwrite=True)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with _temporary_beside(path, "wb") as handle:
-        torch.save(dict(payload), handle)
-    _fsync_dir(path.parent)
+    with atomic_file(path, overwrite=force, sync_folder=True) as temporary:
+        torch.save(dict(payload), temporary)
     return path
-
-
-def atomic_write_text(text: str, path: Union[str, os.PathLike]) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace`` (a special file is refused)."""
-    path = Path(path)
-    check_file_target(path, overwrite=True)
-    with _temporary_beside(path, "w") as handle:
-        handle.write(text)
-    return path
-
-
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:  # pragma: no cover - e.g. platforms without directory file descriptors
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
 
 
 def get_rng_state() -> dict[str, Any]:

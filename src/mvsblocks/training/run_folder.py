@@ -25,6 +25,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Optional
 
+from mvsblocks.data.io.atomic import atomic_write_text
 from mvsblocks.settings import to_plain
 from mvsblocks.training import checkpoint as ckpt
 from mvsblocks.training.config import TrainConfig
@@ -76,7 +77,7 @@ def prepare_run_folder(config: TrainConfig, run_dir: Path, resumed_at: Optional[
     for stale in ckpt.stale_temporaries(run_dir):
         logger.warning("removing %s, left by an interrupted save", stale)
         stale.unlink(missing_ok=True)
-    ckpt.atomic_write_text(
+    atomic_write_text(
         json.dumps(to_plain(recorded_config(config, run_dir)), indent=2) + "\n", run_dir / CONFIG_FILE
     )
     if config.resume is None:
@@ -134,5 +135,5 @@ def truncate_metrics(run_dir: Path, resumed_at: tuple[int, int]) -> int:
     dropped = len(lines) - len(kept)
     if dropped:
         logger.info("%s: dropping %d line(s) after the resumed position", path, dropped)
-        ckpt.atomic_write_text("".join(line + "\n" for line in kept), path)
+        atomic_write_text("".join(line + "\n" for line in kept), path)
     return dropped

@@ -17,7 +17,7 @@
 - :mod:`~mvsblocks.data.io.undistort`: undistorting COLMAP cameras and images (kornia).
 """
 
-from mvsblocks.data.io.atomic import atomic_file, staged_dir
+from mvsblocks.data.io.atomic import atomic_file, atomic_write_text, staged_dir
 from mvsblocks.data.io.cams import CamFile, read_cam, write_cam
 from mvsblocks.data.io.colmap import import_colmap, view_selection_scores
 from mvsblocks.data.io.colmap_binary import (
@@ -73,6 +73,7 @@ __all__ = [
     "ViewFiles",
     "ViewPair",
     "atomic_file",
+    "atomic_write_text",
     "camera_angle_pairs",
     "check_name",
     "check_relative",

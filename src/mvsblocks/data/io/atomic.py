@@ -1,7 +1,14 @@
 """Writes that never leave a half-written output: build it under a temporary name, then rename it in.
 
-- :func:`atomic_file`: one file is written to a hidden sibling ``.{name}.{token}.partial`` and moved
-  over the target with :func:`os.replace` (atomic on POSIX and Windows) once it is complete.
+The one atomic writer of the package: checkpoints, PLY clouds, JSON files, depth maps, cams and the
+scene layouts all go through it.
+
+- :func:`atomic_file`: one file is written to a hidden sibling ``.{name}.{token}.partial``, flushed to
+  the disk (``fsync``) and moved over the target with :func:`os.replace` (atomic on POSIX and Windows)
+  once it is complete. Without ``overwrite`` it is linked in instead (:func:`os.link` fails if a file
+  appeared there meanwhile), so a file created by someone else during the write is never replaced.
+  ``sync_folder`` also flushes the folder, so the new name survives a power loss (checkpoints).
+- :func:`atomic_write_text`: a text file (JSON, JSON lines) through :func:`atomic_file`.
 - :func:`staged_dir`: a folder's entries (a scene's ``images/``, ``cams/``, ``pair.txt``, ...) are
   written into a hidden sibling folder ``.{name}.{token}.partial``. When it is complete, a new folder
   is renamed into place; an existing one has the entries being replaced renamed aside into
@@ -33,7 +40,7 @@ from typing import Optional
 
 from mvsblocks.data.io._common import PathLike
 
-__all__ = ["NotARegularFileError", "atomic_file", "check_file_target", "staged_dir"]
+__all__ = ["NotARegularFileError", "atomic_file", "atomic_write_text", "check_file_target", "staged_dir"]
 
 _KINDS = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
           (stat.S_ISSOCK, "a socket"))  # fmt: skip
@@ -99,12 +106,14 @@ def _remove(path: Path) -> None:
 
 
 @contextmanager
-def atomic_file(path: PathLike, overwrite: bool) -> Iterator[Path]:
+def atomic_file(path: PathLike, overwrite: bool, *, sync_folder: bool = False) -> Iterator[Path]:
     """Yield a temporary path to write; on success it replaces ``path`` atomically.
 
     Args:
         path: the file to create (parent folders are created).
-        overwrite: replace an existing file.
+        overwrite: replace an existing file. Without it, a file that appears at ``path`` while the
+            temporary one is written is not replaced either (``FileExistsError``).
+        sync_folder: also ``fsync`` the folder after the rename (the file itself always is).
 
     Raises:
         IsADirectoryError: ``path`` is a folder.
@@ -128,16 +137,60 @@ def atomic_file(path: PathLike, overwrite: bool) -> Iterator[Path]:
         yield temporary
         _fsync(temporary)  # the content reaches the disk before the name does
         check_file_target(path, overwrite=True)  # nothing special appeared there meanwhile
-        os.replace(temporary, path)
+        _publish_file(temporary, path, overwrite)
+        if sync_folder:
+            _fsync_folder(path.parent)
     finally:
         if os.path.lexists(temporary):
             _remove(temporary)
+
+
+def atomic_write_text(text: str, path: PathLike, overwrite: bool = True) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` through :func:`atomic_file`; return ``path``.
+
+    Example:
+        >>> import tempfile, os
+        >>> path = atomic_write_text('{"a": 1}', os.path.join(tempfile.mkdtemp(), "config.json"))
+        >>> path.read_text()
+        '{"a": 1}'
+    """
+    path = Path(path)
+    with atomic_file(path, overwrite) as temporary:
+        temporary.write_text(text, encoding="utf-8")
+    return path
+
+
+def _publish_file(temporary: Path, path: Path, overwrite: bool) -> None:
+    if overwrite:
+        os.replace(temporary, path)
+        return
+    try:
+        os.link(temporary, path)  # atomic, and fails if `path` exists
+    except FileExistsError:
+        raise FileExistsError(f"{path} already exists; pass overwrite=True to replace it") from None
+    except OSError:  # no hard links on this file system
+        if os.path.lexists(path):
+            raise FileExistsError(f"{path} already exists; pass overwrite=True to replace it") from None
+        os.replace(temporary, path)
 
 
 def _fsync(path: Path) -> None:
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_folder(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without folder file descriptors
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
     finally:
         os.close(fd)
 
