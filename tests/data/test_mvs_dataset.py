@@ -5,6 +5,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
+from mvsblocks.data.image_fit import stride_sample
 from mvsblocks.data.io import (
     CamFile,
     write_cam,
@@ -14,7 +15,7 @@ from mvsblocks.data.io import (
     write_pair,
     write_pfm,
 )
-from mvsblocks.data.mvs_dataset import MVSDataset, make_depth_values, stride_sample
+from mvsblocks.data.mvs_dataset import MVSDataset, make_depth_values
 
 STAGES = ("stage1", "stage2", "stage3")
 

@@ -1,13 +1,18 @@
-"""Data: analytic synthetic scenes, DTU/CasMVSNet and COLMAP IO, and MVS datasets."""
+"""Data: the MVS datasets (DTU/CasMVSNet folders, analytic synthetic scenes) and their batches.
 
-from mvsblocks.data.mvs_dataset import MVSDataset, make_depth_values, stride_sample
-from mvsblocks.data.synthetic import SyntheticMVSDataset, SyntheticSample, make_sample
+The file formats are :mod:`mvsblocks.data.io`; the renderer is :mod:`mvsblocks.data.synthetic`.
+"""
+
+from mvsblocks.data.batches import CAMERA_FORMS, as_cameras, as_casmvsnet, collate_mvs
+from mvsblocks.data.mvs_dataset import MVSDataset, make_depth_values
+from mvsblocks.data.synthetic import SyntheticMVSDataset
 
 __all__ = [
+    "CAMERA_FORMS",
     "MVSDataset",
     "SyntheticMVSDataset",
-    "SyntheticSample",
+    "as_cameras",
+    "as_casmvsnet",
+    "collate_mvs",
     "make_depth_values",
-    "make_sample",
-    "stride_sample",
 ]

@@ -35,6 +35,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from mvsblocks.data.batches import CAMERA_FORMS
 from mvsblocks.data.image_fit import ImageFit, fit_image, fit_map, plan_image_fit, stride_sample
 from mvsblocks.data.io import CamFile, ViewFiles, read_cam, read_image, read_mask, read_pfm
 from mvsblocks.data.mvs_samples import (
@@ -51,8 +52,7 @@ from mvsblocks.data.mvs_samples import (
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet, scale_intrinsics
 from mvsblocks.validation import check_choice, check_positive_int
 
-# ``stride_sample`` is defined in mvsblocks.data.image_fit and re-exported here, where it used to live.
-__all__ = ["DEFAULT_NUM_DEPTH", "DTU_INTERVAL_SCALE", "MVSDataset", "make_depth_values", "stride_sample"]
+__all__ = ["DEFAULT_NUM_DEPTH", "DTU_INTERVAL_SCALE", "MVSDataset", "make_depth_values"]
 
 #: ``D`` when neither ``num_depth`` nor the cam gives one (CasMVSNet's DTU setting).
 DEFAULT_NUM_DEPTH = 192
@@ -104,12 +104,15 @@ class MVSDataset(Dataset):
         crop_to_multiple: centre-crop each side down to a multiple of ``size_multiple``.
         size_multiple: the final ``H`` and ``W`` must be multiples of this (32 for the 3-stage networks).
         mask_threshold: grey level in [0, 1] above which a mask image counts as valid.
+        camera_form: ``"casmvsnet"`` (the drop-in ``proj_matrices`` dict) or ``"cameras"``
+            (:class:`~mvsblocks.geometry.Cameras`; collate with :func:`~mvsblocks.data.collate_mvs`).
 
     Each item is a dict with:
 
     - ``imgs``: ``(V, 3, H, W)`` float32 in [0, 1];
     - ``proj_matrices``: ``{"stage1": (V, 2, 4, 4), ...}`` float32, ``[:, 0]`` the extrinsic and
-      ``[:, 1, :3, :3]`` the stage's ``K``;
+      ``[:, 1, :3, :3]`` the stage's ``K``; or, with ``camera_form="cameras"``, ``cameras``: float32
+      :class:`~mvsblocks.geometry.Cameras` ``(1, V)`` at the image resolution;
     - ``depth_values``: ``(D,)`` float32;
     - ``depth`` / ``mask``: ``{"stage1": (H/4, W/4), ...}`` float32 (mask in {0, 1}), only when the
       reference view has a ground-truth depth; the mask is the mask image if present, else ``depth > 0``;
@@ -160,8 +163,10 @@ class MVSDataset(Dataset):
         crop_to_multiple: bool = False,
         size_multiple: int = 32,
         mask_threshold: float = 10.0 / 255.0,
+        camera_form: str = "casmvsnet",
     ) -> None:
         check_choice(layout, "layout", LAYOUTS)
+        check_choice(camera_form, "camera_form", CAMERA_FORMS)
         check_positive_int(num_views, "num_views")
         check_positive_int(size_multiple, "size_multiple")
         if num_depth is not None:
@@ -191,6 +196,7 @@ class MVSDataset(Dataset):
         self.crop_to_multiple = bool(crop_to_multiple)
         self.size_multiple = size_multiple
         self.mask_threshold = float(mask_threshold)
+        self.camera_form = camera_form
         self.lights = check_lights(lights) if layout == "dtu_train" else (0,)
         self.scans = resolve_scans(self.root, layout, scans)
         self._samples = tuple(list_samples(self.root, layout, self.scans, num_views, self.lights))
@@ -226,10 +232,14 @@ class MVSDataset(Dataset):
             intrinsics.append(K)
             extrinsics.append(torch.from_numpy(cam.extrinsic.astype(np.float32)))
         cameras = Cameras(torch.stack(intrinsics)[None], torch.stack(extrinsics)[None])
-        proj = cameras_to_casmvsnet(cameras, self.stage_scales, mode="stride")
+        if self.camera_form == "cameras":
+            views: Dict[str, Any] = {"cameras": cameras}
+        else:
+            proj = cameras_to_casmvsnet(cameras, self.stage_scales, mode="stride")
+            views = {"proj_matrices": {key: value[0] for key, value in proj.items()}}
         item: Dict[str, Any] = {
             "imgs": torch.stack(images),
-            "proj_matrices": {key: value[0] for key, value in proj.items()},
+            **views,
             "depth_values": self._depth_values(ref_cam),
             "scan": sample.scan,
             "ref_view": int(sample.ref_view),

@@ -19,6 +19,7 @@ from typing import Any
 
 import torch
 
+from mvsblocks.geometry import Cameras
 from mvsblocks.metrics import depth_errors, range_stats, tolerance_ms
 from mvsblocks.training.config import LOSS_UNITS
 from mvsblocks.training.distributed import DistContext, all_reduce_sum
@@ -30,10 +31,10 @@ THRESHOLDS = (1, 2, 4)
 
 
 def move_batch(batch: Mapping[str, Any], device: torch.device) -> dict[str, Any]:
-    """Tensors (and dicts of tensors) of a collated batch moved to ``device``; other entries as they are."""
+    """Tensors, dicts of tensors and :class:`Cameras` of a collated batch moved to ``device``; others as they are."""
     out: dict[str, Any] = {}
     for key, value in batch.items():
-        if isinstance(value, torch.Tensor):
+        if isinstance(value, (torch.Tensor, Cameras)):
             out[key] = value.to(device, non_blocking=True)
         elif isinstance(value, Mapping):
             out[key] = {k: v.to(device, non_blocking=True) for k, v in value.items()}

@@ -47,7 +47,6 @@ from mvsblocks.data.synthetic.sample import (
     STAGE_SCALES,
     SyntheticSample,
     covering_depth_values,
-    make_depth_values,  # deprecated alias of covering_depth_values
     make_sample,
 )
 from mvsblocks.data.synthetic.scene import Difficulty, Scene, random_rotation, random_scene
@@ -104,7 +103,6 @@ __all__ = [
     "horizontal_rig",
     "item_seed",
     "look_at",
-    "make_depth_values",  # deprecated alias of covering_depth_values
     "make_realistic_sample",
     "make_sample",
     "make_texture",

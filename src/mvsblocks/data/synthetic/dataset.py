@@ -12,7 +12,9 @@ Convention:
     - ``mask`` the same keys, float32 in ``{0, 1}``;
     - ``depth_values`` ``(D,)`` float32.
 
-    After the default collate every tensor gains a leading ``B``.
+    With ``camera_form="cameras"`` the item holds ``cameras``, float32 :class:`~mvsblocks.geometry.Cameras`
+    ``(1, V)`` at the image resolution, instead of ``proj_matrices``; batch such items with
+    :func:`mvsblocks.data.collate_mvs`. After the collate every tensor gains a leading ``B``.
 """
 
 from __future__ import annotations
@@ -23,11 +25,12 @@ from typing import Optional
 import torch
 from torch.utils.data import Dataset
 
+from mvsblocks.data.batches import CAMERA_FORMS
 from mvsblocks.data.synthetic.render import DEFAULT_WAVELENGTH_PX
 from mvsblocks.data.synthetic.sample import STAGE_SCALES, SyntheticSample, check_image_size, make_sample
 from mvsblocks.data.synthetic.scene import Difficulty
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet
-from mvsblocks.validation import check_positive_int
+from mvsblocks.validation import check_choice, check_positive_int
 
 __all__ = ["SyntheticMVSDataset", "item_seed", "sample_to_casmvsnet"]
 
@@ -47,13 +50,18 @@ def item_seed(seed: int, index: int) -> int:
     return (z ^ (z >> 31)) >> 1
 
 
-def sample_to_casmvsnet(sample: SyntheticSample) -> dict[str, object]:
-    """The CasMVSNet batch dict (see the module docstring) of one :class:`SyntheticSample`."""
+def sample_to_casmvsnet(sample: SyntheticSample, camera_form: str = "casmvsnet") -> dict[str, object]:
+    """The batch dict (see the module docstring) of one :class:`SyntheticSample`, cameras in ``camera_form``."""
+    check_choice(camera_form, "camera_form", CAMERA_FORMS)
     cameras = Cameras(sample.intrinsics[None], sample.extrinsics[None])
-    proj = cameras_to_casmvsnet(cameras, stage_scales=tuple(STAGE_SCALES.values()), mode="stride")
+    if camera_form == "cameras":
+        views: dict[str, object] = {"cameras": cameras.to(torch.float32)}
+    else:
+        proj = cameras_to_casmvsnet(cameras, stage_scales=tuple(STAGE_SCALES.values()), mode="stride")
+        views = {"proj_matrices": {stage: proj[stage][0].to(torch.float32) for stage in STAGE_SCALES}}
     return {
         "imgs": sample.images.to(torch.float32),
-        "proj_matrices": {stage: proj[stage][0].to(torch.float32) for stage in STAGE_SCALES},
+        **views,
         "depth": {stage: sample.depth_ms[stage].to(torch.float32) for stage in STAGE_SCALES},
         "mask": {stage: sample.mask_ms[stage].to(torch.float32) for stage in STAGE_SCALES},
         "depth_values": sample.depth_values.to(torch.float32),
@@ -79,6 +87,7 @@ class SyntheticMVSDataset(Dataset):
         max_angle: largest source-view angle (degrees).
         shading: ``"lambertian"`` or ``"none"``.
         wavelength_px: shortest texture wavelength in pixel footprints.
+        camera_form: ``"casmvsnet"`` (the ``proj_matrices`` dict) or ``"cameras"`` (:class:`Cameras`).
 
     Convention:
         See the module docstring for the item layout.
@@ -108,8 +117,11 @@ class SyntheticMVSDataset(Dataset):
         max_angle: float = 15.0,
         shading: str = "lambertian",
         wavelength_px: float = DEFAULT_WAVELENGTH_PX,
+        camera_form: str = "casmvsnet",
     ) -> None:
         check_positive_int(length, "length", minimum=0)
+        check_choice(camera_form, "camera_form", CAMERA_FORMS)
+        self.camera_form = camera_form
         check_positive_int(num_views, "num_views")
         check_positive_int(num_depth, "num_depth", minimum=2)
         check_image_size(height, width)
@@ -157,5 +169,5 @@ class SyntheticMVSDataset(Dataset):
         )
 
     def __getitem__(self, index: int) -> dict[str, object]:
-        """The CasMVSNet batch dict of item ``index`` (see the module docstring)."""
-        return sample_to_casmvsnet(self._make(index, with_points=False))
+        """The batch dict of item ``index`` (see the module docstring)."""
+        return sample_to_casmvsnet(self._make(index, with_points=False), self.camera_form)

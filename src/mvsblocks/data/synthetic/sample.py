@@ -13,7 +13,6 @@ Convention:
 from __future__ import annotations
 
 import logging
-import warnings
 from typing import NamedTuple, Optional
 
 import torch
@@ -29,7 +28,6 @@ __all__ = [
     "SyntheticSample",
     "check_image_size",
     "covering_depth_values",
-    "make_depth_values",  # deprecated alias of covering_depth_values
     "make_sample",
 ]
 
@@ -129,28 +127,6 @@ def covering_depth_values(
                 high,
             )
     return (start + torch.arange(num_depth, dtype=torch.float64) * interval).to(torch.float32)
-
-
-def make_depth_values(
-    depth: torch.Tensor,
-    mask: torch.Tensor,
-    num_depth: int,
-    depth_interval: Optional[float] = None,
-    margin: float = 0.05,
-    depth_min: Optional[float] = None,
-) -> torch.Tensor:
-    """Deprecated alias of :func:`covering_depth_values` (same arguments and result).
-
-    It was renamed because :func:`mvsblocks.data.make_depth_values` is a different function (the
-    CasMVSNet sweep of a cam file).
-    """
-    warnings.warn(
-        "mvsblocks.data.synthetic.make_depth_values is deprecated; use covering_depth_values "
-        "(mvsblocks.data.make_depth_values is the CasMVSNet cam-file sweep, a different function)",
-        DeprecationWarning,
-        stacklevel=2,
-    )
-    return covering_depth_values(depth, mask, num_depth, depth_interval, margin, depth_min)
 
 
 def _surface_points(
