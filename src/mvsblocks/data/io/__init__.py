@@ -21,10 +21,8 @@ from mvsblocks.data.io.atomic import atomic_file, atomic_write_text, staged_dir
 from mvsblocks.data.io.cams import CamFile, read_cam, write_cam
 from mvsblocks.data.io.colmap import import_colmap, view_selection_scores
 from mvsblocks.data.io.colmap_binary import (
-    read_cameras_binary,
     read_colmap_model_binary,
     read_images_binary,
-    read_points3d_binary,
     read_sparse_model,
 )
 from mvsblocks.data.io.colmap_model import (
@@ -43,27 +41,22 @@ from mvsblocks.data.io.colmap_write import (
     write_colmap_text,
 )
 from mvsblocks.data.io.errors import DataFormatError
-from mvsblocks.data.io.images import MAX_IMAGE_PIXELS, read_image, read_image_size, read_mask, write_image, write_mask
+from mvsblocks.data.io.images import read_image, read_image_size, read_mask, write_image, write_mask
 from mvsblocks.data.io.layout import (
-    SCAN_ENTRIES,
     ViewFiles,
     camera_angle_pairs,
     dtu_pair_file,
     dtu_view_files,
     eval_pair_file,
     eval_view_files,
-    scan_writer,
     write_eval_layout,
 )
 from mvsblocks.data.io.pair import ViewPair, read_pair, write_pair
-from mvsblocks.data.io.paths import check_name, check_relative, confined_path
+from mvsblocks.data.io.paths import check_name, confined_path
 from mvsblocks.data.io.pfm import read_pfm, write_pfm
-from mvsblocks.data.io.undistort import colmap_distortion, has_distortion, pinhole_camera, undistort_colmap_image
 
 __all__ = [
     "COLMAP_TEXT_FILES",
-    "MAX_IMAGE_PIXELS",
-    "SCAN_ENTRIES",
     "CamFile",
     "ColmapCamera",
     "ColmapImage",
@@ -76,8 +69,6 @@ __all__ = [
     "atomic_write_text",
     "camera_angle_pairs",
     "check_name",
-    "check_relative",
-    "colmap_distortion",
     "colmap_intrinsics",
     "colmap_model_from_cameras",
     "confined_path",
@@ -85,12 +76,9 @@ __all__ = [
     "dtu_view_files",
     "eval_pair_file",
     "eval_view_files",
-    "has_distortion",
     "import_colmap",
-    "pinhole_camera",
     "qvec_to_rotmat",
     "read_cam",
-    "read_cameras_binary",
     "read_cameras_text",
     "read_colmap_model",
     "read_colmap_model_binary",
@@ -101,13 +89,10 @@ __all__ = [
     "read_mask",
     "read_pair",
     "read_pfm",
-    "read_points3d_binary",
     "read_points3d_text",
     "read_sparse_model",
     "rotmat_to_qvec",
-    "scan_writer",
     "staged_dir",
-    "undistort_colmap_image",
     "view_selection_scores",
     "write_cam",
     "write_colmap_text",

@@ -6,7 +6,7 @@ integer pixel centre, at every pyramid stage. :func:`write_synthetic_scenes` exp
 CasMVSNet evaluation layout.
 """
 
-from mvsblocks.data.synthetic.capture_rigs import HELDOUT_RIGS, RIG_KINDS, TRAIN_RIGS, capture_rig
+from mvsblocks.data.synthetic.capture_rigs import RIG_KINDS, capture_rig
 from mvsblocks.data.synthetic.cluttered import RealisticScene, cluttered_scene
 from mvsblocks.data.synthetic.dataset import SyntheticMVSDataset, item_seed, sample_to_casmvsnet
 from mvsblocks.data.synthetic.export import write_synthetic_scenes
@@ -16,7 +16,6 @@ from mvsblocks.data.synthetic.patterns import (
     TEXTURE_SOURCES,
     dead_leaves,
     gradient_pattern,
-    natural_palette,
     photo_raster,
     stripe_pattern,
     text_pattern,
@@ -25,7 +24,7 @@ from mvsblocks.data.synthetic.patterns import (
 from mvsblocks.data.synthetic.photometric import CameraEffects, apply_camera_effects, random_camera_effects
 from mvsblocks.data.synthetic.primitives import Box, Plane, Primitive, Sphere
 from mvsblocks.data.synthetic.raster import RasterTexture, mip_pyramid, texel_for_footprint
-from mvsblocks.data.synthetic.raycast import Hits, RayBundle, camera_rays, closest_hit
+from mvsblocks.data.synthetic.raycast import camera_rays
 from mvsblocks.data.synthetic.realism import CONDITIONS, SCENE_PRESETS, Realism, RealismMix, condition
 from mvsblocks.data.synthetic.realistic import (
     PLANE_COUNTS,
@@ -35,8 +34,6 @@ from mvsblocks.data.synthetic.realistic import (
 )
 from mvsblocks.data.synthetic.render import (
     DEFAULT_WAVELENGTH_PX,
-    RenderedViews,
-    ViewHits,
     cast_views,
     render_depth,
     render_plane_views,
@@ -57,43 +54,36 @@ __all__ = [
     "CONDITIONS",
     "DEFAULT_WAVELENGTH_PX",
     "FAMILIES",
-    "HELDOUT_RIGS",
     "PHOTOS",
     "PLANE_COUNTS",
     "RIG_KINDS",
     "SCENE_PRESETS",
     "STAGE_SCALES",
     "TEXTURE_SOURCES",
-    "TRAIN_RIGS",
     "Box",
     "CameraEffects",
     "ConstantTexture",
     "Difficulty",
-    "Hits",
     "Lighting",
     "Material",
     "Plane",
     "Primitive",
     "ProceduralTexture",
     "RasterTexture",
-    "RayBundle",
     "Realism",
     "RealismMix",
     "RealisticMVSDataset",
     "RealisticScene",
-    "RenderedViews",
     "Scene",
     "ShadowBand",
     "Sphere",
     "SyntheticMVSDataset",
     "SyntheticSample",
     "Texture",
-    "ViewHits",
     "apply_camera_effects",
     "camera_rays",
     "capture_rig",
     "cast_views",
-    "closest_hit",
     "cluttered_scene",
     "condition",
     "covering_depth_values",
@@ -107,7 +97,6 @@ __all__ = [
     "make_sample",
     "make_texture",
     "mip_pyramid",
-    "natural_palette",
     "photo_raster",
     "pinhole_intrinsics",
     "random_camera_effects",
