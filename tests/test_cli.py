@@ -96,39 +96,46 @@ def test_every_flag_of_every_subcommand_has_help_and_shows_its_default():
 
 
 @pytest.mark.parametrize(
-    ("argv", "expected", "python_name"),
+    ("argv", "expected"),
     [
-        (["train", "--max-steps", "0"], "--max-steps must be an integer >= 1, got 0", "max_steps"),
-        (["train", "--height", "100"], "--height must be a multiple of 32, e.g. 96 or 128; got 100", None),
-        (["train", "--resize", "64", "0"], "--resize W must be a multiple of 32", None),
-        (["train", "--lr", "nan"], "--lr must be a finite number > 0, got nan", None),
-        (["train", "--val-fraction", "0"], "--val-fraction must be a finite number in (0, 1)", "val_fraction"),
-        (["train", "--interval-scale", "-1"], "--interval-scale", "interval_scale"),
-        (["train", "--workers", "-1"], "--workers must be an integer >= 0", "num_workers"),
-        (["train", "--num-depth", "1"], "--num-depth must be an integer >= 2", "num_depth"),
-        (["generate", "OUT", "--scenes", "0"], "--scenes must be an integer >= 1, got 0", "num_scenes"),
-        (["study", "--out", "x", "--steps", "3", "--epochs", "2"], "--steps (3) must be a multiple of --epochs", None),
-        (["study", "--out", "x", "--eval-height", "50"], "--eval-height must be a multiple of 32", None),
-        (["generate", "OUT", "--height", "100"], "--height must be a multiple of 32, e.g. 96 or 128", None),
-        (["generate", "OUT", "--width", "20"], "--width must be a multiple of 32, e.g. 32; got 20", None),
-        (["generate", "OUT", "--planes", "1"], "--planes must be an integer >= 2", "num_depth"),
-        (["demo", "--views", "1"], "--views must be an integer >= 3, got 1", None),
-        (["demo", "--height", "0"], "--height must be a multiple of 32", None),
+        (["train", "--max-steps", "0"], "--max-steps: `max_steps` must be an integer >= 1, got 0"),
+        (["train", "--height", "100"], "--height: `height` must be a multiple of 32, e.g. 96 or 128; got 100"),
+        (["train", "--resize", "64", "0"], "--resize: `resize` W must be a multiple of 32"),
+        (["train", "--lr", "nan"], "--lr: `lr` must be a finite number > 0, got nan"),
+        (["train", "--val-fraction", "0"], "--val-fraction: `val_fraction` must be a finite number in (0, 1)"),
+        (["train", "--interval-scale", "-1"], "--interval-scale: `interval_scale`"),
+        (["train", "--workers", "-1"], "--workers: `num_workers` must be an integer >= 0"),
+        (["train", "--num-depth", "1"], "--num-depth: `num_depth` must be an integer >= 2"),
+        (["train", "--num-hypotheses", "12", "8", "8"], "--num-hypotheses: "),  # a nested (model) field
+        (["generate", "OUT", "--scenes", "0"], "--scenes: `num_scenes` must be an integer >= 1, got 0"),
+        (["study", "--out", "x", "--steps", "3", "--epochs", "2"], "--steps: `steps` (3) must be a multiple of"),
+        (["study", "--out", "x", "--eval-height", "50"], "--eval-height: `eval_height` must be a multiple of 32"),
+        (["generate", "OUT", "--height", "100"], "--height: `height` must be a multiple of 32, e.g. 96 or 128"),
+        (["generate", "OUT", "--width", "20"], "--width: `width` must be a multiple of 32, e.g. 32; got 20"),
+        (["generate", "OUT", "--planes", "1"], "--planes: `num_depth` must be an integer >= 2"),
+        (["demo", "--views", "1"], "--views: `views` must be an integer >= 3, got 1"),
+        (["demo", "--height", "0"], "--height: `height` must be a multiple of 32"),
+        (["reconstruct", "OUT", "--out", "OUT", "--min-views", "-1"], "--min-views: `min_views` must be"),
+        (["demo", "--threads", "0"], "--threads: `threads` must be an integer >= 1, got 0"),
     ],
 )
-def test_bad_options_are_refused_naming_the_flag_before_anything_is_written(
-    tmp_path, capsys, argv, expected, python_name
-):
+def test_bad_options_are_refused_naming_the_flag_before_anything_is_written(tmp_path, capsys, argv, expected):
     out = tmp_path / "out"
     argv = [str(out) if a == "OUT" else a for a in argv]
     if argv[0] == "train":
         argv += ["--out", str(out), "--device", "cpu"]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert expected in err
-    if python_name:
-        assert python_name not in err
+    assert err.startswith(f"mvsblocks {argv[0]}: error: {expected}"), err
+    assert len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_values_valid_only_together_are_blamed_on_the_flags_without_which_the_rest_passes(tmp_path, capsys):
+    # --mixed-shapes alone is refused (it needs realistic scenes and batch size 1): it is the flag to blame
+    argv = ["train", "--out", str(tmp_path / "run"), "--device", "cpu", "--scenes", "realistic", "--mixed-shapes"]
+    assert main(argv) == 2
+    assert capsys.readouterr().err.startswith("mvsblocks train: error: --mixed-shapes: `mixed_shapes` needs")
 
 
 def test_generate_names_force_when_scenes_exist(tmp_path, capsys):
@@ -136,8 +143,7 @@ def test_generate_names_force_when_scenes_exist(tmp_path, capsys):
     assert main(args) == 0
     capsys.readouterr()
     assert main(args) == 2
-    err = capsys.readouterr().err
-    assert "--force" in err and "overwrite" not in err
+    assert capsys.readouterr().err.startswith("mvsblocks generate: error: --force: ")
 
 
 @pytest.mark.parametrize("image_format", ["jpg", "png"])

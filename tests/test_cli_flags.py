@@ -10,7 +10,6 @@ import sys
 
 import pytest
 
-from mvsblocks import settings
 from mvsblocks.cli import _build_parser, main
 
 
@@ -76,23 +75,15 @@ def test_a_size_check_reports_every_bad_side_at_once(tmp_path, capsys, command):
     argv = ["generate", str(out)] if command == "generate" else ["demo", "--out", str(out)]
     assert main([*argv, "--height", "100", "--width", "20"]) == 2
     err = capsys.readouterr().err
-    assert "--height must be a multiple of 32, e.g. 96 or 128; got 100" in err
-    assert "--width must be a multiple of 32, e.g. 32; got 20" in err
+    assert "--height, --width: `height` must be a multiple of 32, e.g. 96 or 128; got 100" in err
+    assert "`width` must be a multiple of 32, e.g. 32; got 20" in err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
 
 
 def test_one_bad_side_is_reported_alone(tmp_path, capsys):
     assert main(["generate", str(tmp_path / "out"), "--height", "64", "--width", "20"]) == 2
     err = capsys.readouterr().err
-    assert "--width must be a multiple of 32" in err and "--height" not in err
-
-
-def test_flag_message_names_the_flag_a_library_keyword_feeds():
-    flags = {"force": "--force", "out": "--out"}
-    message = "/x/report.html already exists; pass overwrite=True to replace the report"
-    assert settings.flag_message(message, flags) == "/x/report.html already exists; pass --force to replace the report"
-    assert settings.flag_message("pass `overwrite`", flags) == "pass --force"
-    assert settings.flag_message("pass overwrite=True", {"out": "--out"}) == "pass overwrite=True"  # no such flag
+    assert "--width: `width` must be a multiple of 32" in err and "height" not in err
 
 
 def _cloud(path):
@@ -105,12 +96,12 @@ def _cloud(path):
     return write_ply(path, PointCloud(points, torch.full((50, 3), 128, dtype=torch.uint8), None))
 
 
-def test_evaluate_names_its_flags_not_the_library_keywords(tmp_path, capsys):
+def test_an_existing_output_is_reported_as_about_force(tmp_path, capsys):
     cloud, metrics = _cloud(tmp_path / "cloud.ply"), tmp_path / "metrics.json"
     metrics.write_text("{}\n")
     assert main(["evaluate", str(cloud), "--gt-cloud", str(cloud), "--output", str(metrics)]) == 2
     err = capsys.readouterr().err
-    assert "--force" in err and "overwrite" not in err, err
+    assert err.startswith(f"mvsblocks evaluate: error: --force: {metrics} already exists"), err
     assert metrics.read_text() == "{}\n"
     assert main(["evaluate", str(tmp_path / "missing"), "--gt-depths", str(tmp_path)]) == 2
     err = capsys.readouterr().err

@@ -34,7 +34,7 @@ def test_threads_sets_torchs_thread_count(tmp_path, restore_threads, where):
 
 def test_a_bad_thread_count_is_refused_naming_the_flag(tmp_path, capsys, restore_threads):
     assert main(["--threads", "0", "generate", str(tmp_path / "scenes"), *TOY_SCENE]) == 2
-    assert "--threads must be an integer >= 1, got 0" in capsys.readouterr().err
+    assert "mvsblocks generate: error: --threads: `threads` must be an integer >= 1, got 0" in capsys.readouterr().err
     assert not (tmp_path / "scenes").exists()
 
 

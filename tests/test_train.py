@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
+import importlib.util
 import json
 import re
 import warnings
@@ -148,12 +148,13 @@ def test_resume_rejects_another_model(tmp_path):
     run = tmp_path / "run"
     train(TOY_CONFIG.replace(out=str(run), train_size=2, epochs=2, max_steps=1, val_every=0))
     with pytest.raises(ValueError, match="num_hypotheses"):
-        train(TOY_CONFIG.replace(out=str(run), train_size=2, num_hypotheses=(16, 16, 8), resume=str(run)))
+        model = TOY_CONFIG.model.replace(num_hypotheses=(16, 16, 8))
+        train(TOY_CONFIG.replace(out=str(run), train_size=2, model=model, resume=str(run)))
 
 
 def test_config_file_and_flag_precedence(tmp_path):
     path = tmp_path / "options.json"
-    path.write_text(json.dumps({"epochs": 5, "num-hypotheses": [16, 8, 8], "lr": 0.01, "scans": "list.txt"}))
+    path.write_text(json.dumps({"epochs": 5, "model": {"num-hypotheses": [16, 8, 8]}, "lr": 0.01, "scans": "list.txt"}))
     config = config_from_args(_parse(["--config", str(path), "--lr", "0.002", "--out", "x"]))
     assert (config.epochs, config.model.num_hypotheses, config.lr, config.scans, config.out) == (
         5,
@@ -163,7 +164,7 @@ def test_config_file_and_flag_precedence(tmp_path):
         "x",
     )
     assert config.height == TrainConfig().height  # untouched options keep their defaults
-    assert load_config_file(path)["num_hypotheses"] == (16, 8, 8)
+    assert load_config_file(path)["model"] == {"num_hypotheses": (16, 8, 8)}
 
     path.write_text(json.dumps({"epochs": 5, "learning_rate": 0.1}))
     with pytest.raises(ValueError, match=r"unknown key\(s\) \['learning_rate'\]"):
@@ -177,7 +178,7 @@ def test_config_file_and_flag_precedence(tmp_path):
     with pytest.raises(FileNotFoundError):
         load_config_file(tmp_path / "missing.json")
     with pytest.raises(ValueError, match="sampler"):
-        TrainConfig(sampler="magic")
+        TrainConfig(model=DDRNetConfig(sampler="magic"))
 
 
 def test_cli_reports_a_bad_config_file(tmp_path, capsys):
@@ -224,7 +225,7 @@ def test_nested_options_file_and_its_errors(tmp_path):
     config = config_from_args(_parse(["--config", str(path), "--refined-loss-weights", "1", "0"]))
     assert (config.epochs, config.model.num_hypotheses, config.model.sampler) == (3, (16, 8, 8), "variance")
     assert config.model.refined_loss_weights == (1.0, 0.0)  # the flag wins over the file
-    assert load_config_file(path) == {"epochs": 3, "num_hypotheses": (16, 8, 8), "sampler": "variance"}
+    assert load_config_file(path) == {"epochs": 3, "model": {"num_hypotheses": (16, 8, 8), "sampler": "variance"}}
     path.write_text(json.dumps({"model": {"num_hypotheses": "16"}}))
     with pytest.raises(ValueError, match=r"options.json.*`num_hypotheses` must be a list"):
         load_config_file(path)
@@ -232,43 +233,47 @@ def test_nested_options_file_and_its_errors(tmp_path):
     with pytest.raises(ValueError, match=r"options.json.*unknown key\(s\) \['epochs'\]"):
         load_config_file(path)
     path.write_text(json.dumps({"model": {"sampler": "fixed"}, "sampler": "learned"}))
-    with pytest.raises(ValueError, match="both at the top level and under `model`"):
+    with pytest.raises(ValueError, match=r"`sampler` is a field of `model` \(DDRNetConfig\)"):
         load_config_file(path)
     path.write_text(json.dumps({"model": [16, 8, 8]}))
     with pytest.raises(ValueError, match="`model` must be an object"):
         load_config_file(path)
 
 
-def test_resume_reads_the_flat_options_of_older_checkpoints(tmp_path):
-    """Checkpoints written before the nested TrainConfig hold flat options, with None for default weights."""
-    flat = {"out": "elsewhere", "sampler": "fixed", "num_hypotheses": [16, 8, 8], "interval_ratios": [4, 2, 1]}
-    flat |= {"clamp": "never", "depth_loss_weights": None, "refined_loss_weights": None, "epochs": 3, "lr": 0.01}
-    model = DDRNetConfig(sampler="fixed", num_hypotheses=(16, 8, 8), clamp="never", refined_loss_weights=())
+def test_a_flat_options_file_is_refused_naming_the_key_and_the_nested_form(tmp_path, capsys):
+    path = tmp_path / "options.json"
+    path.write_text(json.dumps({"epochs": 3, "num-hypotheses": [16, 8, 8]}))
+    with pytest.raises(ValueError) as error:
+        load_config_file(path)
+    expected = "`num-hypotheses` is a field of `model` (DDRNetConfig), not of TrainConfig; write it in the nested form"
+    assert str(path) in str(error.value) and expected in str(error.value)
+    assert '{"model": {"num-hypotheses": ...}}' in str(error.value)
+    assert main(["train", "--config", str(path), "--out", str(tmp_path / "run")]) == 2
+    assert expected in capsys.readouterr().err and not (tmp_path / "run").exists()
+
+
+def test_a_checkpoint_with_flat_options_is_refused_naming_the_key(tmp_path):
+    flat = {"out": "elsewhere", "sampler": "fixed", "num_hypotheses": [16, 8, 8], "epochs": 3, "lr": 0.01}
     payload = {"epoch": 0, "step": 2, "model": {}, "optimizer": {}, "scheduler": {}, "train_config": flat}
-    atomic_save({**payload, "config": dataclasses.asdict(model)}, tmp_path / "model_000000.ckpt")
-    config = config_from_args(_parse(["--resume", str(tmp_path), "--epochs", "4"]))
-    assert config.model == model  # the sampler rule gives the baseline β = (), as the old trainer did
-    assert (config.epochs, config.lr, config.out, config.resume) == (4, 0.01, None, str(tmp_path))
+    atomic_save({**payload, "config": dataclasses.asdict(DDRNetConfig())}, tmp_path / "model_000000.ckpt")
+    with pytest.raises(ValueError, match=r"model_000000\.ckpt.*is a field of `model` \(DDRNetConfig\)"):
+        config_from_args(_parse(["--resume", str(tmp_path), "--epochs", "4"]))
 
 
-def test_flat_model_fields_are_deprecated_but_equal_the_nested_form():
+def test_train_config_takes_the_model_in_its_model_field_only():
     nested = TrainConfig(model=DDRNetConfig(num_hypotheses=(16, 8, 8), clamp="never"), height=32)
-    with pytest.warns(DeprecationWarning, match=r"pass model=DDRNetConfig\(\.\.\.\)"):
-        flat = TrainConfig(num_hypotheses=[16, 8, 8], clamp="never", height=32)
-    assert flat == nested and flat.to_dict() == nested.to_dict()
-    with pytest.warns(DeprecationWarning, match="model=DDRNetConfig"):
-        changed = nested.replace(num_hypotheses=(16, 16, 8), epochs=3)
-    assert changed.model == nested.model.replace(num_hypotheses=(16, 16, 8)) and changed.epochs == 3
-    with pytest.warns(DeprecationWarning, match=r"TrainConfig\.model\.num_hypotheses"):
-        assert nested.num_hypotheses == (16, 8, 8)
+    with pytest.raises(TypeError, match="num_hypotheses"):
+        TrainConfig(num_hypotheses=(16, 8, 8), height=32)
+    with pytest.raises(TypeError, match="num_hypotheses"):
+        nested.replace(num_hypotheses=(16, 16, 8))
     with pytest.raises(AttributeError):
-        nested.no_such_option
-    # the legacy flat form keeps the trainer's sampler rule (the baselines train with CasMVSNet's loss)
-    with pytest.warns(DeprecationWarning):
-        assert TrainConfig(sampler="fixed").model.refined_loss_weights == ()
+        nested.num_hypotheses
+    assert not hasattr(nested, "model_config")
+    changed = nested.replace(model=nested.model.replace(num_hypotheses=(16, 16, 8)), epochs=3)
+    assert changed.model.num_hypotheses == (16, 16, 8) and changed.epochs == 3 and changed.height == 32
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the nested form warns about nothing
-        assert TrainConfig(model=DDRNetConfig(sampler="fixed")).model.refined_loss_weights == (3.0, 0.0)
+        assert TrainConfig(model=DDRNetConfig(sampler="fixed")).model.sampler == "fixed"
     with pytest.raises(TypeError, match="DDRNetConfig"):
         TrainConfig(model={"sampler": "fixed"})
 
@@ -299,9 +304,9 @@ def test_every_setting_has_a_flag():
             if field.name != "model":
                 assert re.search(rf"{re.escape(field_flag(field))}\b", text), field.name
     # today's spellings keep working
-    args = _parse(["--workers", "2", "--resize", "64", "96", "--force", "--no-rem-plain-last", "--scans", "a", "b"])
-    given = (args.num_workers, args.resize, args.force, args.rem_plain_last, args.scans)
-    assert given == (2, [64, 96], True, False, ["a", "b"])
+    args = vars(_parse(["--workers", "2", "--resize", "64", "96", "--force", "--no-rem-plain-last", "--scans", "a"]))
+    given = [args[name] for name in ("num_workers", "resize", "force", "model.rem_plain_last", "scans")]
+    assert given == [2, [64, 96], True, False, ["a"]]
     assert not vars(_parse([]))  # nothing given: nothing in the namespace (file and checkpoint values show)
 
 
@@ -314,14 +319,5 @@ def test_docs_options_table_is_the_generated_one():
     )
 
 
-def test_import_mvsblocks_train_warns():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        shim = importlib.import_module("mvsblocks.train")
-    with pytest.warns(DeprecationWarning, match=r"mvsblocks\.train is deprecated; use mvsblocks\.training"):
-        importlib.reload(shim)
-    import mvsblocks.training as training
-
-    for name in shim.__all__:
-        if name != "run_training":
-            assert getattr(shim, name) is getattr(training, name), name
+def test_the_mvsblocks_train_module_is_gone():
+    assert importlib.util.find_spec("mvsblocks.train") is None  # mvsblocks.training holds the trainer

@@ -2,11 +2,13 @@
 ``train``.
 
 Run ``mvsblocks --help`` or ``python -m mvsblocks --help``; ``mvsblocks --version`` prints the version.
-Every option is a settings field (:mod:`mvsblocks.cli_options`, :class:`~mvsblocks.training.TrainConfig`),
-checked where the options are made, before anything is written. Errors are reported on one line,
-``mvsblocks COMMAND: error: ...``, with the flags' names (:func:`mvsblocks.settings.flag_message`), and exit
-status 2; so are disk errors (no space, a read-only file system, a folder given as a file, no permission),
-which name the path (:mod:`mvsblocks.cli_errors`).
+Every command's options are one settings dataclass (:mod:`mvsblocks.cli_options`,
+:class:`~mvsblocks.training.TrainConfig`, ...), whose flags the one options builder derives
+(:func:`mvsblocks.cli_options.add_arguments`) and turns back into the dataclass
+(:func:`mvsblocks.cli_options.options_from_args`), checked before anything is written. Errors are reported on
+one line, ``mvsblocks COMMAND: error: ...``, exit status 2: a refused value as ``--flag: <message>``, an
+existing output as ``--force: <message>``; so are disk errors (no space, a read-only file system, a folder
+given as a file, no permission), which name the path (:mod:`mvsblocks.cli_errors`).
 
 Torch's CPU threads are set once per run (:func:`mvsblocks.threads.configure_threads`): ``--threads N``,
 else ``OMP_NUM_THREADS`` / ``MKL_NUM_THREADS`` when set, else the cores the process may run on.
@@ -23,9 +25,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Optional
 
-from mvsblocks import settings
 from mvsblocks.cli_errors import disk_error_message, is_write_failure
-from mvsblocks.cli_options import GenerateOptions, ProcessOptions, options_from_args
+from mvsblocks.cli_options import GenerateOptions, OptionError, ProcessOptions, add_arguments, flags, options_from_args
 from mvsblocks.threads import THREAD_VARIABLES, configure_threads
 
 __all__ = ["main"]
@@ -34,6 +35,8 @@ __all__ = ["main"]
 _BARS: weakref.WeakSet = weakref.WeakSet()
 #: the parsed arguments that name what a command writes (named by a disk error that names no path)
 _TARGETS = ("out", "output", "root")
+#: the flag of every command's setting that replaces existing outputs
+_FORCE = "--force"
 _EPILOG = (
     f"CPU threads: torch's kernels use --threads N threads; without it, {' or '.join(THREAD_VARIABLES)} when "
     "set, else at most the cores this process may run on (os.sched_getaffinity). On a busy or shared machine the "
@@ -82,64 +85,56 @@ def _generate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _subcommand(sub, name: str, help: str, func, flags: dict) -> argparse.ArgumentParser:
+def _subcommand(sub, name: str, help: str, func, options: type, positionals: Optional[dict] = None):
+    """The parser of command ``name``, whose settings class is ``options`` (``positionals``: dest → metavar)."""
     parser = sub.add_parser(name, help=help, description=help, epilog=_EPILOG)
-    parser.set_defaults(func=func, flags={**flags, **settings.flag_names(ProcessOptions)})
+    parser.set_defaults(func=func, options=options, positionals=positionals or {})
     return parser
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from mvsblocks.training import TrainConfig, add_train_arguments
+    from mvsblocks.report import DemoConfig
 
     parser = argparse.ArgumentParser(
         prog="mvsblocks", description="Multi-view stereo building blocks (DDR-Net).", epilog=_EPILOG
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress details (default: off)")
     parser.add_argument("--version", action="version", version=f"mvsblocks {_version()}")
-    settings.add_arguments(parser, ProcessOptions)
+    add_arguments(parser, ProcessOptions)
     sub = parser.add_subparsers(dest="command", required=True)
-
-    from mvsblocks.report import DemoConfig
 
     text = (
         "the main job: an analytic scene, the plane sweep and the shipped DDRNet, fused and evaluated against the "
         "exact ground truth; writes a report folder (report.html)"
     )
-    demo = _subcommand(sub, "demo", text, _demo, settings.flag_names(DemoConfig))
-    settings.add_arguments(demo, DemoConfig)
+    add_arguments(_subcommand(sub, "demo", text, _demo, DemoConfig), DemoConfig)
 
     text = "write synthetic scenes in the evaluation layout (images, cams, depths, masks, pair.txt)"
-    gen = _subcommand(sub, "generate", text, _generate, {**settings.flag_names(GenerateOptions), "root": "OUT"})
+    gen = _subcommand(sub, "generate", text, _generate, GenerateOptions, {"root": "OUT"})
     gen.add_argument("root", metavar="OUT", help="output folder (created if missing)")
-    settings.add_arguments(gen, GenerateOptions)
+    add_arguments(gen, GenerateOptions)
 
     _add_reconstruct(sub)
     _add_evaluate(sub)
     _add_panel(sub)
     _add_study(sub)
     _add_average(sub)
-
-    text = "train DDRNet (or the fixed/variance baselines)"
-    train = _subcommand(sub, "train", text, _train, {**settings.flag_names(TrainConfig), "config": "--config"})
-    add_train_arguments(train)
+    _add_train(sub)
     for command in sub.choices.values():  # the process options also after the command's name, listed last
-        settings.add_arguments(command.add_argument_group("process"), ProcessOptions)
+        add_arguments(command.add_argument_group("process"), ProcessOptions)
     return parser
 
 
 def _add_reconstruct(sub) -> None:
-    from mvsblocks.fusion import FusionConfig
     from mvsblocks.reconstruct import ReconstructConfig
 
     text = "depth maps, confidence and a fused coloured point cloud from an evaluation-layout scan or a COLMAP model"
-    flags = {**settings.flag_names(ReconstructConfig), "input": "INPUT", "out": "--out"}
-    parser = _subcommand(sub, "reconstruct", text, _reconstruct, flags)
+    parser = _subcommand(sub, "reconstruct", text, _reconstruct, ReconstructConfig, {"input": "INPUT", "out": "--out"})
     parser.add_argument(
         "input", metavar="INPUT", help="a scan folder (images/, cams/, pair.txt), a COLMAP workspace or sparse model"
     )
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (required; created if missing)")
-    settings.add_arguments(parser, ReconstructConfig)
-    settings.add_arguments(parser.add_argument_group("fusion"), FusionConfig)
+    add_arguments(parser, ReconstructConfig)  # with its nested fusion settings, in their own group
 
 
 def _reconstruct(args: argparse.Namespace) -> int:
@@ -159,12 +154,11 @@ def _add_evaluate(sub) -> None:
     from mvsblocks.evaluation import EvaluateConfig
 
     text = "depth maps against GT depth maps, and a fused cloud against GT points (DTU, F-score); writes JSON"
-    flags = {**settings.flag_names(EvaluateConfig), "reconstruction": "RECONSTRUCTION", "pred_dir": "RECONSTRUCTION"}
-    parser = _subcommand(sub, "evaluate", text, _evaluate, flags)
+    parser = _subcommand(sub, "evaluate", text, _evaluate, EvaluateConfig, {"reconstruction": "RECONSTRUCTION"})
     parser.add_argument(
         "reconstruction", metavar="RECONSTRUCTION", help="a `mvsblocks reconstruct` folder, or a .ply point cloud"
     )
-    settings.add_arguments(parser, EvaluateConfig)
+    add_arguments(parser, EvaluateConfig)
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -182,8 +176,8 @@ def _add_panel(sub) -> None:
         "networks against classical plane sweeps on held-out realistic synthetic scenes, per condition "
         "(texture-less, specular, stereo, wide baseline, far range, low light, noise); prints tables, writes JSON"
     )
-    parser = _subcommand(sub, "panel", text, _panel, settings.flag_names(PanelConfig))
-    settings.add_arguments(parser, PanelConfig)
+    parser = _subcommand(sub, "panel", text, _panel, PanelConfig)
+    add_arguments(parser, PanelConfig)
 
 
 def _panel(args: argparse.Namespace) -> int:
@@ -206,12 +200,11 @@ def _add_average(sub) -> None:
         "the uniform mean of the parameters of several checkpoints of one model (a model soup); writes a weights "
         "file for --checkpoint and --init-weights"
     )
-    flags = {**settings.flag_names(AverageConfig), "checkpoints": "CHECKPOINT"}
-    parser = _subcommand(sub, "average", text, _average, flags)
+    parser = _subcommand(sub, "average", text, _average, AverageConfig, {"checkpoints": "CHECKPOINT"})
     parser.add_argument(
         "checkpoints", metavar="CHECKPOINT", nargs="+", help="shipped weights, checkpoint files or run folders"
     )
-    settings.add_arguments(parser, AverageConfig)
+    add_arguments(parser, AverageConfig)
 
 
 def _average(args: argparse.Namespace) -> int:
@@ -230,8 +223,8 @@ def _add_study(sub) -> None:
         "clamp-refined loss), each trained at several seeds under one budget and scored on exact ground truth; "
         "resumable; writes study.json, figures/ and tables.md to --out"
     )
-    parser = _subcommand(sub, "study", text, _study, settings.flag_names(StudyConfig))
-    settings.add_arguments(parser, StudyConfig)
+    parser = _subcommand(sub, "study", text, _study, StudyConfig)
+    add_arguments(parser, StudyConfig)
 
 
 def _study(args: argparse.Namespace) -> int:
@@ -247,6 +240,13 @@ def _study(args: argparse.Namespace) -> int:
     print(tables)
     print(f"results written to {root / 'study.json'}; figures in {root / 'figures'}")
     return 0
+
+
+def _add_train(sub) -> None:
+    from mvsblocks.training import TrainConfig, add_train_arguments
+
+    text = "train DDRNet (or the fixed/variance baselines)"
+    add_train_arguments(_subcommand(sub, "train", text, _train, TrainConfig, {"config": "--config"}))
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -273,10 +273,27 @@ def _run(args: argparse.Namespace) -> int:
     return int(args.func(args) or 0)
 
 
-def _error(args: argparse.Namespace, message: str) -> int:
+def _named(args: argparse.Namespace, error: BaseException, message: str) -> str:
+    """``message`` after the flag the error is about, when the command's settings know it.
+
+    A refused value (:class:`~mvsblocks.OptionError`) names its flags itself; an existing output of
+    a command with a ``--force`` flag is about it; a typed input error names its ``argument``,
+    a field (or a positional argument) of the command.
+    """
+    if isinstance(error, OptionError) or not hasattr(args, "options"):
+        return message
+    named = {**flags(args.options), **args.positionals}
+    named |= {path.rsplit(".", 1)[-1]: flag for path, flag in named.items() if "." in path}
+    if isinstance(error, FileExistsError) and not error.strerror and _FORCE in named.values():
+        return f"{_FORCE}: {message}"
+    argument = getattr(error, "argument", None)  # mvsblocks.validation's typed errors
+    return f"{named[argument]}: {message}" if isinstance(argument, str) and argument in named else message
+
+
+def _error(args: argparse.Namespace, error: BaseException, message: str) -> int:
     for bar in list(_BARS):
         bar.close()  # end a bar's line before the error's
-    print(f"mvsblocks {args.command}: error: {settings.flag_message(message, args.flags)}", file=sys.stderr)
+    print(f"mvsblocks {args.command}: error: {_named(args, error, message)}", file=sys.stderr)
     return 2
 
 
@@ -288,14 +305,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         return _run(args)
     except OSError as error:  # FileExistsError and FileNotFoundError of mvsblocks, and the disk's own errors
-        return _error(args, disk_error_message(error, _target(args)))
+        return _error(args, error, disk_error_message(error, _target(args)))
     except RuntimeError as error:
         if not is_write_failure(error):  # torch.save's for a failed write (the disk's OSError is its context)
             raise
-        return _error(args, disk_error_message(error, _target(args)))
+        return _error(args, error, disk_error_message(error, _target(args)))
     except (ValueError, ImportError, FloatingPointError) as error:
         # FloatingPointError: mvsblocks.training.NonFiniteError (a non-finite loss, gradient or weight)
-        return _error(args, str(error))
+        return _error(args, error, str(error))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,25 +1,26 @@
-"""Checks of plain option values (numbers, image sizes), raising errors that name the option.
+"""Checks of plain option values (numbers, image sizes), raising the typed errors of :mod:`mvsblocks.validation`.
 
 The settings dataclasses (:class:`~mvsblocks.training.TrainConfig`, the command's options) call these in
 ``__post_init__``, so a bad value is refused where the configuration is made, before anything is read
-or written. Option names appear in backticks, which :func:`mvsblocks.settings.flag_message` turns into
-the command-line flags (```height``` → ``--height``).
+or written. Each raises :class:`~mvsblocks.validation.RangeError` (a ``ValueError``) whose message names
+the option in backticks and whose ``argument`` is its field name; the command line reports it after the
+option's flag (:class:`mvsblocks.cli_options.OptionError`, ``--height: `height` must be ...``).
 
 Example:
     >>> check_number(0.5, "val_fraction", low=0, high=1)
     >>> check_number(float("nan"), "lr", low=0)
     Traceback (most recent call last):
     ...
-    ValueError: `lr` must be a finite number > 0, got nan
+    mvsblocks.validation.RangeError: `lr` must be a finite number > 0, got nan
     >>> check_size_multiple(100, "height", 32)
     Traceback (most recent call last):
     ...
-    ValueError: `height` must be a multiple of 32, e.g. 96 or 128; got 100
+    mvsblocks.validation.RangeError: `height` must be a multiple of 32, e.g. 96 or 128; got 100
     >>> check_size_multiples({"height": 64, "width": 96}, 32)
     >>> check_size_multiples({"height": 100, "width": 20}, 32)  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: `height` must be a multiple of 32, ... got 100; `width` must be a multiple of 32, e.g. 32; got 20
+    mvsblocks.validation.RangeError: `height` must be a multiple of 32, ... got 100; `width` must be a ... got 20
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from typing import Any, Optional
+
+from mvsblocks.validation import RangeError
 
 __all__ = ["check_number", "check_size_multiple", "check_size_multiples"]
 
@@ -50,7 +53,9 @@ def check_number(
     low_closed: bool = False,
     high_closed: bool = False,
 ) -> None:
-    """Raise ``ValueError`` unless ``value`` is a finite real number (not a bool) inside the interval.
+    """Raise :class:`~mvsblocks.validation.RangeError` unless ``value`` is a finite real number in the interval.
+
+    A bool is not a number here.
 
     Args:
         value: the option's value.
@@ -64,11 +69,14 @@ def check_number(
         inside = value <= high if high_closed else value < high
     if not inside:
         where = _interval(low, high, low_closed, high_closed)
-        raise ValueError(f"`{name}` must be a finite number{' ' + where if where else ''}, got {value!r}")
+        expected = f"a finite number{' ' + where if where else ''}"
+        raise RangeError(f"`{name}` must be {expected}, got {value!r}", argument=name, expected=expected, got=value)
 
 
 def check_size_multiple(value: Any, name: str, multiple: int, part: str = "") -> None:
-    """Raise ``ValueError`` unless ``value`` is a positive integer multiple of ``multiple``; suggest the nearest.
+    """Raise :class:`~mvsblocks.validation.RangeError` unless ``value`` is a positive multiple of ``multiple``.
+
+    The message suggests the nearest valid sizes.
 
     Args:
         value: an image height or width.
@@ -77,20 +85,20 @@ def check_size_multiple(value: Any, name: str, multiple: int, part: str = "") ->
     """
     problem = _size_problem(value, name, multiple, part)
     if problem:
-        raise ValueError(problem)
+        raise RangeError(problem, argument=name, expected=f"a multiple of {multiple}", got=value)
 
 
 def check_size_multiples(sizes: Mapping[str, Any], multiple: int) -> None:
-    """Like :func:`check_size_multiple` for several sizes at once; one ``ValueError`` names every bad one.
+    """Like :func:`check_size_multiple` for several sizes at once; one error names every bad one.
 
     Args:
         sizes: ``{option name: value}``, e.g. ``{"height": 100, "width": 20}``.
         multiple: what the network needs.
     """
-    problems = [_size_problem(value, name, multiple) for name, value in sizes.items()]
-    problems = [problem for problem in problems if problem]
-    if problems:
-        raise ValueError("; ".join(problems))
+    bad = {name: value for name, value in sizes.items() if _size_problem(value, name, multiple)}
+    if bad:
+        problems = "; ".join(_size_problem(value, name, multiple) for name, value in bad.items())
+        raise RangeError(problems, argument=next(iter(bad)), expected=f"a multiple of {multiple}", got=bad)
 
 
 def _size_problem(value: Any, name: str, multiple: int, part: str = "") -> str:

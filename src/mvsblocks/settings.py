@@ -1,14 +1,15 @@
-"""Frozen dataclass settings: the one converter to and from JSON, and the argparse flags they derive.
+"""Frozen dataclass settings: a setting lives in one field, from which JSON, flags and docs are derived.
 
-A setting lives in one place, a dataclass field. Its help text and choices sit in the field's
-``metadata`` (:func:`setting`), and everything else is derived from it:
+A setting is a dataclass field made with :func:`setting`. Its help text, choices, flag and group sit in
+the field's ``metadata``, and everything else is derived from it, for a settings class and the settings
+classes nested in it (``TrainConfig.model``, ``ReconstructConfig.fusion``):
 
-- :func:`to_plain` / :func:`from_plain`: JSON- and ``weights_only``-safe dicts (tuples as lists, nested
-  dataclasses as dicts), read back with type checks that name the source and the key;
-- :func:`add_arguments`: argparse options (``a_b`` → ``--a-b``, choices, ``nargs`` for tuples,
-  ``--x/--no-x`` for booleans), absent from the namespace unless given;
+- :func:`to_plain` / :func:`from_plain`: JSON- and ``weights_only``-safe dicts in the nested form (tuples
+  as lists, a nested dataclass as a dict under its field's name), read back with type checks that name
+  the source and the key (:func:`check_plain`). A nested field's key at the top level is refused, naming
+  the nested form to write;
+- the command-line flags, and the dataclass back from them: :mod:`mvsblocks.cli_options`;
 - :func:`options_table`: the Markdown table of the options for the docs;
-- :func:`flag_message`: an error message naming ```field``` names rewritten with their flags;
 - :func:`documented`: appends the ``Attributes:`` section of a class docstring from the help texts.
 
 Example:
@@ -22,29 +23,28 @@ Example:
     {'planes': [48, 32], 'mode': 'linear'}
     >>> from_plain(Sweep, {"planes": [8, 8]})
     Sweep(planes=(8, 8), mode='linear')
+    >>> from_plain(Sweep, {"plans": [8]})
+    Traceback (most recent call last):
+    ...
+    ValueError: config: unknown key(s) ['plans']; valid keys are ['mode', 'planes']
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
+import json
 import os
-import re
 import types
 import typing
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, Callable, Optional, TypeVar, Union
 
 __all__ = [
-    "LIBRARY_KEYWORDS",
-    "add_arguments",
-    "coerce_fields",
+    "check_plain",
     "documented",
     "field_choices",
     "field_flag",
     "field_help",
-    "flag_message",
-    "flag_names",
     "from_plain",
     "options_table",
     "setting",
@@ -54,14 +54,8 @@ __all__ = [
 T = TypeVar("T")
 _UNION_TYPES = (typing.Union,) + ((types.UnionType,) if hasattr(types, "UnionType") else ())
 
-#: a help text that states its own default ("... (default: the shipped weights).")
-_STATED_DEFAULT = re.compile(r"\(default[s]?\b", re.IGNORECASE)
-
-#: library keywords that a setting of another name feeds: errors naming them get that setting's flag
-LIBRARY_KEYWORDS = {"overwrite": "force"}
-
 #: ``metadata`` keys that :func:`setting` understands
-_HELP, _CHOICES, _FLAG, _CLI, _NARGS, _METAVAR = "help", "choices", "flag", "cli", "nargs", "metavar"
+_HELP, _CHOICES, _FLAG, _CLI, _NARGS, _METAVAR, _GROUP = "help", "choices", "flag", "cli", "nargs", "metavar", "group"
 
 
 def setting(
@@ -73,12 +67,14 @@ def setting(
     cli: bool = True,
     nargs: Union[int, str, None] = None,
     metavar: Union[str, tuple[str, ...], None] = None,
+    group: Optional[str] = None,
 ) -> Any:
     """A dataclass field with its help text, choices and command-line flag.
 
     Args:
         default: the default value (immutable: tuples, numbers, strings, frozen dataclasses).
-        help: one sentence for ``--help``, the docs and the class docstring.
+        help: one sentence for ``--help``, the docs and the class docstring. For a nested settings
+            dataclass, the description of its group of flags.
         choices: allowed values, or a callable returning them (read when validating, so registries that
             grow after import are honoured).
         flag: the command-line flag (default ``--`` + the field name with ``-`` for ``_``).
@@ -86,8 +82,12 @@ def setting(
         nargs: values a tuple field takes on the command line (default ``"+"``, ``"*"`` when the default is
             empty); e.g. ``"*"`` for a tuple that may be emptied, ``2`` for a pair.
         metavar: the value's name in ``--help`` (a tuple names each of ``nargs`` values).
+        group: the title of the ``--help`` group the flag is listed in (default: the command's own).
+
+    The ``metadata`` keys are the argument names (``"help"``, ``"nargs"``, ...), read by the options builder.
     """
     metadata = {_HELP: help, _CHOICES: choices, _FLAG: flag, _CLI: cli, _NARGS: nargs, _METAVAR: metavar}
+    metadata[_GROUP] = group
     if dataclasses.is_dataclass(default) and not isinstance(default, type):
         return dataclasses.field(default_factory=lambda: default, metadata=metadata)
     return dataclasses.field(default=default, metadata=metadata)
@@ -111,48 +111,45 @@ def field_flag(field: dataclasses.Field) -> str:
     return field.metadata.get(_FLAG) or "--" + field.name.replace("_", "-")
 
 
-def flag_names(*classes: type) -> dict[str, str]:
-    """``{field name: flag}`` of the command-line fields of ``classes`` and of their nested dataclasses."""
-    names: dict[str, str] = {}
-    for cls in classes:
-        for field in dataclasses.fields(cls):
-            inner, _ = _unwrap_optional(_hints(cls)[field.name])
-            nested = flag_names(inner) if dataclasses.is_dataclass(inner) else {field.name: field_flag(field)}
-            names.update({k: v for k, v in nested.items() if k not in names and field.metadata.get(_CLI, True)})
-    return names
-
-
-def flag_message(message: str, flags: Mapping[str, str]) -> str:
-    """``message`` with the field names of ``flags`` (```max_steps```, ```resize[1]```, ``force=True``) as flags.
-
-    A keyword of :data:`LIBRARY_KEYWORDS` (``overwrite=True``) gets the flag of the setting feeding it (``--force``).
-
-    Example:
-        >>> flag_message("`max_steps` must be >= 1; pass overwrite=True; `imgs`", {"max_steps": "--max-steps",
-        ...              "overwrite": "--force"})
-        '--max-steps must be >= 1; pass --force; `imgs`'
-        >>> flag_message("out.json exists; pass overwrite=True to replace it", {"force": "--force"})
-        'out.json exists; pass --force to replace it'
-    """
-
-    def swap(match: re.Match) -> str:
-        name = match.group(1) or match.group(3)
-        name = name if name in flags else LIBRARY_KEYWORDS.get(name, name)
-        return flags[name] + (match.group(2) or "") if name in flags else match.group(0)
-
-    text = re.sub(r"`([A-Za-z_]\w*)((?:\[\d+\])*)`|\b([A-Za-z_]\w*)=True\b", swap, message)
-    return re.sub(r"(--[\w-]+) \(\1\)", r"\1", text)  # "pass --force (force=True)": once is enough
-
-
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
-def _unwrap_optional(tp: Any) -> tuple[Any, bool]:
+def field_type(cls: type, name: str) -> tuple[Any, bool]:
+    """The type of field ``name`` of ``cls`` without ``Optional``, and whether it is optional."""
+    tp = typing.get_type_hints(cls)[name]
     if typing.get_origin(tp) in _UNION_TYPES:
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         return args[0], len(args) < len(typing.get_args(tp))
     return tp, False
+
+
+def nested_class(cls: type, name: str) -> Optional[type]:
+    """The settings dataclass of field ``name`` of ``cls``, or ``None`` when it holds a plain value."""
+    inner, _ = field_type(cls, name)
+    return inner if dataclasses.is_dataclass(inner) else None
+
+
+def is_mapping(tp: Any) -> bool:
+    """Whether the field type ``tp`` is a mapping (``dict[str, Any]``, ``Mapping[...]``)."""
+    origin = typing.get_origin(tp) or tp
+    return isinstance(origin, type) and issubclass(origin, Mapping)
+
+
+def cli_fields(cls: type) -> list[dataclasses.Field]:
+    """The fields of ``cls`` made with :func:`setting` that are on the command line (``cli=True``)."""
+    return [f for f in dataclasses.fields(cls) if f.metadata.get(_CLI, True) and _HELP in f.metadata]
+
+
+def default_text(field: dataclasses.Field) -> str:
+    """The default of a field as ``--help`` and the docs show it (a tuple's items, ``none`` when empty)."""
+    if field.default is not dataclasses.MISSING:
+        value = field.default
+    elif field.default_factory is not dataclasses.MISSING:
+        value = field.default_factory()
+    else:  # pragma: no cover - every setting has a default
+        return ""
+    if isinstance(value, tuple):
+        return " ".join(str(v) for v in value) if value else "none"
+    if isinstance(value, Mapping):
+        return json.dumps(dict(value)) if value else "none"
+    return str(value)
 
 
 # ----------------------------------------------------------------------------------------- to / from plain
@@ -166,30 +163,37 @@ def to_plain(config: Any) -> dict[str, Any]:
             return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
         if isinstance(value, (tuple, list)):
             return [plain(v) for v in value]
+        if isinstance(value, Mapping):
+            return {str(k): plain(v) for k, v in value.items()}
         return value
 
     return plain(config)
 
 
-def _coerce(name: str, value: Any, tp: Any, source: str) -> Any:
-    inner, optional = _unwrap_optional(tp)
+def _coerce(name: str, value: Any, tp: tuple[Any, bool], source: str) -> Any:
+    """``value`` of field ``name`` converted to ``tp`` (a nested settings class: a dict of its given fields)."""
+    inner, optional = tp
     if value is None:
         if optional:
             return None
         raise ValueError(f"{source}: `{name}` must not be null")
     if dataclasses.is_dataclass(inner):
-        if isinstance(value, inner):
-            return value
+        if isinstance(value, inner):  # a dict of every field: merged and built like the rest
+            return check_plain(inner, to_plain(value), f"{source}, `{name}`")
         if not isinstance(value, Mapping):
             raise ValueError(f"{source}: `{name}` must be an object of {inner.__name__} fields, got {value!r}")
-        return from_plain(inner, value, f"{source}, `{name}`")
+        return check_plain(inner, value, f"{source}, `{name}`")
+    if is_mapping(inner):
+        if not isinstance(value, Mapping):
+            raise ValueError(f"{source}: `{name}` must be an object (a mapping), got {value!r}")
+        return dict(value)
     if typing.get_origin(inner) is tuple:
         item_type = typing.get_args(inner)[0]
         if isinstance(value, str) and item_type is str:
             return (value,)
         if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
             raise ValueError(f"{source}: `{name}` must be a list, got {value!r}")
-        return tuple(_coerce(f"{name}[{i}]", v, item_type, source) for i, v in enumerate(value))
+        return tuple(_coerce(f"{name}[{i}]", v, (item_type, False), source) for i, v in enumerate(value))
     if inner is bool:
         if not isinstance(value, bool):
             raise ValueError(f"{source}: `{name}` must be true or false, got {value!r}")
@@ -209,104 +213,99 @@ def _coerce(name: str, value: Any, tp: Any, source: str) -> Any:
     raise TypeError(f"{source}: `{name}` has a field type that settings cannot convert: {tp!r}")
 
 
-def coerce_fields(cls: type, values: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
-    """Check and convert ``values`` into keyword arguments of dataclass ``cls``.
-
-    Keys may use ``-`` for ``_``; lists become tuples; nested dataclass fields accept dicts.
-
-    Raises:
-        ValueError: an unknown key (the valid ones are listed) or a value of the wrong type, naming
-            ``source`` and the key.
-    """
-    hints = _hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    out: dict[str, Any] = {}
-    unknown = []
-    for key, value in values.items():
-        name = str(key).replace("-", "_")
-        if name not in names:
-            unknown.append(str(key))
-            continue
-        out[name] = _coerce(name, value, hints[name], source)
-    if unknown:
-        raise ValueError(f"{source}: unknown key(s) {sorted(unknown)}; valid keys are {sorted(names)}")
-    return out
+def _unknown_keys(cls: type, keys: Sequence[str], source: str) -> str:
+    """The message for keys that are no fields of ``cls``: the nested form when a nested class has one."""
+    for key in keys:
+        for field in dataclasses.fields(cls):
+            inner = nested_class(cls, field.name)
+            if inner is not None and key.replace("-", "_") in {f.name for f in dataclasses.fields(inner)}:
+                return (
+                    f"{source}: `{key}` is a field of `{field.name}` ({inner.__name__}), not of {cls.__name__}; "
+                    f'write it in the nested form, {{"{field.name}": {{"{key}": ...}}}}'
+                )
+    valid = sorted(f.name for f in dataclasses.fields(cls))
+    return f"{source}: unknown key(s) {sorted(keys)}; valid keys are {valid}"
 
 
-def from_plain(cls: type[T], values: Mapping[str, Any], source: str = "config") -> T:
-    """The dataclass ``cls`` built from a plain dict (the inverse of :func:`to_plain`).
+def check_plain(cls: type, values: Any, source: str = "config") -> dict[str, Any]:
+    """Check and convert ``values`` (the nested form) into a nested dict of the given fields of ``cls``.
+
+    Nothing is built, so values that are valid only together with another source's pass; keys may use
+    ``-`` for ``_``, lists become tuples.
 
     Raises:
-        ValueError: unknown keys, wrong types, or values the dataclass itself rejects.
+        ValueError: not an object, an unknown key (a nested field's key at the top level names the nested
+            form to write), or a value of the wrong type; the message names ``source`` and the key.
     """
     if not isinstance(values, Mapping):
         raise ValueError(f"{source} must be an object of {cls.__name__} fields, got {type(values).__name__}")
-    return cls(**coerce_fields(cls, values, source))
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = [str(key) for key in values if str(key).replace("-", "_") not in names]
+    if unknown:
+        raise ValueError(_unknown_keys(cls, unknown, source))
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        name = str(key).replace("-", "_")
+        out[name] = _coerce(name, value, field_type(cls, name), source)
+    return out
 
 
-# ----------------------------------------------------------------------------------------- argparse
+def _kwargs(cls: type, values: Mapping[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of ``cls`` for a nested dict of checked values, nested classes built."""
+    kwargs = {}
+    for name, value in values.items():
+        inner = nested_class(cls, name)
+        kwargs[name] = inner(**_kwargs(inner, value)) if inner is not None and isinstance(value, Mapping) else value
+    return kwargs
 
 
-def _cli_fields(cls: type) -> list[dataclasses.Field]:
-    return [f for f in dataclasses.fields(cls) if f.metadata.get(_CLI, True) and _HELP in f.metadata]
+def _built(cls: type[T], values: Mapping[str, Any]) -> T:
+    """``cls`` built from a nested dict of checked values (:func:`_plain_values`), nested classes first."""
+    return cls(**_kwargs(cls, values))
 
 
-def _default_text(field: dataclasses.Field) -> str:
-    if field.default is not dataclasses.MISSING:
-        value = field.default
-    elif field.default_factory is not dataclasses.MISSING:
-        value = field.default_factory()
-    else:  # pragma: no cover - every setting has a default
-        return ""
-    if isinstance(value, tuple):
-        return " ".join(str(v) for v in value) if value else "none"
-    return str(value)
+def coerce_fields(cls: type, values: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
+    """Check and convert ``values`` into keyword arguments of dataclass ``cls`` (nested ones built).
 
+    Keys may use ``-`` for ``_``; lists become tuples; nested dataclass fields take dicts of their fields.
 
-def add_arguments(parser: Union[argparse.ArgumentParser, Any], cls: type, skip: Iterable[str] = ()) -> None:
-    """Add one option per :func:`setting` field of ``cls`` to ``parser`` (or an argument group).
-
-    Options are absent from the parsed namespace unless given (``argparse.SUPPRESS``), so callers can
-    layer them over other sources. The destination is the field name; one flag per field (a boolean's
-    ``--x/--no-x``), whose help ends ``(default: ...)`` unless the text states its default itself.
+    Raises:
+        ValueError: an unknown key or a value of the wrong type, naming ``source`` and the key.
     """
-    hints = _hints(cls)
-    skipped = set(skip)
-    for field in _cli_fields(cls):
-        if field.name in skipped:
-            continue
-        inner, _ = _unwrap_optional(hints[field.name])
-        if dataclasses.is_dataclass(inner):
-            continue  # nested settings get their own group from the caller
-        kwargs: dict[str, Any] = {"dest": field.name, "default": argparse.SUPPRESS}
-        text = field_help(field)
-        text += "" if _STATED_DEFAULT.search(text) else f" (default: {_default_text(field)})"
-        if inner is bool:
-            kwargs["action"] = argparse.BooleanOptionalAction
-        elif typing.get_origin(inner) is tuple:
-            nargs = field.metadata.get(_NARGS) or ("*" if field.default == () else "+")
-            kwargs.update(type=typing.get_args(inner)[0], nargs=nargs, metavar=field.name[0].upper())
-        else:
-            kwargs.update(type=inner)
-        if field.metadata.get(_METAVAR):
-            kwargs["metavar"] = field.metadata[_METAVAR]
-        choices = field_choices(field)
-        if choices is not None:
-            kwargs["choices"] = choices
-        parser.add_argument(field_flag(field), help=text.replace("%", "%%"), **kwargs)  # one flag (pair) each
+    return _kwargs(cls, check_plain(cls, values, source))
 
 
-def options_table(cls: type, skip: Iterable[str] = ()) -> str:
-    """A Markdown table ``| flag | default | meaning |`` (the choices end the meaning) of the fields of ``cls``."""
+def from_plain(cls: type[T], values: Mapping[str, Any], source: str = "config") -> T:
+    """The dataclass ``cls`` built from a plain dict in the nested form (the inverse of :func:`to_plain`).
+
+    Raises:
+        ValueError: not an object, unknown keys (a nested field's key at the top level names the nested
+            form to write), wrong types, or values the dataclass itself rejects.
+    """
+    return _built(cls, check_plain(cls, values, source))
+
+
+# ----------------------------------------------------------------------------------------- docs
+
+
+def options_table(cls: type, skip: Iterable[str] = (), group: Optional[str] = None) -> str:
+    """A Markdown table ``| flag | default | meaning |`` (the choices end the meaning) of the fields of ``cls``.
+
+    Args:
+        cls: the settings dataclass (its nested settings classes have tables of their own).
+        skip: field names left out.
+        group: only the fields of this ``group`` (default: every field).
+    """
     skipped = set(skip)
     rows = ["| flag | default | meaning |", "| --- | --- | --- |"]
-    for field in _cli_fields(cls):
-        inner, _ = _unwrap_optional(_hints(cls)[field.name])
-        if field.name in skipped or dataclasses.is_dataclass(inner):
+    for field in cli_fields(cls):
+        if field.name in skipped or nested_class(cls, field.name) is not None:
+            continue
+        if group is not None and field.metadata.get(_GROUP) != group:
             continue
         choices = field_choices(field)
         meaning = field_help(field) + (f" One of {', '.join(f'`{c}`' for c in choices)}." if choices else "")
-        rows.append(f"| `{field_flag(field)}` | `{_default_text(field)}` | {meaning} |")
+        rows.append(f"| `{field_flag(field)}` | `{default_text(field)}` | {meaning} |")
     return "\n".join(rows) + "\n"
 
 

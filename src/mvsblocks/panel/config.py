@@ -31,8 +31,8 @@ class PanelConfig:
         >>> PanelConfig(conditions=("sunny",))
         Traceback (most recent call last):
         ...
-        ValueError: `conditions` must be one of ('mixed', 'textureless', 'specular', 'stereo', 'wide_baseline', \
-'far_range', 'low_light', 'noise'), got 'sunny'
+        mvsblocks.validation.ChoiceError: `conditions` must be one of ('mixed', 'textureless', 'specular', \
+'stereo', 'wide_baseline', 'far_range', 'low_light', 'noise'), got 'sunny'
     """
 
     weights: tuple[str, ...] = setting(

@@ -38,7 +38,7 @@ class ReconstructConfig:
         >>> ReconstructConfig(num_views=1)
         Traceback (most recent call last):
         ...
-        ValueError: `num_views` must be an integer >= 2, got 1
+        mvsblocks.validation.RangeError: `num_views` must be an integer >= 2, got 1
         >>> ReconstructConfig(method="plane-sweep", sweep_window=4)
         Traceback (most recent call last):
         ...

@@ -9,7 +9,7 @@ Example:
     >>> DemoConfig(height=100)
     Traceback (most recent call last):
     ...
-    ValueError: `height` must be a multiple of 32, e.g. 96 or 128; got 100
+    mvsblocks.validation.RangeError: `height` must be a multiple of 32, e.g. 96 or 128; got 100
 """
 
 from __future__ import annotations

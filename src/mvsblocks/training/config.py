@@ -11,8 +11,8 @@ Example:
     >>> config = TrainConfig(model=DDRNetConfig(num_hypotheses=(16, 8, 8)), epochs=8)
     >>> config.model.num_hypotheses, config.milestones
     ((16, 8, 8), (5, 6, 7))
-    >>> model_from_options({"sampler": "fixed"}).refined_loss_weights  # the baselines: CasMVSNet's loss
-    ()
+    >>> config.replace(height=64).height
+    64
 """
 
 from __future__ import annotations
@@ -20,8 +20,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Optional
 
@@ -30,19 +29,9 @@ from mvsblocks.data.synthetic.realism import SCENE_PRESETS
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.nn.kernels import KERNEL_MODES
 from mvsblocks.option_checks import check_number, check_size_multiple, check_size_multiples
-from mvsblocks.ranges.registry import SAMPLERS
-from mvsblocks.settings import coerce_fields, documented, field_choices, setting, to_plain
+from mvsblocks.settings import documented, field_choices, setting, to_plain
 
-__all__ = [
-    "LEGACY_NULLABLE",
-    "LOSS_UNITS",
-    "MODEL_KEYS",
-    "PAPER_MILESTONE_FRACTIONS",
-    "RUN_LOCAL_KEYS",
-    "TrainConfig",
-    "lr_milestones",
-    "model_from_options",
-]
+__all__ = ["GROUPS", "LOSS_UNITS", "PAPER_MILESTONE_FRACTIONS", "RUN_LOCAL_KEYS", "TrainConfig", "lr_milestones"]
 
 #: The paper halves the learning rate at epochs 10, 12 and 14 of 16.
 PAPER_MILESTONE_FRACTIONS = (10 / 16, 12 / 16, 14 / 16)
@@ -50,14 +39,8 @@ PAPER_MILESTONE_FRACTIONS = (10 / 16, 12 / 16, 14 / 16)
 #: Options that belong to one invocation and are never inherited from a checkpoint on resume.
 RUN_LOCAL_KEYS = frozenset({"resume", "force", "max_steps", "device", "num_workers", "cache_mib", "kernels", "out"})
 
-#: The :class:`DDRNetConfig` field names: the keys of the flat (legacy, command-line) form of ``model``.
-MODEL_KEYS = frozenset(f.name for f in dataclasses.fields(DDRNetConfig))
-
 #: The units ``TrainConfig.loss_units`` takes.
 LOSS_UNITS = ("depth", "pixels", "percent")
-
-#: Flat model options for which older trainers took ``None`` to mean "the default" (dropped when read).
-LEGACY_NULLABLE = frozenset({"depth_loss_weights", "refined_loss_weights"})
 
 
 #: The least value of each integer option (views: a reference and a source view; num_depth: an interval).
@@ -80,56 +63,15 @@ def lr_milestones(epochs: int, fractions: Sequence[float] = PAPER_MILESTONE_FRAC
     return tuple(math.floor(epochs * f + 0.5) for f in fractions)
 
 
-def model_from_options(values: Mapping[str, Any], base: Optional[DDRNetConfig] = None) -> DDRNetConfig:
-    """``base`` (default: ``DDRNetConfig()``) with the flat model options ``values`` applied.
-
-    The trainer's one model rule: options that name a ``sampler`` but no ``refined_loss_weights`` get
-    that sampler's β, ``()`` (CasMVSNet's loss) for samplers that read no uncertainty (``fixed``,
-    ``variance``) and DDR-Net's default otherwise. A ``DDRNetConfig`` built directly keeps its own
-    defaults. ``None`` for the loss weights (:data:`LEGACY_NULLABLE`, older trainers) means "not given".
-
-    Raises:
-        ValueError: an unknown key, a value of the wrong type or one :class:`DDRNetConfig` rejects.
-    """
-    given = {k: v for k, v in values.items() if not (k in LEGACY_NULLABLE and v is None)}
-    changes = coerce_fields(DDRNetConfig, given, "model options")
-    base = base if base is not None else DDRNetConfig()
-    sampler = changes.get("sampler")
-    if sampler in SAMPLERS and "refined_loss_weights" not in changes:
-        # DDR-Net's β for the stages that pass a range on (N - 1 of them), none for the baselines
-        stages = len(changes.get("num_hypotheses", base.num_hypotheses))
-        needs_beta = SAMPLERS[sampler].needs_uncertainty
-        changes["refined_loss_weights"] = DDRNetConfig().refined_loss_weights[: stages - 1] if needs_beta else ()
-    return base.replace(**changes)
+_MODEL_HELP = (
+    "DDRNetConfig fields. A --sampler given without --refined-loss-weights gets that sampler's β: none for "
+    "the baselines fixed and variance (CasMVSNet's loss), (3, 0) for learned."
+)
+#: the settings of each group of the ``mvsblocks train`` flags (and of the docs' options tables)
+GROUPS = ("run", "data", "optimisation")
+_run, _data, _optimisation = (functools.partial(setting, group=group) for group in GROUPS)
 
 
-def _fold_flat_model_fields(kwargs: dict[str, Any], base: Optional[DDRNetConfig], stacklevel: int) -> None:
-    """Move deprecated flat model fields (``num_hypotheses=...``) of ``kwargs`` into ``kwargs["model"]``."""
-    flat = {key: kwargs.pop(key) for key in list(kwargs) if key in MODEL_KEYS}
-    if flat:
-        warnings.warn(
-            f"TrainConfig({', '.join(sorted(flat))}=...) with flat model fields is deprecated; "
-            "pass model=DDRNetConfig(...)",
-            DeprecationWarning,
-            stacklevel=stacklevel + 1,
-        )
-        kwargs["model"] = model_from_options(flat, kwargs.get("model", base))
-
-
-def _accept_flat_model_fields(cls: type) -> type:
-    """Wrap the generated ``__init__`` so that deprecated flat model fields fold into ``model``."""
-    generated = cls.__init__
-
-    @functools.wraps(generated)
-    def init(self, *args: Any, **kwargs: Any) -> None:
-        _fold_flat_model_fields(kwargs, None, stacklevel=2)
-        generated(self, *args, **kwargs)
-
-    cls.__init__ = init  # type: ignore[misc]
-    return cls
-
-
-@_accept_flat_model_fields
 @documented
 @dataclass(frozen=True)
 class TrainConfig:
@@ -140,43 +82,43 @@ class TrainConfig:
     """
 
     # a frozen instance, shared safely (setting() gives it a default_factory)
-    model: DDRNetConfig = setting(DDRNetConfig(), "The model's settings (every field is a flag too).")  # noqa: RUF009
+    model: DDRNetConfig = setting(DDRNetConfig(), _MODEL_HELP)  # noqa: RUF009
     # run
-    out: Optional[str] = setting(
+    out: Optional[str] = _run(
         None,
         "Run folder (checkpoints, metrics.jsonl, config.json); unset writes nothing (programmatic use; "
         "the command needs it, or a resumed checkpoint whose folder is used).",
     )
-    resume: Optional[str] = setting(None, "A checkpoint file, or a run folder (its latest checkpoint), to resume.")
-    init_weights: Optional[str] = setting(
+    resume: Optional[str] = _run(None, "A checkpoint file, or a run folder (its latest checkpoint), to resume.")
+    init_weights: Optional[str] = _run(
         None,
         "Start a new run from these model weights (not their optimiser or step): the name of shipped weights "
         "(e.g. synthetic-v1) or a checkpoint file; their architecture must be the run's model. A resumed run "
         "keeps its checkpoint's weights.",
     )
-    force: bool = setting(False, "Overwrite existing checkpoints and accept a non-empty run folder.")
+    force: bool = _run(False, "Overwrite existing checkpoints and accept a non-empty run folder.")
     # data
-    data: str = setting("synthetic", "`synthetic` (generated scenes) or a dataset folder.")
-    layout: str = setting("eval", "Layout of a dataset folder.", choices=("eval", "dtu_train"))
-    scans: Optional[tuple[str, ...]] = setting(
+    data: str = _data("synthetic", "`synthetic` (generated scenes) or a dataset folder.")
+    layout: str = _data("eval", "Layout of a dataset folder.", choices=("eval", "dtu_train"))
+    scans: Optional[tuple[str, ...]] = _data(
         None, "Training scans (names, or one list file); unset: every scan minus the validation ones."
     )
-    val_scans: Optional[tuple[str, ...]] = setting(
+    val_scans: Optional[tuple[str, ...]] = _data(
         None, "Validation scans (names, or one list file); unset: the last ones, a share of val_fraction."
     )
-    val_fraction: float = setting(0.1, "Share of the scans (of one scan: its samples) held out for validation.")
-    interval_scale: float = setting(1.06, "Multiplies the cams' depth interval (CasMVSNet's DTU setting: 1.06).")
-    resize: Optional[tuple[int, ...]] = setting(
+    val_fraction: float = _data(0.1, "Share of the scans (of one scan: its samples) held out for validation.")
+    interval_scale: float = _data(1.06, "Multiplies the cams' depth interval (CasMVSNet's DTU setting: 1.06).")
+    resize: Optional[tuple[int, ...]] = _data(
         None, "H W every folder image is resized to (unset: native size).", nargs=2, metavar=("H", "W")
     )
-    train_size: int = setting(64, "Synthetic training items.")
-    val_size: int = setting(8, "Synthetic validation items (drawn with seed data_seed + 1).")
-    data_seed: int = setting(0, "Seed of the synthetic training scenes.")
-    height: int = setting(128, "Synthetic image height (a multiple of 32).")
-    width: int = setting(160, "Synthetic image width (a multiple of 32).")
-    views: int = setting(3, "V, the reference plus the source views.")
-    num_depth: int = setting(192, "D0, the planes of depth_values.")
-    scenes: str = setting(
+    train_size: int = _data(64, "Synthetic training items.")
+    val_size: int = _data(8, "Synthetic validation items (drawn with seed data_seed + 1).")
+    data_seed: int = _data(0, "Seed of the synthetic training scenes.")
+    height: int = _data(128, "Synthetic image height (a multiple of 32).")
+    width: int = _data(160, "Synthetic image width (a multiple of 32).")
+    views: int = _data(3, "V, the reference plus the source views.")
+    num_depth: int = _data(192, "D0, the planes of depth_values.")
+    scenes: str = _data(
         "classic",
         "Synthetic scene generator: classic (noise textures, DTU-like rig), realistic (natural textures, hard "
         "regions, photometric changes, varied rigs; see docs/weights.md), realistic-wide (also smaller "
@@ -187,16 +129,16 @@ class TrainConfig:
         "mvsblocks.data.synthetic.SCENE_PRESETS.",
         choices=("classic", *SCENE_PRESETS),
     )
-    mixed_shapes: bool = setting(
+    mixed_shapes: bool = _data(
         False,
         "Realistic scenes: each item draws its view count (2..views) and size (up to height×width); needs batch "
         "size 1.",
     )
     # optimisation
-    epochs: int = setting(16, "Epochs to train.")
-    batch_size: int = setting(2, "Items per step and per process.")
-    lr: float = setting(1e-3, "Adam's learning rate, halved at the paper's milestones scaled to the epochs.")
-    loss_units: str = setting(
+    epochs: int = _optimisation(16, "Epochs to train.")
+    batch_size: int = _optimisation(2, "Items per step and per process.")
+    lr: float = _optimisation(1e-3, "Adam's learning rate, halved at the paper's milestones scaled to the epochs.")
+    loss_units: str = _optimisation(
         "depth",
         "Unit of the depth errors in the loss: depth (scene units, CasMVSNet's loss) or pixels (each error over "
         "the depth change of one pixel of reprojection in the source view where depth moves it fastest, at the "
@@ -205,29 +147,29 @@ class TrainConfig:
         "depth: scale-free, but blind to the baseline).",
         choices=LOSS_UNITS,
     )
-    max_steps: Optional[int] = setting(None, "Stop after this many optimiser steps in total (unset: no cap).")
-    seed: int = setting(0, "Seeds Python, NumPy, torch, the DataLoader generator and its workers.")
-    val_every: int = setting(1, "Validate every this many epochs (and after the last); 0 disables validation.")
-    num_workers: Optional[int] = setting(
+    max_steps: Optional[int] = _optimisation(None, "Stop after this many optimiser steps in total (unset: no cap).")
+    seed: int = _optimisation(0, "Seeds Python, NumPy, torch, the DataLoader generator and its workers.")
+    val_every: int = _optimisation(1, "Validate every this many epochs (and after the last); 0 disables validation.")
+    num_workers: Optional[int] = _optimisation(
         None,
         "DataLoader workers (unset: 1 for synthetic data, 0 for folders); an epoch whose items are all "
         "cached loads in the main process.",
         flag="--workers",
     )
-    cache_mib: int = setting(
+    cache_mib: int = _optimisation(
         1024,
         "MiB of rendered synthetic items kept in memory across epochs (training and validation); 0 renders "
         "every item every epoch.",
     )
-    device: Optional[str] = setting(None, "Training device (unset: CUDA when available).", choices=("cpu", "cuda"))
-    kernels: str = setting(
+    device: Optional[str] = _run(None, "Training device (unset: CUDA when available).", choices=("cpu", "cuda"))
+    kernels: str = _optimisation(
         "fast",
         "Convolution kernels: fast (oneDNN in channels-last on the CPU) or plain (PyTorch's defaults, what the "
         "official code runs); see mvsblocks.nn.kernels.",
         choices=KERNEL_MODES,
     )
-    sync_bn: bool = setting(False, "Convert BatchNorm to SyncBatchNorm (distributed CUDA runs).")
-    skip_nonfinite: bool = setting(
+    sync_bn: bool = _optimisation(False, "Convert BatchNorm to SyncBatchNorm (distributed CUDA runs).")
+    skip_nonfinite: bool = _optimisation(
         False, "Skip (count and log) a step whose loss or gradients are not finite instead of stopping the run."
     )
 
@@ -279,15 +221,6 @@ class TrainConfig:
             for part, size in zip((" H", " W"), self.resize):
                 check_size_multiple(size, "resize", multiple, part)
 
-    def __getattr__(self, name: str) -> Any:
-        # only reached when normal lookup fails: deprecated flat reads of the model's fields
-        if name in MODEL_KEYS:
-            warnings.warn(
-                f"TrainConfig.{name} is deprecated; read TrainConfig.model.{name}", DeprecationWarning, stacklevel=2
-            )
-            return getattr(object.__getattribute__(self, "model"), name)
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-
     @property
     def synthetic(self) -> bool:
         """Whether the data is generated (``data == "synthetic"``)."""
@@ -298,18 +231,10 @@ class TrainConfig:
         """The LR milestones of this run (see :func:`lr_milestones`)."""
         return lr_milestones(self.epochs)
 
-    def model_config(self) -> DDRNetConfig:
-        """Deprecated: the ``model`` field."""
-        warnings.warn(
-            "TrainConfig.model_config() is deprecated; read TrainConfig.model", DeprecationWarning, stacklevel=2
-        )
-        return self.model
-
     def to_dict(self) -> dict[str, Any]:
         """``settings.to_plain(self)``: nested (``{"model": {...}, "out": ...}``), JSON- and ``weights_only``-safe."""
         return to_plain(self)
 
     def replace(self, **changes: Any) -> TrainConfig:
-        """A copy with ``changes`` applied (the config is frozen); flat model fields are deprecated."""
-        _fold_flat_model_fields(changes, self.model, stacklevel=2)
+        """A copy with ``changes`` applied (the config is frozen); the model's: ``model=config.model.replace(...)``."""
         return dataclasses.replace(self, **changes)
