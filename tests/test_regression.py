@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from mvsblocks import SoftArgmin, photometric_confidence, soft_argmin
-from mvsblocks.regression import depth_regression, soft_argmin_from_cost
+from mvsblocks.regression import depth_regression
 
 
 def _naive_confidence(p: torch.Tensor) -> torch.Tensor:
@@ -73,16 +73,19 @@ def test_half_precision_logits_give_a_float32_probability():
     assert out.probability.dtype == torch.float32 and out.depth.dtype == torch.float32
 
 
-def test_the_boolean_flags_are_deprecated_and_mean_what_they_meant():
+def test_one_keyword_input():
+    """``input=`` is the one way to say what the volume holds; the old flags and bool forms are refused."""
     cost = torch.randn(1, 8, 2, 3)
     hyp = torch.linspace(1, 2, 8).expand(1, 8)
-    cases = [({"from_logits": True}, "logits"), ({"logits": False}, "cost"), ({"from_logits": False}, "probability")]
-    for kwargs, name in cases:
-        with pytest.warns(DeprecationWarning, match="input="):
-            assert SoftArgmin(**kwargs).input == name
-    with pytest.warns(DeprecationWarning, match="depth_regression"):
-        old = soft_argmin_from_cost(-cost, hyp, logits=False)
-    assert torch.equal(old.depth, depth_regression(cost, hyp).depth)
+    assert torch.equal(SoftArgmin(input="cost")(cost, hyp).depth, SoftArgmin("logits")(-cost, hyp).depth)
+    for kwargs in ({"from_logits": True}, {"logits": False}):
+        with pytest.raises(TypeError, match="unexpected keyword argument"):
+            SoftArgmin(**kwargs)
+    with pytest.raises(TypeError, match="`input` must be one of"):
+        SoftArgmin(True)
+    import mvsblocks.regression as regression
+
+    assert not hasattr(regression, "soft_argmin_from_cost")
 
 
 def test_gradcheck():

@@ -7,7 +7,7 @@ from mvsblocks.losses import (
     MultiStageDepthLoss,
     cas_mvsnet_loss,
     clamp_refined_depth,
-    ddr_loss,
+    refined_depths,
 )
 from mvsblocks.models import DDRNet, DDRNetConfig, DepthStage, load_official_checkpoint
 from mvsblocks.ranges import (
@@ -52,13 +52,13 @@ __all__ = [
     "cas_mvsnet_loss",
     "clamp_refined_depth",
     "cost_volume",
-    "ddr_loss",
     "depth_regression",
     "homography_warp",
     "homography_warp_with_mask",
     "load_official_checkpoint",
     "make_sampler",
     "photometric_confidence",
+    "refined_depths",
     "register_sampler",
     "soft_argmin",
 ]

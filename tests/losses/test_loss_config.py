@@ -40,11 +40,14 @@ def test_refined_weights_may_be_shorter_never_longer():
         cas_mvsnet_loss(outputs, gt, mask, dlossw=[1, 1, 1], refined_weights=[1, 1, 1, 1])
 
 
-def test_refine_depth_map_longer_than_the_stages_is_an_error():
+def test_one_call_form_a_refined_list_is_refused():
+    """The loss takes (outputs, depth_gt_ms, mask_ms, dlossw=...) only: the refined depths come from the outputs."""
     outputs, gt, mask = _toy(2)
-    refined = [torch.zeros(1, 4, 4)] * 3
-    with pytest.raises(ValueError, match=r"`refine_depth_map` may hold at most one refined depth per stage \(2\)"):
-        cas_mvsnet_loss(outputs, refined, gt, mask, dlossw=[1.0, 1.0])
+    refined = [torch.zeros(1, 4, 4)]
+    with pytest.raises(TypeError, match=r"expected loss\(outputs, depth_gt_ms, mask_ms, dlossw=...\)"):
+        cas_mvsnet_loss(outputs, refined, gt, mask)
+    with pytest.raises(TypeError, match=r"expected loss\(outputs, depth_gt_ms, mask_ms"):
+        MultiStageDepthLoss(dlossw=(1.0, 1.0))(outputs, refined, gt)
 
 
 @pytest.mark.parametrize("bad", BAD_NUMBERS)

@@ -25,8 +25,8 @@ def test_hypotheses_must_be_real_floating_point(hypotheses):
 def test_the_multistage_loss_refuses_them_too():
     gt = {"stage1": torch.full((1, 2, 2), 4.0), "stage2": torch.full((1, 2, 2), 4.0)}
     mask = {k: torch.ones(1, 2, 2) for k in gt}
-    stage = {"depth": torch.full((1, 2, 2), 3.0), "probability": P, "hypotheses": L.bool(), "lo": LO, "hi": HI}
-    outputs = {"stage1": stage, "stage2": {"depth": torch.full((1, 2, 2), 3.0)}}
+    stage = {"depth": torch.full((1, 2, 2), 3.0), "probability": P, "hypotheses": L.bool()}
+    outputs = {"stage1": stage, "stage2": {"depth": torch.full((1, 2, 2), 3.0), "range_lo": LO, "range_hi": HI}}
     with pytest.raises(TypeError, match="`hypotheses` must be a floating-point tensor, got dtype torch.bool"):
         MultiStageDepthLoss(dlossw=(1.0, 1.0))(outputs, gt, mask)
 

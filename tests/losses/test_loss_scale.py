@@ -95,7 +95,9 @@ def test_multistage_scale_ms_scales_every_term():
     gt, mask, scale, outputs, refined = _stages()
     alpha, beta_k = (0.5, 1.0, 2.0), (3.0, 1.5)
     loss = MultiStageDepthLoss(dlossw=alpha, refined_weights=beta_k)
-    total, last = loss(outputs, refined[:2], gt, mask, scale_ms=scale)
+    for index in range(2):  # stage dicts that hold their refined depth
+        outputs[f"stage{index + 1}"]["refined_depth"] = refined[index]
+    total, last = loss(outputs, gt, mask, scale_ms=scale)
     expected = 0.0
     for index, key in enumerate(gt):
         expected += alpha[index] * _naive(outputs[key]["depth"], gt[key], mask[key], 1.0, scale[key])
@@ -105,10 +107,10 @@ def test_multistage_scale_ms_scales_every_term():
     assert float(last) == pytest.approx(
         _naive(outputs["stage3"]["depth"], gt["stage3"], mask["stage3"], 1.0, scale["stage3"]), rel=1e-5
     )
-    unscaled, _ = loss(outputs, refined[:2], gt, mask)
+    unscaled, _ = loss(outputs, gt, mask)
     ones = {k: torch.ones_like(v) for k, v in scale.items()}
-    torch.testing.assert_close(loss(outputs, refined[:2], gt, mask, scale_ms=ones)[0], unscaled)
-    torch.testing.assert_close(loss(outputs, refined[:2], gt, mask, scale_ms=None)[0], unscaled)
+    torch.testing.assert_close(loss(outputs, gt, mask, scale_ms=ones)[0], unscaled)
+    torch.testing.assert_close(loss(outputs, gt, mask, scale_ms=None)[0], unscaled)
 
 
 def test_multistage_scale_ms_is_checked():

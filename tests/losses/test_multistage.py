@@ -1,8 +1,10 @@
+import warnings
+
 import pytest
 import torch
 import torch.nn.functional as F
 
-from mvsblocks import MultiStageDepthLoss, cas_mvsnet_loss, ddr_loss
+from mvsblocks import MultiStageDepthLoss, cas_mvsnet_loss, clamp_refined_depth, refined_depths
 from tests.data.reference import golden as load_golden
 
 
@@ -24,21 +26,15 @@ def test_golden_casmvsnet_loss(golden):
     assert last.item() == pytest.approx(loss["last_stage"].item(), rel=1e-5)
 
 
-def test_golden_ddrnet_loss_official_call_form(golden):
-    loss = golden["ddrnet"]["loss"]
-    outputs = _official_stage_dicts(golden, "ddrnet")
-    refined = [golden["ddrnet"]["refined_depth_stage1"]]
-    total, last = ddr_loss(outputs, refined, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
-    assert total.item() == pytest.approx(loss["total"].item(), rel=1e-5)
-    assert last.item() == pytest.approx(loss["last_stage"].item(), rel=1e-5)
-
-
 def test_golden_ddrnet_loss_from_refined_key(golden):
     loss = golden["ddrnet"]["loss"]
     outputs = _official_stage_dicts(golden, "ddrnet")
     outputs["stage1"]["refined_depth"] = golden["ddrnet"]["refined_depth_stage1"]
     total, _ = MultiStageDepthLoss()(outputs, loss["depth_gt_ms"], loss["mask_ms"])
     assert total.item() == pytest.approx(loss["total"].item(), rel=1e-5)
+    total, last = cas_mvsnet_loss(outputs, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
+    assert total.item() == pytest.approx(loss["total"].item(), rel=1e-5)
+    assert last.item() == pytest.approx(loss["last_stage"].item(), rel=1e-5)
 
 
 def _toy(seed=0, empty_stage=None):
@@ -65,20 +61,34 @@ def test_matches_naive_casmvsnet_loss():
     assert torch.allclose(total, expected) and torch.allclose(last_loss, last)
 
 
-def test_refined_terms_computed_from_stage_keys():
+def test_refined_terms_computed_from_the_next_stage_range():
+    """Stage 1's refined depth clamps its volume to the range stage 2 sampled (which stage 2 carries)."""
     outputs, gt, mask = _toy()
     p = torch.softmax(torch.randn(2, 8, 4, 5), 1)
     hyp = torch.linspace(560, 640, 8).view(1, 8, 1, 1).expand(2, 8, 4, 5)
-    outputs["stage1"].update(
-        prob_volume=p, depth_values=hyp, lo=torch.full((2, 4, 5), 580.0), hi=torch.full((2, 4, 5), 620.0)
-    )
+    lo, hi = torch.full((2, 4, 5), 580.0), torch.full((2, 4, 5), 620.0)
+    outputs["stage1"].update(prob_volume=p, depth_values=hyp)
+    outputs["stage2"].update(range_lo=lo, range_hi=hi)
     plain, _ = MultiStageDepthLoss(refined_weights=())(outputs, gt, mask)
     with_refined, _ = MultiStageDepthLoss()(outputs, gt, mask)
-    from mvsblocks import clamp_refined_depth
-
-    refined = clamp_refined_depth(p, hyp, outputs["stage1"]["lo"], outputs["stage1"]["hi"])
+    refined = clamp_refined_depth(p, hyp, lo, hi)
     m = mask["stage1"] > 0.5
     assert torch.allclose(with_refined - plain, 3.0 * F.smooth_l1_loss(refined[m], gt["stage1"][m]))
+    computed = refined_depths(outputs)
+    assert torch.equal(computed[0], refined) and computed[1] is None and computed[2] is None
+
+
+def test_a_refined_weight_without_a_range_warns_once():
+    outputs, gt, mask = _toy()
+    loss = MultiStageDepthLoss()  # β = (3, 0), but no stage carries a range
+    with pytest.warns(UserWarning, match=r"\['stage1'\] have a refined weight"):
+        total, _ = loss(outputs, gt, mask)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        again, _ = loss(outputs, gt, mask)  # once per loss
+        plain, _ = MultiStageDepthLoss(refined_weights=())(outputs, gt, mask)
+        casmvsnet, _ = cas_mvsnet_loss(outputs, gt, mask, dlossw=[0.5, 1.0, 2.0])  # the drop-in: no range anywhere
+    assert torch.equal(total, plain) and torch.equal(again, plain) and torch.equal(casmvsnet, plain)
 
 
 def test_empty_mask_stage_contributes_zero_not_nan():
@@ -93,22 +103,12 @@ def test_empty_mask_stage_contributes_zero_not_nan():
 
 def test_bad_call_form():
     outputs, gt, mask = _toy()
-    with pytest.raises(TypeError, match="expected loss"):
+    with pytest.raises(TypeError, match="mask_ms"):
         MultiStageDepthLoss()(outputs, gt)
+    with pytest.raises(TypeError, match="expected loss"):
+        MultiStageDepthLoss()(outputs, gt, [mask])
     with pytest.raises(ValueError, match="per-stage entries"):
         MultiStageDepthLoss()({"depth": torch.zeros(1)}, gt, mask)
-
-
-def test_cas_mvsnet_loss_takes_the_ddrnet_call_form_and_ddr_loss_is_its_deprecated_alias(golden):
-    loss = golden["ddrnet"]["loss"]
-    outputs = _official_stage_dicts(golden, "ddrnet")
-    refined = [golden["ddrnet"]["refined_depth_stage1"]]
-    total, last = cas_mvsnet_loss(outputs, refined, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
-    assert total.item() == pytest.approx(loss["total"].item(), rel=1e-5)
-    assert last.item() == pytest.approx(loss["last_stage"].item(), rel=1e-5)
-    with pytest.warns(DeprecationWarning, match="cas_mvsnet_loss"):
-        alias = ddr_loss(outputs, refined, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
-    assert torch.equal(alias[0], total) and torch.equal(alias[1], last)
 
 
 def test_default_stage_weights_of_the_function_and_the_module():

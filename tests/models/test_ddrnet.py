@@ -3,6 +3,7 @@ import torch
 from torch import nn
 
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet
+from mvsblocks.losses import refined_depths
 from mvsblocks.models import DDRNet, DDRNetConfig, DDRNetOutput, StageOutput, load_official_checkpoint
 from tests.models._toy import toy_inputs
 
@@ -26,8 +27,10 @@ def test_shapes_for_view_counts(model, V):
         assert stage.probability.shape == stage.hypotheses.shape == (1, D, s, s)
         assert torch.allclose(stage.probability.sum(1), torch.ones(1, s, s), atol=1e-5)
     assert out["stage1"]["uncertainty"].shape == (1, 16, 16) and out["stage3"].uncertainty is None
-    assert out["stage1"]["lo"].shape == (1, 16, 16) and out["stage1"]["refined_depth"].shape == (1, 16, 16)
-    assert out["stage3"].get("lo") is None
+    # each stage carries the range it sampled, at the previous stage's resolution
+    assert out["stage1"].range_lo is None and out["stage2"]["range_lo"].shape == (1, 16, 16)
+    assert out["stage3"]["range_hi"].shape == (1, 32, 32)
+    assert [None if r is None else tuple(r.shape) for r in refined_depths(out)] == [(1, 16, 16), (1, 32, 32), None]
     assert out["depth"].shape == (1, 64, 64)
 
 

@@ -3,8 +3,8 @@
 import pytest
 import torch
 
-from mvsblocks.losses import cas_mvsnet_loss
-from mvsblocks.models import load_official_checkpoint
+from mvsblocks.losses import refined_depths
+from mvsblocks.models import load_official_checkpoint, official_outputs
 from tests.data.reference import golden as load_golden
 
 KEYS = {
@@ -94,14 +94,15 @@ def test_per_stage_outputs_match(run, golden):
 
 
 def test_refined_depth_and_loss_match(run, golden):
-    kind, _, out = run
+    kind, model, out = run
     loss = golden[kind]["loss"]
-    total, last = cas_mvsnet_loss(out, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
+    # the model's loss: β from its config, (3, 0) for DDR-Net and () for CasMVSNet
+    total, last = model.loss()(out, loss["depth_gt_ms"], loss["mask_ms"], dlossw=[0.5, 1.0, 2.0])
     assert total.item() == pytest.approx(loss["total"].item(), rel=1e-5)
     assert last.item() == pytest.approx(loss["last_stage"].item(), rel=1e-5)
     if kind == "ddrnet":
-        assert _rel(out["stage1"]["refined_depth"], golden["ddrnet"]["refined_depth_stage1"]) < 1e-5
-        assert _rel(out.refine_depth_map[0], golden["ddrnet"]["refined_depth_stage1"]) < 1e-5
+        assert _rel(refined_depths(out)[0], golden["ddrnet"]["refined_depth_stage1"]) < 1e-5
+        assert _rel(official_outputs(out)[1][0], golden["ddrnet"]["refined_depth_stage1"]) < 1e-5
 
 
 def test_last_stage_at_top_level(run):

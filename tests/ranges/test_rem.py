@@ -1,3 +1,5 @@
+from functools import partial
+
 import pytest
 import torch
 from torch import nn
@@ -63,3 +65,16 @@ def test_gradcheck_rem_parameters_and_input():
     rem = REM(4, base_channels=2, detach=False).double().eval()
     prob = torch.softmax(torch.randn(1, 4, 5, 6, dtype=torch.float64), 1).requires_grad_()
     assert torch.autograd.gradcheck(lambda p: rem(p), (prob,), atol=1e-6)
+
+
+@pytest.mark.parametrize("groups", [2, 4])
+def test_group_norm_applies_where_it_is_valid(groups):
+    """GroupNorm(g) cannot take the 1-channel last block: the first four blocks get it, the last conv a bias."""
+    rem = RangeEstimationModule(16, norm_layer=partial(nn.GroupNorm, groups))
+    for index in range(4):
+        assert isinstance(getattr(rem, f"conv{index}").bn, nn.GroupNorm)
+    assert isinstance(rem.conv4.bn, nn.Identity) and rem.conv4.conv.bias is not None
+    c = rem(torch.softmax(torch.randn(2, 16, 6, 7), 1))
+    assert c.shape == (2, 6, 7) and bool(((c >= 0.5) & (c < 1)).all())  # ReLU then sigmoid
+    one_group = RangeEstimationModule(16, norm_layer=partial(nn.GroupNorm, 1))  # valid for one channel: kept
+    assert isinstance(one_group.conv4.bn, nn.GroupNorm)

@@ -174,8 +174,8 @@ def test_registry_builds_every_sampler_by_name_and_names_the_choices():
     assert make_sampler("fixed", 8, 1.0, scale=2.0).scale == 2.0
     with pytest.raises(ValueError, match=r"`sampler` must be one of \('learned', 'fixed', 'variance'\)"):
         make_sampler("magic", 8, 1.0)
-    with pytest.raises(TypeError, match="RelativeRange subclass"):
-        register_sampler("full", FullRange)
+    with pytest.raises(TypeError, match="DepthRangeSampler subclass"):
+        register_sampler("not-a-sampler", dict)
     with pytest.raises(ValueError, match="already registered"):
         register_sampler("fixed", LearnedRange)
 

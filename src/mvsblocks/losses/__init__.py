@@ -2,7 +2,7 @@
 
 from mvsblocks.losses.clamp_refined import ClampRefinedDepthLoss, clamp_refined_depth
 from mvsblocks.losses.masked import masked_smooth_l1
-from mvsblocks.losses.multistage import MultiStageDepthLoss, cas_mvsnet_loss, ddr_loss, stage_keys
+from mvsblocks.losses.multistage import MultiStageDepthLoss, cas_mvsnet_loss, refined_depths
 from mvsblocks.losses.numerics import accumulation_dtype, valid_depth_mask
 
 __all__ = [
@@ -11,8 +11,7 @@ __all__ = [
     "accumulation_dtype",
     "cas_mvsnet_loss",
     "clamp_refined_depth",
-    "ddr_loss",
     "masked_smooth_l1",
-    "stage_keys",
+    "refined_depths",
     "valid_depth_mask",
 ]

@@ -1,5 +1,6 @@
 """The reference DDR-Net: its config, stage module, default blocks, outputs and checkpoint IO."""
 
+from mvsblocks.models.adapter import OfficialForward, official_outputs
 from mvsblocks.models.builders import (
     RegularizerFactory,
     RemFactory,
@@ -9,42 +10,32 @@ from mvsblocks.models.builders import (
     default_rem_factory,
     stage_sampler,
 )
-from mvsblocks.models.checkpoint import (
-    CheckpointError,
-    load_checkpoint_file,
-    load_state_dict_strict,
-    state_dict_of,
-)
-from mvsblocks.models.config import CLAMP_POLICIES, DDRNetConfig
+from mvsblocks.models.checkpoint import CheckpointError, load_checkpoint_file, load_state_dict_strict
+from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.models.ddrnet import DDRNet, shipped_weights
-from mvsblocks.models.official import detect_kind, load_official_checkpoint, official_config_for
-from mvsblocks.models.official_keys import library_to_official_keys, official_to_library_keys
+from mvsblocks.models.official import load_official_checkpoint, official_config_for
 from mvsblocks.models.outputs import DDRNetOutput, StageOutput
-from mvsblocks.models.stage import DepthStage, StageResult
+from mvsblocks.models.stage import DepthStage
 
 __all__ = [
-    "CLAMP_POLICIES",
     "CheckpointError",
     "DDRNet",
     "DDRNetConfig",
     "DDRNetOutput",
     "DepthStage",
+    "OfficialForward",
     "RegularizerFactory",
     "RemFactory",
     "StageOutput",
-    "StageResult",
     "build_stage",
     "default_feature_net",
     "default_regularizer_factory",
     "default_rem_factory",
-    "detect_kind",
-    "library_to_official_keys",
     "load_checkpoint_file",
     "load_official_checkpoint",
     "load_state_dict_strict",
     "official_config_for",
-    "official_to_library_keys",
+    "official_outputs",
     "shipped_weights",
     "stage_sampler",
-    "state_dict_of",
 ]

@@ -78,7 +78,7 @@ def stage_sampler(config: DDRNetConfig, stage: int) -> DepthRangeSampler:
     if stage == 0:
         return FullRange(D, inverse_depth=config.inverse_depth)
     ratio, clamp = config.interval_ratios[stage], config.clamp_stage(stage)
-    return make_sampler(config.sampler, D, ratio, clamp=clamp, **config.sampler_options())
+    return make_sampler(config.sampler, D, ratio, clamp=clamp, **config.sampler_kwargs())
 
 
 def build_stage(

@@ -9,7 +9,6 @@ Convention:
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from typing import Any, Optional, Union
@@ -30,7 +29,6 @@ from mvsblocks.geometry.cameras import Cameras, check_casmvsnet_layout
 from mvsblocks.geometry.homography_grid import sampling_dtype
 from mvsblocks.geometry.validation import depth_values_rules, extrinsics_rules, intrinsics_rules
 from mvsblocks.interfaces import FeatureNet
-from mvsblocks.losses.clamp_refined import clamp_refined_depth
 from mvsblocks.losses.multistage import MultiStageDepthLoss
 from mvsblocks.models.builders import (
     RegularizerFactory,
@@ -128,7 +126,7 @@ class DDRNet(nn.Module):
             build_stage(config, k, channels[k], regularizers, rems) for k in range(config.num_stages)
         )
         self.kernels: Optional[str] = None  # see set_kernels
-        self._register_load_state_dict_pre_hook(_accept_official_keys, with_module=True)
+        self._register_load_state_dict_pre_hook(accept_official_keys, with_module=True)
 
     # ------------------------------------------------------------------ inputs
     def _validate(self, imgs: torch.Tensor, depth_values: torch.Tensor) -> list[Rule]:
@@ -225,28 +223,16 @@ class DDRNet(nn.Module):
         geometry = sampling_dtype(imgs.dtype)  # float64 for float64 models, else float32
         stage_proj = [p.to(geometry) for p in stage_proj]
         dv = depth_values.to(geometry)
-        scene = SceneRange.from_depth_values(dv, self.config.first_item_only, check_values=False)
+        scene = SceneRange.from_checked(dv, self.config.first_item_only)  # its values are checked above
         features = self._features(imgs)
         outputs: list[StageOutput] = []
         prev: Optional[PreviousStage] = None
         for k, stage in enumerate(self.stages):
-            result = stage(features[k], stage_proj[k], scene, prev)
+            out = stage(features[k], stage_proj[k], scene, prev)
             features[k] = None  # type: ignore[call-overload]  # free this level as soon as it is used
-            if result.prev_bounds is not None:
-                outputs[-1] = self._with_next_range(outputs[-1], k - 1, *result.prev_bounds)
-            out = result.output
             outputs.append(out)
             prev = PreviousStage(out.depth.detach(), out.probability.detach(), out.hypotheses, out.uncertainty)
         return DDRNetOutput(tuple(outputs))
-
-    def _with_next_range(self, out: StageOutput, index: int, lo: torch.Tensor, hi: torch.Tensor) -> StageOutput:
-        """Attach the next range and, for stages that have a refined-loss weight, the refined depth."""
-        if index >= len(self.config.refined_loss_weights):
-            return out.replace(lo=lo, hi=hi)
-        refined = clamp_refined_depth(
-            out.probability, out.hypotheses, lo, hi, self.config.clamp_eps, self.config.soft_temperature
-        )
-        return out.replace(lo=lo, hi=hi, refined_depth=refined)
 
     # ------------------------------------------------------------------ helpers
     def set_kernels(self, mode: Optional[str] = "fast") -> DDRNet:
@@ -266,15 +252,6 @@ class DDRNet(nn.Module):
             check_choice(mode, "mode", KERNEL_MODES)
         self.kernels = mode
         return self
-
-    def set_lean_inference(self, enabled: bool = True) -> DDRNet:
-        """Deprecated: ``set_kernels("fast" if enabled else "plain")``."""
-        warnings.warn(
-            "DDRNet.set_lean_inference is deprecated; use DDRNet.set_kernels('fast' | 'plain')",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return self.set_kernels("fast" if enabled else "plain")
 
     def loss(self) -> MultiStageDepthLoss:
         """The paper's loss (Eq. 8) with this config's weights: ``loss(out, depth_gt_ms, mask_ms)``."""
@@ -310,8 +287,8 @@ class DDRNet(nn.Module):
         return model.eval()
 
 
-def _accept_official_keys(module, state_dict, prefix, local_metadata, strict, missing, unexpected, errors):
-    """Rename official checkpoint keys in place so ``load_state_dict(official)`` just works."""
+def accept_official_keys(module, state_dict, prefix, local_metadata, strict, missing, unexpected, errors):
+    """A ``load_state_dict`` pre-hook: rename official checkpoint keys in place (``load_state_dict(official)``)."""
     own = [k for k in state_dict if k.startswith(prefix)]
     renamed = official_to_library_keys({k[len(prefix) :]: state_dict[k] for k in own})
     if set(renamed) != {k[len(prefix) :] for k in own}:

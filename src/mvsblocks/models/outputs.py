@@ -3,17 +3,20 @@
 ``out["stage1"]["depth"]``, ``out["depth"]`` (the last stage's), ``out.stages[0].depth`` and the
 official key names (``"prob_volume"``, ``"depth_values"``, ``"uncertaintyMap"``) all work.
 
-Optional fields (``uncertainty``, ``lo``, ``hi``, ``refined_depth``) that a stage does not produce read
-as ``None`` whichever way they are read, like the official outputs: ``out["stage3"]["uncertainty"]``,
-``out.stages[-1].uncertainty`` and ``.get("uncertainty")`` are all ``None`` (``.get(key, default)`` gives
-``default``). ``key in stage``, ``keys()``, ``items()`` and iteration list only the fields that hold a
-tensor, so iterating never yields ``None``. Unknown names raise :class:`KeyError`.
+Each stage's output is its own: what it regressed and the range it sampled (``range_lo``/``range_hi``,
+expressed at the previous stage's resolution, which is what the previous stage's clamp-refined depth
+needs; :func:`mvsblocks.losses.refined_depths` computes those from the outputs).
+
+``keys()`` lists every field that can be read, the same for every stage: optional fields that a stage
+does not produce (``uncertainty`` without REM, ``range_lo``/``range_hi`` at the first stage) are listed
+and read as ``None``, like the official outputs; ``.get(key, default)`` gives ``default`` for them.
+``key in stage`` holds for every field and official alias. Unknown names raise :class:`KeyError`.
 
 Example:
     >>> t = torch.zeros(1, 2, 2)
     >>> stage = StageOutput(t, t, t[:, None], t[:, None])
-    >>> stage["uncertainty"] is None, stage.get("uncertaintyMap", "n/a"), "uncertainty" in stage
-    (True, 'n/a', False)
+    >>> stage["uncertainty"] is None, stage.get("uncertaintyMap", "n/a"), "uncertainty" in stage.keys()
+    (True, 'n/a', True)
 """
 
 from __future__ import annotations
@@ -21,18 +24,16 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any, ClassVar, Optional
+from typing import Any, Optional
 
 import torch
 
-__all__ = ["DDRNetOutput", "StageOutput"]
+__all__ = ["OFFICIAL_KEYS", "DDRNetOutput", "StageOutput"]
 
-_ALIASES = {
-    "prob_volume": "probability",
-    "depth_values": "hypotheses",
-    "uncertaintyMap": "uncertainty",
-    "confidence": "photometric_confidence",
-}
+#: the official outputs' names of the fields that the library names otherwise, ``{field: official key}``
+OFFICIAL_KEYS = {"probability": "prob_volume", "hypotheses": "depth_values", "uncertainty": "uncertaintyMap"}
+#: every name a stage also reads under: the official keys and ``confidence``
+_ALIASES = {official: name for name, official in OFFICIAL_KEYS.items()} | {"confidence": "photometric_confidence"}
 
 
 class _ReadsLikeADict:
@@ -53,13 +54,20 @@ class _ReadsLikeADict:
         return default if value is None else value
 
     def __contains__(self, key: object) -> bool:
-        return isinstance(key, str) and self.get(key) is not None
+        try:
+            self[key]  # type: ignore[index]
+        except KeyError:
+            return False
+        return True
 
     def items(self) -> list[tuple[str, Any]]:
         return [(k, self[k]) for k in self.keys()]
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.keys())
+
+    def __len__(self) -> int:
+        return len(self.keys())
 
 
 @dataclass(frozen=True)
@@ -72,9 +80,9 @@ class StageOutput(_ReadsLikeADict):
         probability: ``(B, D, H, W)``.
         hypotheses: ``(B, D, H, W)``.
         uncertainty: ``(B, H, W)`` REM output ``C``, or ``None`` without REM.
-        lo: ``(B, H, W)`` lower bound of the next stage's range at this resolution (``None`` at the last).
-        hi: ``(B, H, W)`` upper bound of the next range.
-        refined_depth: ``(B, H, W)`` clamp-refined depth (Eqs. 5-7), or ``None`` at the last stage.
+        range_lo: ``(B, h, w)`` lower bound of the range this stage sampled, at the previous stage's
+            resolution ``h × w`` (``None`` at the first stage).
+        range_hi: ``(B, h, w)`` its upper bound.
     """
 
     depth: torch.Tensor
@@ -82,12 +90,8 @@ class StageOutput(_ReadsLikeADict):
     probability: torch.Tensor
     hypotheses: torch.Tensor
     uncertainty: Optional[torch.Tensor] = None
-    lo: Optional[torch.Tensor] = None
-    hi: Optional[torch.Tensor] = None
-    refined_depth: Optional[torch.Tensor] = None
-
-    #: the model decided whether this stage has a refined depth; losses must not recompute it from lo/hi
-    refined_is_explicit: ClassVar[bool] = True
+    range_lo: Optional[torch.Tensor] = None
+    range_hi: Optional[torch.Tensor] = None
 
     def __getitem__(self, key: str) -> Optional[torch.Tensor]:
         """The field ``key`` (official aliases accepted); ``None`` for an optional field not produced."""
@@ -97,7 +101,8 @@ class StageOutput(_ReadsLikeADict):
         return getattr(self, name)
 
     def keys(self) -> list[str]:
-        return [name for name in self._field_names() if getattr(self, name) is not None]
+        """Every field name (those a stage does not produce read as ``None``)."""
+        return list(self._field_names())
 
     def replace(self, **changes: Any) -> StageOutput:
         return dataclasses.replace(self, **changes)
@@ -130,11 +135,6 @@ class DDRNetOutput(_ReadsLikeADict):
         """The final photometric confidence ``(B, H, W)``."""
         return self.stages[-1].photometric_confidence
 
-    @property
-    def refine_depth_map(self) -> list[torch.Tensor]:
-        """The refined depths of the stages that have one (the official second return value)."""
-        return [s.refined_depth for s in self.stages if s.refined_depth is not None]
-
     def __getitem__(self, key: str) -> Any:
         if not isinstance(key, str):
             raise KeyError(key)
@@ -147,6 +147,3 @@ class DDRNetOutput(_ReadsLikeADict):
 
     def keys(self) -> list[str]:
         return [f"stage{i + 1}" for i in range(len(self.stages))] + self.stages[-1].keys()
-
-    def __len__(self) -> int:
-        return len(self.keys())

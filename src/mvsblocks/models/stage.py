@@ -15,7 +15,7 @@ stage composes public blocks through their declared interfaces:
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional
+from typing import Optional
 
 import torch
 from torch import nn
@@ -29,20 +29,7 @@ from mvsblocks.ranges.sampler_base import DepthRangeSampler, PreviousStage
 from mvsblocks.ranges.scene import SceneRange
 from mvsblocks.regression.soft_argmin import SoftArgmin
 
-__all__ = ["DepthStage", "StageResult"]
-
-
-class StageResult(NamedTuple):
-    """What :class:`DepthStage` returns.
-
-    Attributes:
-        output: this stage's :class:`StageOutput` (``lo``/``hi``/``refined_depth`` still unset).
-        prev_bounds: the range ``(lo, hi)`` this stage sampled from, expressed at the previous stage's
-            resolution (for the previous stage's clamp-refined depth), or ``None`` at the first stage.
-    """
-
-    output: StageOutput
-    prev_bounds: Optional[tuple[torch.Tensor, torch.Tensor]]
+__all__ = ["DepthStage"]
 
 
 class DepthStage(nn.Module):
@@ -62,7 +49,8 @@ class DepthStage(nn.Module):
 
     Shape:
         - features: ``(B, V, C, H, W)``; proj: ``(B, V, 4, 4)`` at this stage's resolution
-        - output: :class:`StageResult`
+        - output: :class:`StageOutput`, this stage's own outputs; ``range_lo``/``range_hi`` hold the range
+          it sampled at the previous stage's resolution (``None`` at the first stage)
 
     Example:
         >>> from mvsblocks.nn import CostRegularizer3d
@@ -71,7 +59,7 @@ class DepthStage(nn.Module):
         >>> P = torch.eye(4).repeat(1, 2, 1, 1); P[0, 1, 0, 3] = -1.0
         >>> P[..., :3, :3] = torch.tensor([[20.0, 0, 7.5], [0, 20, 7.5], [0, 0, 1]])
         >>> scene = SceneRange.from_depth_values(torch.linspace(2.0, 9.0, 32)[None])
-        >>> stage(torch.rand(1, 2, 4, 16, 16), P, scene).output.depth.shape
+        >>> stage(torch.rand(1, 2, 4, 16, 16), P, scene).depth.shape
         torch.Size([1, 16, 16])
     """
 
@@ -101,10 +89,11 @@ class DepthStage(nn.Module):
         proj: torch.Tensor,
         scene: SceneRange,
         prev: Optional[PreviousStage] = None,
-    ) -> StageResult:
+    ) -> StageOutput:
         size = (features.shape[-2], features.shape[-1])
         sample = self.sampler(prev, scene, size)
-        prev_bounds = self.sampler.bounds(prev, scene) if prev is not None else None
+        # the same range at the previous stage's resolution: what that stage's clamp-refined depth reads
+        range_lo, range_hi = self.sampler.bounds(prev, scene) if prev is not None else (None, None)
         # The warp never differentiates through the hypotheses; the regression does (as in the official
         # code), which is how the next stages' depth losses reach the previous stage's REM.
         hypotheses = sample.hypotheses
@@ -112,8 +101,9 @@ class DepthStage(nn.Module):
         regressed = self.soft_argmin(logits, hypotheses)
         probability = regressed.probability
         uncertainty = self.rem(cast_to_module(probability.detach(), self.rem)) if self.rem is not None else None
-        output = StageOutput(regressed.depth, regressed.confidence, probability, hypotheses.detach(), uncertainty)
-        return StageResult(output, prev_bounds)
+        return StageOutput(
+            regressed.depth, regressed.confidence, probability, hypotheses.detach(), uncertainty, range_lo, range_hi
+        )
 
     def _streams(self, features: torch.Tensor) -> bool:
         """Stream the cost volume through the regulariser's first block (the kernel policy decides when)."""

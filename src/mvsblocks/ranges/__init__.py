@@ -1,8 +1,22 @@
-"""Depth ranges: the scene range, range samplers (full, fixed, variance, learned), their registry and REM."""
+"""Depth ranges: the scene range, range samplers (full, fixed, variance, learned), their registry and REM.
+
+A custom sampler subclasses :class:`DepthRangeSampler` (or :class:`RelativeRange` for ``[d - below,
+d + above]`` ranges) and uses the helpers :func:`upsample_map`, :func:`stage_interval`,
+:func:`uniform_hypotheses` and :func:`check_previous_stage`; :func:`register_sampler` makes it a
+``DDRNetConfig(sampler=...)`` choice.
+"""
 
 from mvsblocks.ranges.registry import SAMPLERS, make_sampler, register_sampler, sampler_names
 from mvsblocks.ranges.rem import REM, RangeEstimationModule
-from mvsblocks.ranges.sampler_base import DepthRangeSampler, PreviousStage, RangeSample, RelativeRange
+from mvsblocks.ranges.sampler_base import (
+    DepthRangeSampler,
+    PreviousStage,
+    RangeSample,
+    RelativeRange,
+    check_previous_stage,
+    stage_interval,
+    upsample_map,
+)
 from mvsblocks.ranges.samplers import FixedRange, FullRange, LearnedRange, VarianceRange
 from mvsblocks.ranges.scene import SceneRange, uniform_hypotheses
 
@@ -19,8 +33,11 @@ __all__ = [
     "RelativeRange",
     "SceneRange",
     "VarianceRange",
+    "check_previous_stage",
     "make_sampler",
     "register_sampler",
     "sampler_names",
+    "stage_interval",
     "uniform_hypotheses",
+    "upsample_map",
 ]

@@ -18,6 +18,17 @@ from mvsblocks.nn.layers import ConvNormAct2d, LayerFactory
 __all__ = ["REM", "RangeEstimationModule"]
 
 
+def _valid_for_one_channel(norm_layer: Optional[LayerFactory]) -> bool:
+    """Whether ``norm_layer(1)`` builds (``GroupNorm(4, 1)`` does not: 1 channel in 4 groups)."""
+    if norm_layer is None:
+        return False
+    try:
+        norm_layer(1)
+    except (ValueError, TypeError, RuntimeError):
+        return False
+    return True
+
+
 class RangeEstimationModule(nn.Module):
     """Five 3×3 conv blocks ``D_prev → 16 → 32 → 32 → 16 → 1`` and a sigmoid.
 
@@ -28,7 +39,10 @@ class RangeEstimationModule(nn.Module):
             so ``C`` lies in ``[0.5, 1)``. ``True`` makes the last layer a plain conv with bias, so
             ``C`` spans ``(0, 1)``; its ``conv4`` weights then do not load from official checkpoints.
         detach: detach the input probability volume (the official behaviour).
-        norm_layer: injectable normalisation layer factory of the conv blocks.
+        norm_layer: injectable normalisation layer factory ``norm_layer(num_channels)`` of the conv blocks.
+            The 1-channel last block gets it only where it is valid for one channel (BatchNorm, or
+            ``GroupNorm`` with one group): a factory that cannot be built for one channel, such as
+            ``partial(nn.GroupNorm, 4)``, normalises the first four blocks and the last conv has a bias.
         act_layer: injectable activation layer factory of the conv blocks.
 
     Shape:
@@ -40,6 +54,9 @@ class RangeEstimationModule(nn.Module):
         >>> c = rem(torch.softmax(torch.randn(2, 48, 16, 20), dim=1))
         >>> c.shape, bool(c.min() >= 0.5)
         (torch.Size([2, 16, 20]), True)
+        >>> from functools import partial
+        >>> RangeEstimationModule(48, norm_layer=partial(nn.GroupNorm, 4))(torch.rand(2, 48, 8, 8)).shape
+        torch.Size([2, 8, 8])
     """
 
     def __init__(
@@ -63,7 +80,8 @@ class RangeEstimationModule(nn.Module):
         if plain_last:
             self.conv4 = nn.Conv2d(widths[-1], 1, 3, padding=1, bias=True)
         else:
-            self.conv4 = ConvNormAct2d(widths[-1], 1, 3, **blocks)
+            last_norm = norm_layer if _valid_for_one_channel(norm_layer) else None
+            self.conv4 = ConvNormAct2d(widths[-1], 1, 3, norm_layer=last_norm, act_layer=act_layer)
         self.sigmoid = nn.Sigmoid()
 
     def forward(self, probability: torch.Tensor) -> torch.Tensor:

@@ -25,8 +25,9 @@ Convention:
 from __future__ import annotations
 
 import abc
+import inspect
 from collections.abc import Mapping
-from typing import ClassVar, NamedTuple, Optional
+from typing import Any, ClassVar, NamedTuple, Optional
 
 import torch
 import torch.nn.functional as F
@@ -97,10 +98,11 @@ def check_previous_stage(prev: PreviousStage, scene: SceneRange) -> None:
 
     Example:
         >>> scene = SceneRange.from_depth_values(torch.linspace(1.0, 2.0, 8)[None])
-        >>> check_previous_stage(PreviousStage(torch.ones(1, 4, 5), None, None, torch.ones(1, 8, 10)), scene)
-        Traceback (most recent call last):
-        ...
-        ValueError: `prev.uncertainty` must have the shape of `prev.depth`, (B, h, w)=(1, 4, 5), got (1, 8, 10)
+        >>> try:
+        ...     check_previous_stage(PreviousStage(torch.ones(1, 4, 5), None, None, torch.ones(1, 8, 10)), scene)
+        ... except ValueError as error:
+        ...     print(error)
+        `prev.uncertainty` must have the shape of `prev.depth`, (B, h, w)=(1, 4, 5), got (1, 8, 10)
     """
     check_shape(prev.depth, "prev.depth", ["B", "h", "w"])
     check_floating(prev.depth, "prev.depth")
@@ -126,14 +128,52 @@ class RangeSample(NamedTuple):
 
 
 def upsample_map(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
-    """Bilinear upsampling (``align_corners=False``) of a ``(B, h, w)`` map to ``size = (H, W)``."""
+    """Bilinear upsampling (``align_corners=False``, as the official code) of a map to this stage's size.
+
+    What a sampler uses to bring the previous stage's maps (depth, ``C``, ``σ``) to its own resolution
+    before it forms the range there; a map already at ``size`` is returned as is.
+
+    Args:
+        x: ``(B, h, w)`` map of the previous stage.
+        size: ``(H, W)``, this stage's size.
+
+    Returns:
+        ``(B, H, W)``.
+
+    Raises:
+        ValueError: ``x`` is not ``(B, h, w)`` or ``size`` is not two positive integers.
+
+    Example:
+        >>> upsample_map(torch.tensor([[[1.0, 3.0]]]), (1, 4))
+        tensor([[[1.0000, 1.5000, 2.5000, 3.0000]]])
+    """
+    check_shape(x, "x", ["B", "h", "w"])
+    if len(size) != 2 or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in size):
+        raise ValueError(f"`size` must be (H, W), two positive integers, got {size!r}")
     if tuple(x.shape[-2:]) == tuple(size):
         return x
-    return F.interpolate(x.unsqueeze(1), size=size, mode="bilinear", align_corners=False).squeeze(1)
+    return F.interpolate(x.unsqueeze(1), size=tuple(size), mode="bilinear", align_corners=False).squeeze(1)
 
 
 def stage_interval(interval_ratio: float, scene: SceneRange, like: torch.Tensor, factor: float = 1.0) -> torch.Tensor:
-    """``factor · r_k · Δ0`` per item as ``(B, 1, 1)``, formed in float64 and rounded once to ``like``'s dtype."""
+    """The stage's interval ``factor · r_k · Δ0`` per batch item, for broadcasting against ``(B, H, W)`` maps.
+
+    Formed in float64 (as the official code forms ``Δ0``) and rounded once to ``like``'s dtype.
+
+    Args:
+        interval_ratio: ``r_k``.
+        scene: the :class:`SceneRange` (its ``interval`` is ``Δ0``, ``(B,)``).
+        like: a tensor whose dtype the result takes.
+        factor: a constant factor (e.g. ``D_k / 2`` for a half-width).
+
+    Returns:
+        ``(B, 1, 1)``.
+
+    Example:
+        >>> scene = SceneRange.from_depth_values(torch.linspace(1.0, 2.0, 4)[None])  # Δ0 = 0.25
+        >>> stage_interval(2.0, scene, torch.zeros(1), factor=4.0).flatten()
+        tensor([2.])
+    """
     return (factor * interval_ratio * scene.interval.double()).to(like.dtype).view(-1, 1, 1)
 
 
@@ -147,10 +187,34 @@ class DepthRangeSampler(nn.Module, abc.ABC):
         needs_uncertainty: whether the previous stage must carry a REM uncertainty ``C``.
         config_fields: constructor arguments that :class:`mvsblocks.models.DDRNetConfig` fields supply,
             ``{argument: config field}``.
+
+    A subclass takes ``num_hypotheses`` first; :func:`mvsblocks.ranges.make_sampler` also passes
+    ``interval_ratio`` and ``clamp`` when its constructor takes them, and its other keyword arguments
+    come from ``DDRNetConfig.sampler_options`` (see :meth:`option_names`).
     """
 
     needs_uncertainty: ClassVar[bool] = False
     config_fields: ClassVar[Mapping[str, str]] = {}
+    #: the arguments every stage's sampler gets from the model config, not from ``sampler_options``
+    STAGE_ARGUMENTS: ClassVar[frozenset[str]] = frozenset({"num_hypotheses", "interval_ratio", "clamp"})
+
+    @classmethod
+    def option_names(cls) -> frozenset[str]:
+        """The sampler's own keyword options: its constructor arguments beyond :attr:`STAGE_ARGUMENTS`."""
+        parameters = inspect.signature(cls.__init__).parameters
+        kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+        return frozenset(
+            name for name, p in parameters.items() if p.kind in kinds and name not in cls.STAGE_ARGUMENTS | {"self"}
+        )
+
+    @classmethod
+    def config_preset(cls, num_stages: int) -> Mapping[str, Any]:
+        """The :class:`mvsblocks.models.DDRNetConfig` values this sampler implies for the fields left unset.
+
+        The default is no refined loss (``refined_loss_weights=()``): only a range learned from the
+        previous stage has a use for it. :class:`mvsblocks.ranges.LearnedRange` presets DDR-Net's ``β``.
+        """
+        return {"refined_loss_weights": ()}
 
     def __init__(self, num_hypotheses: int) -> None:
         super().__init__()

@@ -17,7 +17,7 @@ Example:
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import ClassVar, Optional
+from typing import Any, ClassVar, Optional
 
 import torch
 
@@ -170,6 +170,13 @@ class LearnedRange(RelativeRange):
 
     needs_uncertainty = True
     config_fields: ClassVar[Mapping[str, str]] = {"lam": "range_lambda", "scale": "range_scale"}
+    #: DDR-Net's β (paper Eq. 8) of the stages that pass a range on
+    REFINED_LOSS_WEIGHTS: ClassVar[tuple[float, ...]] = (3.0, 0.0)
+
+    @classmethod
+    def config_preset(cls, num_stages: int) -> Mapping[str, Any]:
+        """DDR-Net's ``β = (3, 0)``, cut to the ``num_stages - 1`` stages that pass a range on."""
+        return {"refined_loss_weights": cls.REFINED_LOSS_WEIGHTS[: max(num_stages - 1, 0)]}
 
     def __init__(
         self,

@@ -35,9 +35,7 @@ class SceneRange(NamedTuple):
     sweep_max: torch.Tensor
 
     @classmethod
-    def from_depth_values(
-        cls, depth_values: torch.Tensor, first_item_only: bool = False, *, check_values: bool = True
-    ) -> SceneRange:
+    def from_depth_values(cls, depth_values: torch.Tensor, first_item_only: bool = False) -> SceneRange:
         """Bounds and ``Δ0 = (d[-1] - d[0]) / D0`` from ``depth_values (B, D0)``.
 
         Args:
@@ -45,9 +43,10 @@ class SceneRange(NamedTuple):
             first_item_only: reproduce the official code, which takes ``Δ0`` and the clamp bounds from
                 batch item 0 (wrong when the items have different ranges); the default is per item.
                 The first stage's sweep is per item either way, as in the official code.
-            check_values: check that the values are finite, positive and increasing (shapes are always
-                checked); callers that validated them once, such as :class:`mvsblocks.models.DDRNet`,
-                skip it.
+
+        Raises:
+            ValueError: a shape other than ``(B >= 1, D0 >= 2)``, or values that are not finite, positive
+                and strictly increasing.
 
         Example:
             >>> SceneRange.from_depth_values(torch.tensor([[1.0, 2.0, 3.0, 4.0]])).interval
@@ -59,9 +58,14 @@ class SceneRange(NamedTuple):
             raise ValueError(
                 f"`depth_values` must hold B >= 1 rows of D0 >= 2 planes, got shape {tuple(depth_values.shape)}"
             )
-        if check_values:
-            check_positive(depth_values, "depth_values")
-            check_increasing(depth_values, "depth_values")
+        check_positive(depth_values, "depth_values")
+        check_increasing(depth_values, "depth_values")
+        return cls.from_checked(depth_values, first_item_only)
+
+    @classmethod
+    def from_checked(cls, depth_values: torch.Tensor, first_item_only: bool = False) -> SceneRange:
+        """:meth:`from_depth_values` without its checks, for a caller that checked the values once at its
+        boundary (as :class:`mvsblocks.models.DDRNet` does, with one device sync per forward)."""
         values = depth_values[:1].expand_as(depth_values) if first_item_only else depth_values
         lo, hi = values[:, 0], values[:, -1]
         interval = (hi.double() - lo.double()) / depth_values.shape[1]

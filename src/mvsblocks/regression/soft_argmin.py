@@ -7,8 +7,7 @@ Convention:
 
 from __future__ import annotations
 
-import warnings
-from typing import NamedTuple, Optional, Union
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -18,7 +17,7 @@ from mvsblocks._checks import check_choice, check_dim_size, check_floating, chec
 from mvsblocks.option_checks import check_number
 from mvsblocks.regression.confidence import photometric_confidence
 
-__all__ = ["INPUTS", "SoftArgmin", "SoftArgminOutput", "depth_regression", "soft_argmin", "soft_argmin_from_cost"]
+__all__ = ["INPUTS", "SoftArgmin", "SoftArgminOutput", "depth_regression", "soft_argmin"]
 
 #: what a :class:`SoftArgmin` input volume holds: softmax(x), softmax(-x), or already probabilities
 INPUTS = ("logits", "cost", "probability")
@@ -121,28 +120,6 @@ def depth_regression(
     return SoftArgminOutput(_expected(probability, hypotheses), photometric_confidence(probability), probability)
 
 
-def soft_argmin_from_cost(cost: torch.Tensor, hypotheses: torch.Tensor, *, logits: bool = True) -> SoftArgminOutput:
-    """Deprecated: use ``depth_regression(cost, hypotheses, input="logits" | "cost")``."""
-    warnings.warn(
-        'soft_argmin_from_cost is deprecated; use depth_regression(volume, hypotheses, input="logits" or "cost")',
-        DeprecationWarning,
-        stacklevel=2,
-    )
-    return depth_regression(cost, hypotheses, "logits" if logits else "cost")
-
-
-def _legacy_input(from_logits: Optional[bool], logits: Optional[bool]) -> str:
-    warnings.warn(
-        "SoftArgmin(from_logits=..., logits=...) is deprecated; "
-        'use SoftArgmin(input="logits" | "cost" | "probability")',
-        DeprecationWarning,
-        stacklevel=3,
-    )
-    if from_logits is False:
-        return "probability"
-    return "cost" if logits is False else "logits"
-
-
 class SoftArgmin(nn.Module):
     """Soft-argmin regression with photometric confidence (module form of :func:`depth_regression`).
 
@@ -162,19 +139,10 @@ class SoftArgmin(nn.Module):
         (torch.Size([2, 4, 5]), torch.Size([2, 4, 5]))
     """
 
-    def __init__(
-        self,
-        input: Union[str, bool] = "logits",
-        *,
-        from_logits: Optional[bool] = None,
-        logits: Optional[bool] = None,
-        temperature: float = 1.0,
-    ) -> None:
+    def __init__(self, input: str = "logits", *, temperature: float = 1.0) -> None:
         super().__init__()
-        if isinstance(input, bool):  # the 0.1 positional form SoftArgmin(from_logits)
-            from_logits, input = input, "logits"
-        if from_logits is not None or logits is not None:
-            input = _legacy_input(from_logits, logits)
+        if not isinstance(input, str):
+            raise TypeError(f"`input` must be one of {INPUTS}, got {input!r} ({type(input).__name__})")
         _check_input(input, temperature)
         self.input = input
         self.temperature = float(temperature)
