@@ -72,7 +72,8 @@ def setting(
     """A dataclass field with its help text, choices and command-line flag.
 
     Args:
-        default: the default value (immutable: tuples, numbers, strings, frozen dataclasses).
+        default: the default value (immutable: tuples, numbers, strings, frozen dataclasses; a mapping is
+            copied for each instance).
         help: one sentence for ``--help``, the docs and the class docstring. For a nested settings
             dataclass, the description of its group of flags.
         choices: allowed values, or a callable returning them (read when validating, so registries that
@@ -90,6 +91,8 @@ def setting(
     metadata[_GROUP] = group
     if dataclasses.is_dataclass(default) and not isinstance(default, type):
         return dataclasses.field(default_factory=lambda: default, metadata=metadata)
+    if isinstance(default, Mapping):  # a fresh dict per instance
+        return dataclasses.field(default_factory=lambda: dict(default), metadata=metadata)
     return dataclasses.field(default=default, metadata=metadata)
 
 
@@ -259,11 +262,6 @@ def _kwargs(cls: type, values: Mapping[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def _built(cls: type[T], values: Mapping[str, Any]) -> T:
-    """``cls`` built from a nested dict of checked values (:func:`_plain_values`), nested classes first."""
-    return cls(**_kwargs(cls, values))
-
-
 def coerce_fields(cls: type, values: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
     """Check and convert ``values`` into keyword arguments of dataclass ``cls`` (nested ones built).
 
@@ -282,7 +280,7 @@ def from_plain(cls: type[T], values: Mapping[str, Any], source: str = "config") 
         ValueError: not an object, unknown keys (a nested field's key at the top level names the nested
             form to write), wrong types, or values the dataclass itself rejects.
     """
-    return _built(cls, check_plain(cls, values, source))
+    return cls(**_kwargs(cls, check_plain(cls, values, source)))
 
 
 # ----------------------------------------------------------------------------------------- docs

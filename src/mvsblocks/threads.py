@@ -6,14 +6,15 @@ cores it may use only waits for the others. :func:`configure_threads` sets the p
 
 1. an explicit count (``mvsblocks --threads N``);
 2. nothing, when ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` is set: the user's choice, which torch read;
-3. at most :func:`available_cores`, the CPUs of ``os.sched_getaffinity`` (``os.cpu_count`` where that is
+3. at most the available cores, the CPUs of ``os.sched_getaffinity`` (``os.cpu_count`` where that is
    missing); a smaller count the program already chose (``torch.set_num_threads``) is kept.
 
 Example:
-    >>> available_cores() >= 1
-    True
-    >>> user_thread_variables({"OMP_NUM_THREADS": "4", "HOME": "/root"})
-    {'OMP_NUM_THREADS': '4'}
+    >>> import torch
+    >>> before = torch.get_num_threads()
+    >>> configure_threads(1), torch.get_num_threads()
+    (1, 1)
+    >>> _ = configure_threads(before)
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import os
 from collections.abc import Mapping
 from typing import Optional
 
-__all__ = ["THREAD_VARIABLES", "available_cores", "configure_threads", "user_thread_variables"]
+__all__ = ["THREAD_VARIABLES", "configure_threads"]
 
 logger = logging.getLogger(__name__)
 
@@ -31,7 +32,7 @@ logger = logging.getLogger(__name__)
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def available_cores() -> int:
+def _available_cores() -> int:
     """The number of CPUs this process may run on (its affinity mask), at least 1."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -39,7 +40,7 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def user_thread_variables(environ: Optional[Mapping[str, str]] = None) -> dict[str, str]:
+def _user_thread_variables(environ: Optional[Mapping[str, str]] = None) -> dict[str, str]:
     """The thread-count variables of :data:`THREAD_VARIABLES` that are set (non-empty) in ``environ``."""
     environ = os.environ if environ is None else environ
     return {name: environ[name] for name in THREAD_VARIABLES if environ.get(name, "").strip()}
@@ -57,11 +58,11 @@ def configure_threads(threads: Optional[int] = None, environ: Optional[Mapping[s
     if threads is not None:
         source = "--threads"
     else:
-        given = user_thread_variables(environ)
+        given = _user_thread_variables(environ)
         if given:
             logger.info("torch uses %d CPU thread(s), as %s asks", torch.get_num_threads(), _listed(given))
             return torch.get_num_threads()
-        threads, source = min(torch.get_num_threads(), available_cores()), "at most the cores this process may use"
+        threads, source = min(torch.get_num_threads(), _available_cores()), "at most the cores this process may use"
     if threads != torch.get_num_threads():
         torch.set_num_threads(threads)
     logger.info("torch uses %d CPU thread(s) (%s)", threads, source)
