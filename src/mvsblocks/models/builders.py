@@ -93,8 +93,7 @@ def build_stage(
     A REM follows every stage but the last when the sampler needs the uncertainty ``C``.
     """
     groups = config.groups[stage] if config.aggregation == "groupwise_correlation" else None
-    # the model validates its cameras and depth range once, at its boundary
-    cost = CostVolume(config.aggregation, groups, align_corners=config.align_corners, check_values=False)
+    cost = CostVolume(config.aggregation, groups, align_corners=config.align_corners)
     has_rem = config.uses_rem and stage < config.num_stages - 1 and rem_factory is not None
     rem = rem_factory(config.num_hypotheses[stage], stage) if has_rem else None
     return DepthStage(

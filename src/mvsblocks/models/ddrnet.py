@@ -47,6 +47,7 @@ from mvsblocks.nn.kernels import KERNEL_MODES, use_kernels
 from mvsblocks.ranges.sampler_base import PreviousStage
 from mvsblocks.ranges.scene import SceneRange
 from mvsblocks.settings import from_plain
+from mvsblocks.validation import checks
 
 __all__ = ["DDRNet", "shipped_weights"]
 
@@ -220,6 +221,12 @@ class DDRNet(nn.Module):
         rules = self._validate(imgs, depth_values)
         stage_proj, camera_rules = self._stage_projections(cameras, imgs)
         check_rules(camera_rules + rules)  # every value check of the call, one device sync
+        if torch.compiler.is_compiling():  # a trace runs no value check (mvsblocks.validation)
+            return self._run_stages(imgs, stage_proj, depth_values)
+        with checks(False):  # checked once above: the blocks' own value checks would sync again
+            return self._run_stages(imgs, stage_proj, depth_values)
+
+    def _run_stages(self, imgs: torch.Tensor, stage_proj: list[torch.Tensor], depth_values: torch.Tensor):
         geometry = sampling_dtype(imgs.dtype)  # float64 for float64 models, else float32
         stage_proj = [p.to(geometry) for p in stage_proj]
         dv = depth_values.to(geometry)
