@@ -1,4 +1,4 @@
-"""The names of :mod:`mvsblocks.validation` under their former private path.
+"""The names of :mod:`mvsblocks.validation` under the private path ``mvsblocks._checks``.
 
 Kept only while modules of the package still import ``mvsblocks._checks``; new code imports
 :mod:`mvsblocks.validation`. Same objects, no copies.

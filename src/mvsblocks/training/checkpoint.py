@@ -205,7 +205,7 @@ def read_training_checkpoint(
     """Read a checkpoint written by the trainer (``weights_only=True``), verify it and check it can be resumed.
 
     ``path`` may be a run folder: its latest checkpoint is read. ``mmap=True`` maps the tensors instead
-    of reading them (a legacy, non-zip file, ``torch.save(..., _use_new_zipfile_serialization=False)``,
+    of reading them (a non-zip file, ``torch.save(..., _use_new_zipfile_serialization=False)``,
     cannot be mapped: it is read whole). The ``sha256`` checksum is verified (a checkpoint without one, from an older
     version, loads with a ``UserWarning``).
 
