@@ -3,12 +3,11 @@
 from mvsblocks.losses.clamp_refined import ClampRefinedDepthLoss, clamp_refined_depth
 from mvsblocks.losses.masked import masked_smooth_l1
 from mvsblocks.losses.multistage import MultiStageDepthLoss, cas_mvsnet_loss, refined_depths
-from mvsblocks.losses.numerics import accumulation_dtype, valid_depth_mask
+from mvsblocks.losses.numerics import valid_depth_mask
 
 __all__ = [
     "ClampRefinedDepthLoss",
     "MultiStageDepthLoss",
-    "accumulation_dtype",
     "cas_mvsnet_loss",
     "clamp_refined_depth",
     "masked_smooth_l1",

@@ -25,7 +25,7 @@ from mvsblocks.cost.volume import AGGREGATIONS
 from mvsblocks.ranges.registry import SAMPLERS, sampler_names
 from mvsblocks.settings import documented, field_choices, setting
 
-__all__ = ["CLAMP_POLICIES", "DDRNetConfig"]
+__all__ = ["DDRNetConfig"]
 
 CLAMP_POLICIES = ("always", "official", "never")
 

@@ -29,16 +29,7 @@ from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.models.ddrnet import DDRNet
 from mvsblocks.models.official_keys import official_to_library_keys
 
-__all__ = [
-    "GRID_SAMPLE",
-    "KINDS",
-    "MAX_HYPOTHESES",
-    "MAX_STAGES",
-    "MAX_WIDTH",
-    "detect_kind",
-    "load_official_checkpoint",
-    "official_config_for",
-]
+__all__ = ["detect_kind", "load_official_checkpoint", "official_config_for"]
 
 #: what :func:`load_official_checkpoint` accepts as ``kind``
 KINDS = ("auto", "ddrnet", "casmvsnet")
