@@ -14,17 +14,24 @@ from mvsblocks.data.io import write_eval_layout
 from mvsblocks.geometry import Cameras
 from mvsblocks.validation import ChoiceError
 
-OPTIONS = {"num_views": 3, "height": 32, "width": 64, "num_depth": 8}
+OPTIONS = {"num_views": 3, "height": 32, "width": 32, "num_depth": 16}
 
 
-def test_synthetic_items_in_both_forms_hold_the_same_cameras():
-    dict_form = SyntheticMVSDataset(2, seed=3, **OPTIONS)
-    camera_form = SyntheticMVSDataset(2, seed=3, **OPTIONS, camera_form="cameras")
-    item = camera_form[0]
+@pytest.fixture(scope="module")
+def items():
+    """Two synthetic items rendered in each form: ``{"casmvsnet": [...], "cameras": [...]}``."""
+    return {
+        form: [SyntheticMVSDataset(2, seed=3, **OPTIONS, camera_form=form)[i] for i in range(2)]
+        for form in ("casmvsnet", "cameras")
+    }
+
+
+def test_synthetic_items_in_both_forms_hold_the_same_cameras(items):
+    item = items["cameras"][0]
     assert isinstance(item["cameras"], Cameras) and "proj_matrices" not in item
     assert item["cameras"].intrinsics.shape == (1, 3, 3, 3) and item["cameras"].intrinsics.dtype == torch.float32
-    batch = collate_mvs([camera_form[0], camera_form[1]])
-    reference = default_collate([dict_form[0], dict_form[1]])
+    batch = collate_mvs(items["cameras"])
+    reference = default_collate(items["casmvsnet"])
     assert batch["cameras"].batch_size == 2
     torch.testing.assert_close(batch["imgs"], reference["imgs"], rtol=0, atol=0)
     converted = as_casmvsnet(batch)
@@ -36,19 +43,17 @@ def test_synthetic_items_in_both_forms_hold_the_same_cameras():
     torch.testing.assert_close(back.extrinsics, batch["cameras"].extrinsics, rtol=0, atol=0)
 
 
-def test_collate_mvs_of_the_dict_form_is_the_default_collate():
-    ds = SyntheticMVSDataset(2, seed=1, **OPTIONS)
-    ours, default = collate_mvs([ds[0], ds[1]]), default_collate([ds[0], ds[1]])
+def test_collate_mvs_of_the_dict_form_is_the_default_collate(items):
+    ours, default = collate_mvs(items["casmvsnet"]), default_collate(items["casmvsnet"])
     assert ours.keys() == default.keys()
     for stage in default["proj_matrices"]:
         assert torch.equal(ours["proj_matrices"][stage], default["proj_matrices"][stage])
 
 
-def test_a_data_loader_batches_cameras_with_collate_mvs():
-    ds = SyntheticMVSDataset(3, seed=2, **OPTIONS, camera_form="cameras")
-    batches = list(DataLoader(ds, batch_size=2, collate_fn=collate_mvs))
-    assert [b["cameras"].batch_size for b in batches] == [2, 1]
-    assert torch.equal(batches[1]["cameras"].intrinsics, ds[2]["cameras"].intrinsics)
+def test_a_data_loader_batches_cameras_with_collate_mvs(items):
+    batches = list(DataLoader(items["cameras"] * 2 + items["cameras"][:1], batch_size=2, collate_fn=collate_mvs))
+    assert [b["cameras"].batch_size for b in batches] == [2, 2, 1]
+    assert torch.equal(batches[2]["cameras"].intrinsics, items["cameras"][0]["cameras"].intrinsics)
 
 
 def test_the_folder_dataset_gives_cameras_at_the_image_resolution(tmp_path):
@@ -71,3 +76,16 @@ def test_an_unknown_camera_form_is_refused_naming_it(tmp_path):
     assert caught.value.argument == "camera_form"
     with pytest.raises(ValueError, match="camera_form"):
         MVSDataset(tmp_path, "eval", camera_form="projection")
+
+
+def test_the_network_gives_the_same_depth_from_either_form(items):
+    from mvsblocks.models import DDRNet, DDRNetConfig
+
+    batch = collate_mvs(items["cameras"])
+    torch.manual_seed(0)
+    model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).eval()
+    casmvsnet = as_casmvsnet(batch)
+    with torch.no_grad():
+        from_cameras = model(batch["imgs"], batch["cameras"], batch["depth_values"])
+        from_dict = model(casmvsnet["imgs"], casmvsnet["proj_matrices"], casmvsnet["depth_values"])
+    torch.testing.assert_close(from_cameras["depth"], from_dict["depth"], rtol=0, atol=0)
