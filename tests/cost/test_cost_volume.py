@@ -2,7 +2,8 @@ import pytest
 import torch
 
 from mvsblocks import CostVolume, cost_volume
-from mvsblocks.geometry import homography_warp
+from mvsblocks.geometry import Cameras, homography_warp
+from mvsblocks.nn import ConvNormAct3d
 from tests._helpers import intrinsics, proj, rotation_y, translation
 
 
@@ -98,6 +99,39 @@ def test_module_form():
     assert cv.out_channels(8) == 2
     out = cv(torch.rand(1, 2, 4, 8, 16), _rig(V=2), torch.tensor([[2.0]]))
     assert out.shape == (1, 2, 1, 8, 16)
+
+
+@pytest.mark.parametrize("aggregation", ["variance", "groupwise_correlation", "visible_variance"])
+@pytest.mark.parametrize("grad", [False, True])
+def test_cameras_give_the_numbers_of_the_projection_matrices(aggregation, grad):
+    """Oracle: the raw ``(B, V, 4, 4)`` form. ``Cameras`` at the features' resolution give the same bits."""
+    K = intrinsics(20.0, 7.5, 3.5).float().expand(2, 3, 3, 3)
+    E = torch.stack([rotation_y(0.05 * v) @ translation(-0.2 * v) for v in range(3)]).float().expand(2, 3, 4, 4)
+    cams = Cameras(K, E)
+    features = torch.rand(2, 3, 4, 8, 16, requires_grad=grad)
+    hyp = torch.tensor([[1.5, 2.0, 4.0]]).expand(2, 3)
+    groups = 2 if aggregation == "groupwise_correlation" else None
+    raw = cost_volume(features, cams.projection_matrices(), hyp, aggregation, groups)
+    assert torch.equal(cost_volume(features, cams, hyp, aggregation, groups), raw)
+    module = CostVolume(aggregation, groups)
+    assert torch.equal(module(features, cams, hyp), raw)
+    with torch.no_grad():
+        block = ConvNormAct3d(module.out_channels(4), 4).eval()
+        streamed = module.stream_first_block(features, cams, hyp, block)
+        assert torch.allclose(streamed, block(raw), atol=1e-5)
+    with pytest.raises(ValueError, match="`proj` has V=3"):
+        cost_volume(features[:, :2], cams, hyp)
+
+
+@pytest.mark.parametrize("aggregation", ["variance", "visible_variance", "view_weighted_variance"])
+def test_groups_are_refused_where_they_do_not_apply(aggregation):
+    with pytest.raises(ValueError, match=r"`groups` applies to aggregation='groupwise_correlation' only"):
+        CostVolume(aggregation, groups=4)
+    with pytest.raises(ValueError, match=r"`groups` applies to aggregation='groupwise_correlation' only"):
+        cost_volume(torch.rand(1, 2, 4, 8, 16), _rig(V=2), torch.ones(1, 2), aggregation, groups=4)
+    assert CostVolume(aggregation).groups is None
+    with pytest.raises(ValueError, match="`groups` must be"):
+        CostVolume("groupwise_correlation")
 
 
 @pytest.mark.parametrize(

@@ -3,7 +3,7 @@ import torch
 
 from mvsblocks.cost import cost_volume
 from mvsblocks.cost.fused import can_fuse_first_block, fused_cost_volume_block
-from mvsblocks.nn import ConvNormAct3d
+from mvsblocks.nn import ConvNormAct3d, set_kernels
 from tests.cost.test_cost_volume import _rig
 
 
@@ -42,9 +42,12 @@ def test_cost_volume_module_streams_a_declared_block_and_equals_the_whole_volume
     block = ConvNormAct3d(4, 6).double().eval()
     cv = CostVolume()
     with torch.no_grad():
+        assert not cv.can_stream_into(block)  # as built: the plain form builds whole volumes
+        set_kernels(cv, "fast")
         assert cv.can_stream_into(block)
         streamed = cv.stream_first_block(features, P, hypotheses, block)
         assert torch.allclose(streamed, block(cv(features, P, hypotheses)), atol=1e-12)
+        assert cv(features, P, hypotheses).is_contiguous(memory_format=torch.channels_last_3d)  # the fast layout
     assert not cv.can_stream_into(block)  # autograd on
     assert not cv.can_stream_into(torch.nn.Conv3d(4, 6, 3, padding=1))  # declares nothing
 

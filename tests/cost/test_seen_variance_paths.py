@@ -7,7 +7,8 @@ that volume must be their per-sample loop's (the naive references of their own t
 import pytest
 import torch
 
-from mvsblocks.cost import cost_volume, fused_cost_volume_block
+from mvsblocks.cost import cost_volume
+from mvsblocks.cost.fused import fused_cost_volume_block
 from mvsblocks.nn import ConvNormAct3d
 from tests.cost.test_view_weighted_variance import _naive_view_weighted
 from tests.cost.test_visible_variance import _naive_visible_variance, _wide_rig

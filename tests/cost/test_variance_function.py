@@ -6,16 +6,12 @@ import math
 import pytest
 import torch
 
-from mvsblocks.cost import (
-    PreparedCostVolume,
-    VarianceCostFunction,
-    cost_volume,
-    prepare_cost_volume,
-    variance_aggregation,
-    variance_cost_volume_autograd,
-)
-from mvsblocks.geometry import homography_grid, homography_warp, relative_projection
+from mvsblocks.cost import cost_volume, variance_aggregation
+from mvsblocks.cost.variance_function import VarianceCostFunction, variance_cost_volume_autograd
+from mvsblocks.cost.volume import PreparedCostVolume, prepare_cost_volume
+from mvsblocks.geometry import homography_warp
 from mvsblocks.geometry.homography import sample_source_view
+from mvsblocks.geometry.homography_grid import homography_grid, relative_projection
 from tests._helpers import intrinsics, proj, rotation_y, translation
 
 H, W = 5, 6
@@ -75,7 +71,7 @@ def test_gradcheck_of_the_training_cost_volume(kind):
     torch.manual_seed(0)
     features = torch.rand(1, 3, 2, H, W, dtype=torch.float64, requires_grad=True)
     assert cost_volume(features, P, hyp).grad_fn.name() == "VarianceCostFunctionBackward"
-    assert torch.autograd.gradcheck(lambda f: cost_volume(f, P, hyp, check_values=False), (features,))
+    assert torch.autograd.gradcheck(lambda f: cost_volume(f, P, hyp), (features,))
 
 
 @pytest.mark.parametrize("kind", ["planes", "per_pixel"])

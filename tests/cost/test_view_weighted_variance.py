@@ -11,13 +11,8 @@ import math
 import pytest
 import torch
 
-from mvsblocks.cost import (
-    VIEW_TEMPERATURE,
-    CostVolume,
-    cost_volume,
-    prepare_cost_volume,
-    view_weighted_variance_aggregation,
-)
+from mvsblocks.cost import VIEW_TEMPERATURE, CostVolume, cost_volume, view_weighted_variance_aggregation
+from mvsblocks.cost.volume import prepare_cost_volume
 from mvsblocks.models import DDRNet, DDRNetConfig
 from tests.cost.test_cost_volume import _rig
 from tests.cost.test_visible_variance import _integer_disparity_scene, _naive_over_seen_views, _wide_rig

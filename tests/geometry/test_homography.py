@@ -3,7 +3,13 @@ import math
 import pytest
 import torch
 
-from mvsblocks.geometry import DifferentiableHomography, homography_warp, homography_warp_with_mask
+from mvsblocks.geometry import (
+    Cameras,
+    DifferentiableHomography,
+    HomographyWarpOutput,
+    homography_warp,
+    homography_warp_with_mask,
+)
 from tests._helpers import intrinsics, proj, rotation_y, translation
 
 
@@ -158,20 +164,41 @@ def test_module_matches_function():
     assert torch.equal(out.warped, reference.warped) and torch.equal(out.mask, reference.mask)
 
 
-def test_each_warp_function_returns_one_type_and_return_mask_is_deprecated():
+def test_each_warp_function_returns_one_type_and_return_mask_is_gone():
     K, E_ref, E_src = _pair()
     P_src, P_ref = proj(K, E_src)[None].float(), proj(K, E_ref)[None].float()
     x, hyp = torch.rand(1, 3, 12, 16), torch.tensor([[2.0, 4.0]])
     assert isinstance(homography_warp(x, P_src, P_ref, hyp), torch.Tensor)
-    new = homography_warp_with_mask(x, P_src, P_ref, hyp)
-    with pytest.warns(DeprecationWarning, match="homography_warp_with_mask"):
-        old = homography_warp(x, P_src, P_ref, hyp, return_mask=True)
-    assert torch.equal(old.warped, new.warped) and torch.equal(old.mask, new.mask)
-    with pytest.warns(DeprecationWarning, match="with_mask"):
-        module = DifferentiableHomography(return_mask=True)
-    assert torch.equal(module(x, P_src, P_ref, hyp).mask, new.mask)
+    assert isinstance(homography_warp_with_mask(x, P_src, P_ref, hyp), HomographyWarpOutput)
+    with pytest.raises(TypeError, match="return_mask"):
+        homography_warp(x, P_src, P_ref, hyp, return_mask=True)
+    with pytest.raises(TypeError, match="return_mask"):
+        DifferentiableHomography(return_mask=True)
     with pytest.raises(TypeError):
-        DifferentiableHomography(True)  # keyword-only: the 0.1 positional `return_mask` cannot be misread
+        DifferentiableHomography(True)  # keyword-only settings
+
+
+def test_cameras_give_the_numbers_of_the_projection_matrices():
+    """Oracle: the raw form. ``Cameras`` of one view each, in every warp entry point, give the same bits."""
+    K, E_ref, E_src = _pair(angle=0.1)
+    cams = Cameras(K.float().expand(2, 2, 3, 3), torch.stack([E_ref, E_src]).float().expand(2, 2, 4, 4))
+    P = cams.projection_matrices()
+    src_cam, ref_cam = cams.select_views([1]), cams.select_views([0])
+    x, hyp = torch.rand(2, 3, 12, 16), torch.tensor([[2.0, 4.0, 9.0]]).expand(2, 3)
+    raw = homography_warp(x, P[:, 1], P[:, 0], hyp)
+    assert torch.allclose(P[0, 1].double(), proj(K, E_src), atol=1e-5)
+    assert torch.equal(homography_warp(x, src_cam, ref_cam, hyp), raw)
+    assert torch.equal(homography_warp(x, src_cam, P[:, 0], hyp), raw)  # the forms mix
+    masked = homography_warp_with_mask(x, src_cam, ref_cam, hyp)
+    expected = homography_warp_with_mask(x, P[:, 1], P[:, 0], hyp)
+    assert torch.equal(masked.warped, expected.warped) and torch.equal(masked.mask, expected.mask)
+    module = DifferentiableHomography()
+    assert torch.equal(module(x, src_cam, ref_cam, hyp), raw)
+    assert torch.equal(module.with_mask(x, src_cam, ref_cam, hyp).mask, expected.mask)
+    with pytest.raises(ValueError, match=r"`src_proj` as Cameras must hold one view.*V=2"):
+        homography_warp(x, cams, ref_cam, hyp)
+    with pytest.raises(ValueError, match="`ref_proj` has B=2"):
+        homography_warp(x[:1], Cameras(K[None, None].float(), E_src[None, None].float()), ref_cam, hyp[:1])
 
 
 def test_half_pixel_compatibility_mode_differs_by_half_a_pixel():

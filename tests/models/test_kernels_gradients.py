@@ -8,7 +8,7 @@ from torch.utils.data import default_collate
 
 from mvsblocks.data import SyntheticMVSDataset
 from mvsblocks.models import DDRNet, DDRNetConfig
-from mvsblocks.nn import CostRegularizer3d, FeaturePyramid, use_kernels
+from mvsblocks.nn import CostRegularizer3d, FeaturePyramid
 from mvsblocks.nn.onednn import OneDnnConvolution
 from mvsblocks.ranges import RangeEstimationModule
 
@@ -26,17 +26,21 @@ def _smooth_ddrnet(config: DDRNetConfig) -> DDRNet:
         config,
         feature_net=FeaturePyramid(config.feature_channels, config.num_stages, act_layer=act),
         regularizer_factory=lambda c, k: CostRegularizer3d(c, config.regularizer_channels[k], act_layer=act),
-        rem_factory=lambda d, k: RangeEstimationModule(d, config.rem_channels, config.rem_plain_last, act_layer=act),
+        rem_factory=(
+            (lambda d, k: RangeEstimationModule(d, config.rem_channels, config.rem_plain_last, act_layer=act))
+            if config.uses_rem
+            else None  # a sampler without REM takes no rem_factory
+        ),
     )
 
 
 def _step_gradients(model, mode, batch):
     """One whole training step's parameter gradients (forward, DDR loss, backward) under ``mode``."""
     model.zero_grad(set_to_none=True)
-    with use_kernels(mode):
-        out = model(batch["imgs"], batch["proj_matrices"], batch["depth_values"])
-        loss, _ = model.loss()(out, batch["depth"], batch["mask"])
-        loss.backward()
+    model.set_kernels(mode)
+    out = model(batch["imgs"], batch["proj_matrices"], batch["depth_values"])
+    loss, _ = model.loss()(out, batch["depth"], batch["mask"])
+    loss.backward()
     return {name: p.grad.clone() for name, p in model.named_parameters() if p.grad is not None}
 
 

@@ -1,13 +1,12 @@
-"""The fast kernel policy (streamed cost volume, oneDNN, channels-last, folded BN) equals the plain one."""
-
-import warnings
+"""The fast kernels (streamed cost volume, oneDNN, channels-last, folded BN) equal the plain modules."""
 
 import pytest
 import torch
 
 from mvsblocks.cost import CostVolume
 from mvsblocks.models import DDRNet, DDRNetConfig
-from mvsblocks.nn import use_kernels
+from mvsblocks.nn import set_kernels
+from mvsblocks.nn.kernels import OneDnnConv2d, OneDnnConv3d
 from tests.models._toy import toy_inputs
 
 _KERNELS = ("_convolution_pointwise", "_convolution_transpose_pointwise")
@@ -61,23 +60,25 @@ def test_plain_uses_no_onednn_call_and_no_streaming(monkeypatch):
         out = model(imgs, cams, dv)
     assert torch.isfinite(out.depth).all()
     assert calls == [] and streamed == []
-    model.set_kernels(None)  # back to the ambient policy, fast by default
+    model.set_kernels("fast")
     with torch.inference_mode():
         model(imgs, cams, dv)
-    assert len(streamed) == 3
-    calls.clear()
-    with torch.inference_mode(), use_kernels("plain"):  # the ambient policy, for models that follow it
-        model(imgs, cams, dv)
-    assert calls == []
+    assert len(streamed) == 3 and set(calls) == set(_KERNELS)
 
 
-def test_pinned_mode_overrides_the_ambient_one(monkeypatch):
-    model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8))).eval().set_kernels("fast")
-    calls, _ = _record(monkeypatch)
-    imgs, cams, dv = toy_inputs(V=2, H=32, W=32)
-    with torch.inference_mode(), use_kernels("plain"):
-        model(imgs, cams, dv)
-    assert calls
+def test_a_new_model_is_fast_and_the_conversion_keeps_the_state_dict():
+    model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8)))
+    assert model.kernels == "fast" and type(model.feature.out1) is OneDnnConv2d
+    assert type(model.stages[0].regularizer.conv0.conv) is OneDnnConv3d
+    assert model.stages[0].cost_volume.kernels == "fast" and model.stages[0].regularizer.kernels == "fast"
+    state = model.state_dict()
+    params = [id(p) for p in model.parameters()]
+    model.set_kernels("plain")
+    assert type(model.feature.out1) is torch.nn.Conv2d and model.stages[0].regularizer.kernels == "plain"
+    assert [id(p) for p in model.parameters()] == params
+    assert list(model.state_dict()) == list(state)
+    assert all(torch.equal(v, state[k]) for k, v in model.state_dict().items())
+    assert set_kernels(model, "fast") is model
 
 
 def test_training_never_streams_but_uses_onednn(monkeypatch):
@@ -91,11 +92,9 @@ def test_training_never_streams_but_uses_onednn(monkeypatch):
     assert all(p.grad is not None for p in model.feature.parameters())
 
 
-def test_set_kernels_rejects_unknown_modes_and_deprecated_alias_maps():
+def test_set_kernels_rejects_unknown_modes():
     model = DDRNet(DDRNetConfig(num_hypotheses=(16, 8, 8)))
     with pytest.raises(ValueError, match="mode"):
         model.set_kernels("turbo")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        assert model.set_lean_inference(False).kernels == "plain"
-    assert any(issubclass(w.category, DeprecationWarning) for w in caught)
+    with pytest.raises(ValueError, match="mode"):
+        model.set_kernels(None)

@@ -9,10 +9,10 @@ from mvsblocks.nn import (
     ConvTransposeNormAct3d,
     CostRegularizer3d,
     FeaturePyramid,
-    layers,
-    use_kernels,
+    set_kernels,
 )
-from mvsblocks.nn.kernels import apply_conv, conv_backend
+from mvsblocks.nn import kernels as kernel_module
+from mvsblocks.nn.kernels import OneDnnConv2d, OneDnnConv3d, OneDnnConvTranspose3d, apply_conv, kernels_of
 from tests.data.reference import official_shapes
 
 
@@ -60,15 +60,14 @@ def test_folded_batchnorm_equals_conv_then_bn(cls, shape):
     reference = block.double()
     with torch.no_grad():
         expected = reference.act(reference.bn(reference.conv(x.double())))  # the unfolded float64 oracle
-    block.float()
+    set_kernels(block.float(), "fast")
+    assert block.kernels == "fast" and block.folds()
     with torch.no_grad():
-        assert block.can_fold(x)
         folded = block(x)
-        with use_kernels("plain"):
-            assert not block.can_fold(x)  # plain never folds
     assert torch.allclose(folded.double(), expected, atol=1e-5)
     block.train()
-    assert not block.can_fold(x)  # batch statistics cannot be folded
+    assert not block.folds()  # batch statistics cannot be folded
+    assert set_kernels(block, "plain").kernels == "plain" and kernels_of(block) == "plain"
 
 
 @pytest.mark.parametrize("shape", [(1, 8, 8, 16, 24), (1, 8, 8, 64, 16)])  # the second: conv11 in 4 row bands
@@ -78,39 +77,78 @@ def test_onednn_path_equals_default_path(shape):
     _randomise_bn(net)
     x = torch.rand(*shape)
     with torch.no_grad():
-        with use_kernels("plain"):
-            expected = net(x)
-        assert conv_backend(x, net.conv0.conv.weight) == "onednn"
+        expected = net(x)  # as built: the plain modules
+        set_kernels(net, "fast")
+        assert type(net.conv0.conv) is OneDnnConv3d and type(net.conv11.conv) is OneDnnConvTranspose3d
+        assert type(net.prob) is OneDnnConv3d and net.kernels == "fast"
         fast = net(x)
     assert torch.allclose(fast, expected, atol=1e-4, rtol=1e-4)
 
 
-def test_grad_path_uses_onednn_with_autograd():
+def test_conversion_keeps_parameters_state_dict_and_training():
+    """Oracle: the plain module. The fast form has the same parameter objects, keys and gradients."""
+    torch.manual_seed(0)
+    net = FeaturePyramid()
+    params = [id(p) for p in net.parameters()]
+    image = torch.rand(2, 3, 32, 32)
+    plain_grads = torch.autograd.grad(sum(f.square().mean() for f in net(image)), list(net.parameters()))
+    net.eval()  # the running statistics stay as they are from here
+    state = {k: v.clone() for k, v in net.state_dict().items()}
+    set_kernels(net, "fast")
+    assert type(net.out1) is OneDnnConv2d and type(net.conv0[0].conv) is OneDnnConv2d
+    assert [id(p) for p in net.parameters()] == params
+    assert net.state_dict().keys() == state.keys()
+    assert all(torch.equal(v, state[k]) for k, v in net.state_dict().items())
+    net.train()
+    fast_grads = torch.autograd.grad(sum(f.square().mean() for f in net(image)), list(net.parameters()))
+    net.eval()
+    state = {k: v.clone() for k, v in net.state_dict().items()}
+    for a, b in zip(fast_grads, plain_grads):
+        assert torch.allclose(a, b, rtol=1e-4, atol=1e-6)
+    copy = FeaturePyramid()
+    set_kernels(copy.eval(), "fast").load_state_dict(net.state_dict())  # round-trips between the forms
+    assert all(torch.equal(v, state[k]) for k, v in copy.state_dict().items())
+    with torch.no_grad():
+        assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(copy(image), net(image)))
+
+
+def test_moving_off_float32_gives_back_the_plain_kernels_and_bad_modes_are_refused():
+    block = set_kernels(ConvNormAct3d(2, 4), "fast")
+    assert type(block.conv) is OneDnnConv3d
+    block.double()
+    assert type(block.conv) is nn.Conv3d  # oneDNN's twin is float32-only
+    assert type(set_kernels(block, "fast").conv) is nn.Conv3d  # float64 stays on PyTorch's kernel
+    with pytest.raises(ValueError, match="mode"):
+        set_kernels(block, "turbo")
+    with pytest.raises(TypeError, match="module"):
+        set_kernels(torch.rand(1), "fast")
+
+
+def test_grad_path_uses_onednn_with_autograd(monkeypatch):
     block = ConvNormAct2d(3, 4)
     x = torch.rand(2, 3, 8, 8, requires_grad=True)
-    assert conv_backend(x, block.conv.weight) == "onednn_autograd"
-    with torch.no_grad():
-        assert conv_backend(x, block.conv.weight) == "onednn"
-    with use_kernels("plain"):
-        assert conv_backend(x, block.conv.weight) == "default"
-    out = block(x)
-    out.sum().backward()
-    assert block.conv.weight.grad is not None and x.grad is not None
+    expected = torch.autograd.grad(block(x).sum(), (x, block.conv.weight))  # oracle: the plain block
+    calls = []
+    kernel = torch.ops.mkldnn._convolution_pointwise
+    monkeypatch.setattr(torch.ops.mkldnn, "_convolution_pointwise", lambda *a: calls.append(1) or kernel(*a))
+    set_kernels(block, "fast")
+    got = torch.autograd.grad(block(x).sum(), (x, block.conv.weight))
+    assert calls and all(torch.allclose(a, b, rtol=1e-4, atol=1e-5) for a, b in zip(got, expected))
 
 
 @pytest.mark.parametrize("mode", ["fast", "plain"])
 @pytest.mark.parametrize("cls", [ConvNormAct3d, ConvTransposeNormAct3d])
-def test_bfloat16_3d_weight_gradients_equal_float32_ones(cls, mode):
+def test_bfloat16_3d_weight_gradients_equal_float32_ones(cls, mode, monkeypatch):
     """Depth 2 with 32 channels: a shape where PyTorch's own bfloat16 weight gradient is wrong (1e35).
 
     Oracle: the same bfloat16 values convolved in float32 by ``torch.nn.functional`` directly.
     """
     torch.manual_seed(0)
-    block = cls(32, 32, norm_layer=None, act_layer=None).bfloat16()
+    block = set_kernels(cls(32, 32, norm_layer=None, act_layer=None).bfloat16(), mode)
     x = torch.randn(1, 32, 2, 8, 8).bfloat16()
-    with use_kernels(mode):
-        assert conv_backend(x, block.conv.weight) == "float32_upcast"
-        y = block(x)
+    upcasts = _record_upcasts(monkeypatch)
+    y = block(x)
+    assert upcasts == [True]
     grad = (torch.randn(y.shape) * 1e-3).bfloat16()
     y.backward(grad)
     weight = block.conv.weight.detach().float().requires_grad_()
@@ -121,28 +159,32 @@ def test_bfloat16_3d_weight_gradients_equal_float32_ones(cls, mode):
     scale = weight.grad.abs().max()
     assert (block.conv.weight.grad.float() - weight.grad).abs().max() <= 1e-2 * scale
     with torch.no_grad():  # no gradient wanted: PyTorch's kernel
-        assert conv_backend(x, block.conv.weight) == "default"
+        block(x)
+    assert upcasts == [True, False]
+
+
+def _record_upcasts(monkeypatch) -> list[bool]:
+    """Record, for every library convolution on PyTorch's kernel, whether it takes the bfloat16 upcast."""
+    upcasts: list[bool] = []
+    decide = kernel_module._bfloat16_3d_weight_grad
+    monkeypatch.setattr(
+        kernel_module, "_bfloat16_3d_weight_grad", lambda x, w: upcasts.append(decide(x, w)) or decide(x, w)
+    )
+    return upcasts
 
 
 @pytest.mark.parametrize("padding_mode", ["reflect", "replicate", "circular"])
-def test_padded_modes_take_the_kernel_policy(padding_mode, monkeypatch):
-    """A reflect/replicate/circular block pads by ``F.pad`` and then follows the policy (the bfloat16 fix too).
+def test_padded_modes_take_the_kernels(padding_mode, monkeypatch):
+    """A reflect/replicate/circular block pads by ``F.pad`` and then takes its kernel (the bfloat16 fix too).
 
     Oracle: ``F.pad`` in the mode, then ``F.conv3d`` in float32 on the same bfloat16 values.
     """
     torch.manual_seed(0)
     block = ConvNormAct3d(32, 32, norm_layer=None, act_layer=None, padding_mode=padding_mode).bfloat16()
     x = torch.randn(1, 32, 2, 8, 8).bfloat16()
-    backends = []
-    policy = layers.conv_forward
-
-    def recording(conv, x, *args, **kwargs):
-        backends.append(conv_backend(x, conv.weight))
-        return policy(conv, x, *args, **kwargs)
-
-    monkeypatch.setattr(layers, "conv_forward", recording)
+    upcasts = _record_upcasts(monkeypatch)
     y = block(x)
-    assert backends == ["float32_upcast"]  # PyTorch's own bfloat16 weight gradient is wrong for some shapes
+    assert upcasts == [True]  # PyTorch's own bfloat16 weight gradient is wrong for some shapes
     grad = (torch.randn(y.shape) * 1e-3).bfloat16()
     y.backward(grad)
     weight = block.conv.weight.detach().float().requires_grad_()
@@ -152,9 +194,11 @@ def test_padded_modes_take_the_kernel_policy(padding_mode, monkeypatch):
     assert (block.conv.weight.grad.float() - weight.grad).abs().max() <= 1e-2 * weight.grad.abs().max()
     conv = torch.nn.Conv2d(3, 4, 3, padding="same", padding_mode=padding_mode)  # float32: nn.Conv2d is the oracle
     image = torch.rand(2, 3, 7, 9)
-    for mode in ("fast", "plain"):
-        with use_kernels(mode), torch.no_grad():
-            assert torch.allclose(apply_conv(conv, image), conv(image), atol=1e-5)
+    with torch.no_grad():
+        expected = conv(image)
+        for mode in ("fast", "plain"):
+            assert torch.allclose(apply_conv(set_kernels(conv, mode), image), expected, atol=1e-5)
+            assert torch.allclose(conv(image), expected, atol=1e-5)
 
 
 @pytest.mark.parametrize("height", [1, 2, 5])
@@ -166,8 +210,8 @@ def test_row_bands_of_the_transposed_block_equal_its_forward(height):
     block.eval()
     x = torch.randn(1, 4, 2, height, 5)
     with torch.no_grad():
-        with use_kernels("plain"):
-            whole = block(x)  # the oracle: PyTorch's own transposed convolution of the whole volume
+        whole = block(x)  # the oracle: PyTorch's own transposed convolution of the whole volume
+        set_kernels(block, "fast")
         for start in range(0, 2 * height, 2):
             for stop in range(start + 2, 2 * height + 1, 2):
                 part = block.forward_rows(x, start, stop)
@@ -182,6 +226,6 @@ def test_nan_inputs_stay_nan_on_every_kernel_path(mode):
     net = CostRegularizer3d(4).eval()
     x = torch.rand(1, 4, 8, 16, 16)
     x[0, 0, 4, 8, 8] = float("nan")
-    with torch.no_grad(), use_kernels(mode):
-        assert torch.isnan(net(x)).any()
-        assert torch.isnan(ConvNormAct2d(4, 4).eval()(x[:, :, 4])).any()
+    with torch.no_grad():
+        assert torch.isnan(set_kernels(net, mode)(x)).any()
+        assert torch.isnan(set_kernels(ConvNormAct2d(4, 4).eval(), mode)(x[:, :, 4])).any()

@@ -6,7 +6,7 @@ reference features ``(B, C, 1, H, W)`` broadcast over depth, so neither all ``V`
 
 With ``inplace=True`` (used when autograd is off) the warped volumes are consumed in place and the
 result is written into ``out``; otherwise every operation is out-of-place and differentiable. (In
-training the cost volume builds the variance with :class:`mvsblocks.cost.VarianceCostFunction`, which
+training the cost volume builds the variance with :class:`mvsblocks.cost.variance_function.VarianceCostFunction`, which
 reproduces the out-of-place formula in place and differentiates it by hand.)
 """
 

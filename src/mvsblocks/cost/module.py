@@ -7,10 +7,11 @@ from typing import Optional
 import torch
 from torch import nn
 
-from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.cost.fused import can_fuse_first_block, fused_cost_volume_block
+from mvsblocks.cost.inputs import ProjectionLike, as_projection_matrices, check_groups
 from mvsblocks.cost.volume import AGGREGATIONS, PER_CHANNEL_AGGREGATIONS, cost_volume, validate_cost_inputs
 from mvsblocks.interfaces import DepthLocalBlock
+from mvsblocks.validation import check_choice
 
 __all__ = ["CostVolume"]
 
@@ -24,16 +25,18 @@ class CostVolume(nn.Module):
             :func:`~mvsblocks.cost.visible_variance_aggregation`) or ``"view_weighted_variance"`` (the
             same with each seeing view weighted by its match, see
             :func:`~mvsblocks.cost.view_weighted_variance_aggregation`).
-        groups: number of groups ``G`` for group-wise correlation.
+        groups: number of groups ``G``, for group-wise correlation only (refused with the variances).
         depth_chunk: hypotheses per chunk in inference (``None``: automatic).
         align_corners: integer pixel centres (default).
-        check_values: check that hypotheses are positive and reference projections invertible on every
-            call (``False`` for callers, such as :class:`mvsblocks.models.DDRNet`, that validate their
-            cameras once at their boundary). Shapes are always checked.
 
     Shape:
-        - features: ``(B, V, C, H, W)``, proj: ``(B, V, 4, 4)``, hypotheses: ``(B, D)`` or ``(B, D, H, W)``
+        - features: ``(B, V, C, H, W)``; proj: ``(B, V, 4, 4)`` or :class:`~mvsblocks.geometry.Cameras` of the
+          ``V`` views at the features' resolution; hypotheses: ``(B, D)`` or ``(B, D, H, W)``
         - output: ``(B, C, D, H, W)`` or ``(B, G, D, H, W)``
+
+    Raises:
+        ValueError: an unknown ``aggregation``, ``groups`` missing for group-wise correlation or given
+            for a variance.
 
     Example:
         >>> cv = CostVolume("groupwise_correlation", groups=4)
@@ -49,48 +52,48 @@ class CostVolume(nn.Module):
         groups: Optional[int] = None,
         depth_chunk: Optional[int] = None,
         align_corners: bool = True,
-        check_values: bool = True,
     ) -> None:
         super().__init__()
         check_choice(aggregation, "aggregation", AGGREGATIONS)
-        if aggregation == "groupwise_correlation":
-            check_positive_int(groups, "groups")
+        check_groups(aggregation, groups)
         self.aggregation = aggregation
         self.groups = groups
         self.depth_chunk = depth_chunk
         self.align_corners = align_corners
-        self.check_values = check_values
 
     def out_channels(self, in_channels: int) -> int:
         """Channels of the cost volume built from ``in_channels``-channel features."""
         return in_channels if self.aggregation in PER_CHANNEL_AGGREGATIONS else int(self.groups)
 
+    #: ``"plain"`` as built; converted to ``"fast"`` (:func:`mvsblocks.nn.set_kernels`), the volume is
+    #: built in ``channels_last_3d`` by default and streamed through a regulariser's first block in inference
+    kernels: str = "plain"
+
     def forward(
         self,
         features: torch.Tensor,
-        proj: torch.Tensor,
+        proj: ProjectionLike,
         hypotheses: torch.Tensor,
-        memory_format: torch.memory_format = torch.contiguous_format,
+        memory_format: Optional[torch.memory_format] = None,
     ) -> torch.Tensor:
-        """The volume; ``memory_format`` may ask for ``torch.channels_last_3d`` (see :func:`cost_volume`)."""
+        """The volume, in ``memory_format`` (default: ``torch.channels_last_3d`` when converted to
+        ``"fast"``, else contiguous; see :func:`cost_volume`)."""
+        if memory_format is None:
+            memory_format = torch.channels_last_3d if self.kernels == "fast" else torch.contiguous_format
         return cost_volume(
-            features,
-            proj,
-            hypotheses,
-            self.aggregation,
-            self.groups,
-            self.depth_chunk,
-            self.align_corners,
-            self.check_values,
-            memory_format,
-        )
+            features, proj, hypotheses, self.aggregation, self.groups, self.depth_chunk, self.align_corners,
+            memory_format=memory_format,
+        )  # fmt: skip
 
     def can_stream_into(self, block: object) -> bool:
-        """Whether :meth:`stream_first_block` can take ``block`` now (autograd off, depth-local block)."""
-        return not torch.is_grad_enabled() and can_fuse_first_block(block)
+        """Whether this volume streams into ``block`` now: converted to ``"fast"``
+        (:func:`mvsblocks.nn.set_kernels`), autograd off, and a depth-local ``block``
+        (:func:`~mvsblocks.cost.fused.can_fuse_first_block`). :meth:`stream_first_block` itself takes any
+        depth-local block without autograd."""
+        return self.kernels == "fast" and not torch.is_grad_enabled() and can_fuse_first_block(block)
 
     def stream_first_block(
-        self, features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor, block: DepthLocalBlock
+        self, features: torch.Tensor, proj: ProjectionLike, hypotheses: torch.Tensor, block: DepthLocalBlock
     ) -> torch.Tensor:
         """``block(self(features, proj, hypotheses))`` built a few planes at a time (autograd off).
 
@@ -102,7 +105,8 @@ class CostVolume(nn.Module):
         Returns:
             ``(B, C_out, D, H, W)`` in ``channels_last_3d``, equal to the block of the whole volume.
         """
-        validate_cost_inputs(features, proj, hypotheses, self.aggregation, self.groups, self.check_values)
+        proj = as_projection_matrices(proj)
+        validate_cost_inputs(features, proj, hypotheses, self.aggregation, self.groups)
         return fused_cost_volume_block(
             features, proj, hypotheses, block, self.aggregation, self.groups, self.align_corners
         )

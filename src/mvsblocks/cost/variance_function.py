@@ -143,7 +143,7 @@ def variance_cost_volume_autograd(
         ``(B, C, D, H, W)`` in the grids' dtype.
 
     Example:
-        >>> from mvsblocks.geometry import homography_grid
+        >>> from mvsblocks.geometry.homography_grid import homography_grid
         >>> ref, src = torch.rand(1, 4, 8, 8, requires_grad=True), torch.rand(1, 4, 8, 8, requires_grad=True)
         >>> grid, _ = homography_grid(torch.eye(4)[None], torch.tensor([[1.0, 2.0]]), (8, 8), (8, 8))
         >>> volume = variance_cost_volume_autograd(ref, [src], [grid])

@@ -5,7 +5,7 @@ Convention:
     ``pad(K) @ E`` at the features' resolution, hypotheses ``(B, D)`` or ``(B, D, H, W)``.
 
 Paths: without autograd (or when the features need no gradient) the volume is built in place in depth
-chunks; in training the variance is :func:`mvsblocks.cost.variance_cost_volume_autograd` (in place,
+chunks; in training the variance is :func:`mvsblocks.cost.variance_function.variance_cost_volume_autograd` (in place,
 with a hand-written backward) and group-wise correlation is out of place. The grids
 (:mod:`mvsblocks.geometry.homography_grid`, from maps computed once per call) never get a gradient.
 """
@@ -17,9 +17,9 @@ from typing import NamedTuple, Optional
 
 import torch
 
-from mvsblocks._checks import check_choice, check_positive_int, check_rules
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation, visible_variance_aggregation
 from mvsblocks.cost.chunking import chunk_volumes_per_plane, depth_chunk_size
+from mvsblocks.cost.inputs import ProjectionLike, as_projection_matrices, check_groups
 from mvsblocks.cost.variance_function import variance_cost_volume_autograd
 from mvsblocks.cost.weighted_variance import view_weighted_variance_aggregation
 from mvsblocks.geometry.homography import sample_source_view
@@ -32,16 +32,10 @@ from mvsblocks.geometry.homography_grid import (
     relative_projection,
     sampling_dtype,
 )
-from mvsblocks.geometry.validation import validate_sweep_inputs
+from mvsblocks.validation import check_choice, check_rules
+from mvsblocks.validation.cameras import validate_sweep_inputs
 
-__all__ = [
-    "AGGREGATIONS",
-    "PER_CHANNEL_AGGREGATIONS",
-    "PreparedCostVolume",
-    "cost_volume",
-    "prepare_cost_volume",
-    "validate_cost_inputs",
-]
+__all__ = ["AGGREGATIONS", "PER_CHANNEL_AGGREGATIONS", "cost_volume"]
 
 AGGREGATIONS = ("variance", "groupwise_correlation", "visible_variance", "view_weighted_variance")
 
@@ -55,18 +49,15 @@ def validate_cost_inputs(
     hypotheses: torch.Tensor,
     aggregation: str,
     groups: Optional[int],
-    check_values: bool = True,
 ) -> None:
     """Raise a clear error for inputs :func:`cost_volume` cannot take.
 
     Shapes, dtypes, sizes and settings are always checked, with the warp's rules
-    (:func:`mvsblocks.geometry.validate_sweep_inputs`); ``check_values`` also checks that the hypotheses
-    are finite and positive and every view's projection finite and invertible with the last row
-    ``[0, 0, 0, 1]`` (one device synchronisation).
+    (:func:`mvsblocks.validation.cameras.validate_sweep_inputs`); while the value checks are on
+    (:func:`mvsblocks.validation.set_checks`) the hypotheses must also be finite and positive and every
+    view's projection finite and invertible with the last row ``[0, 0, 0, 1]`` (one device synchronisation).
     """
-    rules = validate_sweep_inputs(
-        ("features", features), {"proj": proj}, ("hypotheses", hypotheses), views=True, check_values=check_values
-    )
+    rules = validate_sweep_inputs(("features", features), {"proj": proj}, ("hypotheses", hypotheses), views=True)
     if features.shape[1] < 2:
         raise ValueError(f"`features` must hold V >= 2 views (reference + sources), got V={features.shape[1]}")
     if hypotheses.dim() == 4 and tuple(hypotheses.shape[-2:]) != tuple(features.shape[-2:]):
@@ -75,10 +66,9 @@ def validate_cost_inputs(
             f"(H, W)={tuple(features.shape[-2:])}"
         )
     check_choice(aggregation, "aggregation", AGGREGATIONS)
-    if aggregation == "groupwise_correlation":
-        check_positive_int(groups, "groups")
-        if features.shape[2] % groups:
-            raise ValueError(f"`groups`={groups} must divide the channel count C={features.shape[2]}")
+    check_groups(aggregation, groups)
+    if aggregation == "groupwise_correlation" and features.shape[2] % groups:
+        raise ValueError(f"`groups`={groups} must divide the channel count C={features.shape[2]}")
     check_rules(rules)
 
 
@@ -168,7 +158,7 @@ class PreparedCostVolume(NamedTuple):
     ) -> torch.Tensor:
         """The volume ``(B, C|G, D', H, W)`` of ``hypotheses (B, D')`` or ``(B, D', H, W)``, written into
         ``out`` when given (``inplace`` needs autograd off). In training the variance is
-        :func:`mvsblocks.cost.variance_cost_volume_autograd`."""
+        :func:`mvsblocks.cost.variance_function.variance_cost_volume_autograd`."""
         if not inplace and self._uses_function():
             volume = self._variance_autograd(hypotheses, torch.contiguous_format)
             return out.copy_(volume) if out is not None else volume
@@ -204,7 +194,7 @@ class PreparedCostVolume(NamedTuple):
         """The whole volume ``(B, C|G, D, H, W)``.
 
         Differentiable when autograd is on and the features need a gradient (the variance through
-        :func:`mvsblocks.cost.variance_cost_volume_autograd`, group-wise correlation out of place),
+        :func:`mvsblocks.cost.variance_function.variance_cost_volume_autograd`, group-wise correlation out of place),
         else built in place in depth chunks.
 
         Args:
@@ -262,13 +252,12 @@ def prepare_cost_volume(
 
 def cost_volume(
     features: torch.Tensor,
-    proj: torch.Tensor,
+    proj: ProjectionLike,
     hypotheses: torch.Tensor,
     aggregation: str = "variance",
     groups: Optional[int] = None,
     depth_chunk: Optional[int] = None,
     align_corners: bool = True,
-    check_values: bool = True,
     memory_format: torch.memory_format = torch.contiguous_format,
 ) -> torch.Tensor:
     """Build the cost volume of a reference view against ``V - 1`` source views.
@@ -276,23 +265,22 @@ def cost_volume(
     Source views are warped (:func:`mvsblocks.geometry.homography_warp`) and aggregated one at a time.
     When autograd is off the volume is built in place, in depth chunks, straight into the output
     buffer; when it is on, it is differentiable with respect to ``features`` (the variance through
-    :func:`mvsblocks.cost.variance_cost_volume_autograd`, which keeps only the grids and the mean).
+    :func:`mvsblocks.cost.variance_function.variance_cost_volume_autograd`, which keeps only the grids and the mean).
 
     Args:
         features: ``(B, V, C, H, W)``; view 0 is the reference.
-        proj: ``(B, V, 4, 4)`` projection matrices at the features' resolution.
+        proj: ``(B, V, 4, 4)`` projection matrices at the features' resolution, or the
+            :class:`~mvsblocks.geometry.Cameras` of the ``V`` views at that resolution
+            (``cameras.scaled(1 / stride)``).
         hypotheses: ``(B, D)`` planes or ``(B, D, H, W)`` per-pixel depth hypotheses.
         aggregation: ``"variance"`` (the paper's default), ``"groupwise_correlation"``,
             ``"visible_variance"`` (the variance over the views that see each sample:
             :func:`mvsblocks.cost.visible_variance_aggregation`) or ``"view_weighted_variance"`` (the
             same with each seeing view weighted by its match:
             :func:`mvsblocks.cost.view_weighted_variance_aggregation`).
-        groups: ``G`` for group-wise correlation; must divide ``C``.
+        groups: ``G`` for group-wise correlation; must divide ``C`` (refused with the variances).
         depth_chunk: hypotheses per chunk in inference (default: automatic, about 1/8 of ``D``).
         align_corners: see :func:`mvsblocks.geometry.homography_warp`.
-        check_values: also check the values of the hypotheses and of every view's projection (see
-            :func:`validate_cost_inputs`; shapes are always checked); callers that validated them once
-            may skip it.
         memory_format: the volume's layout, ``torch.contiguous_format`` or ``torch.channels_last_3d``
             (what oneDNN convolves; written directly in that layout).
 
@@ -307,6 +295,7 @@ def cost_volume(
         >>> cost_volume(feats, P, torch.tensor([[1.0, 2.0]])).abs().max().item() < 1e-6
         True
     """
-    validate_cost_inputs(features, proj, hypotheses, aggregation, groups, check_values)
+    proj = as_projection_matrices(proj)
+    validate_cost_inputs(features, proj, hypotheses, aggregation, groups)
     prepared = prepare_cost_volume(features, proj, aggregation, groups, align_corners)
     return prepared.build(hypotheses, depth_chunk, memory_format)

@@ -1,8 +1,13 @@
-"""Cameras, projection matrices, homography warping and depth↔points conversions."""
+"""Cameras, projection matrices, homography warping and depth↔points conversions.
+
+The grid internals (``homography_grid``, ``relative_projection``, ...) live in
+:mod:`mvsblocks.geometry.homography_grid`, for writing a custom sweep.
+"""
 
 from mvsblocks.geometry.cameras import (
     Cameras,
     cameras_from_casmvsnet,
+    cameras_from_projection_matrices,
     cameras_to_casmvsnet,
     casmvsnet_projection_matrices,
     pad_intrinsics,
@@ -16,14 +21,6 @@ from mvsblocks.geometry.homography import (
     HomographyWarpOutput,
     homography_warp,
     homography_warp_with_mask,
-    warp_source_view,
-)
-from mvsblocks.geometry.homography_grid import (
-    homogeneous_pixels,
-    homography_grid,
-    inside_mask,
-    relative_projection,
-    sampling_dtype,
 )
 from mvsblocks.geometry.points import depth_to_points, project_points
 
@@ -32,21 +29,16 @@ __all__ = [
     "DifferentiableHomography",
     "HomographyWarpOutput",
     "cameras_from_casmvsnet",
+    "cameras_from_projection_matrices",
     "cameras_to_casmvsnet",
     "casmvsnet_projection_matrices",
     "depth_to_points",
-    "homogeneous_pixels",
-    "homography_grid",
     "homography_warp",
     "homography_warp_with_mask",
-    "inside_mask",
     "pad_intrinsics",
     "project_points",
     "projection_matrices",
     "relative_pose",
-    "relative_projection",
-    "sampling_dtype",
     "scale_intrinsics",
     "stage_cameras_from_casmvsnet",
-    "warp_source_view",
 ]

@@ -10,6 +10,9 @@ Convention:
     - Points at or behind the source camera (z <= ``eps``) are invalid: they sample zeros and never
       produce inf or NaN.
 
+Cameras come as projection matrices or as :class:`mvsblocks.geometry.Cameras` of one view each
+(``cameras.select_views([v])``), at the features' resolution.
+
 Three functions, one return type each: :func:`homography_warp` (checked, the warped volume),
 :func:`homography_warp_with_mask` (checked, the volume and its validity mask) and
 :func:`warp_source_view` (unchecked, for loops that validated their inputs once, such as the cost volume);
@@ -19,16 +22,17 @@ Three functions, one return type each: :func:`homography_warp` (checked, the war
 
 from __future__ import annotations
 
-import warnings
-from typing import NamedTuple, Optional
+from contextlib import nullcontext
+from typing import NamedTuple, Optional, Union
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mvsblocks._checks import check_rules
+from mvsblocks.geometry.cameras import Cameras
 from mvsblocks.geometry.homography_grid import homography_grid, inside_mask, relative_projection, sampling_dtype
-from mvsblocks.geometry.validation import validate_sweep_inputs
+from mvsblocks.validation import check_rules
+from mvsblocks.validation.cameras import validate_sweep_inputs
 
 __all__ = [
     "DifferentiableHomography",
@@ -38,6 +42,21 @@ __all__ = [
     "sample_source_view",
     "warp_source_view",
 ]
+
+#: a camera argument of the warp: ``(B, 4, 4)`` projection matrices or :class:`Cameras` of one view
+CameraLike = Union[torch.Tensor, Cameras]
+
+
+def _projection(camera: CameraLike, name: str) -> torch.Tensor:
+    """``(B, 4, 4)`` from a projection-matrix tensor or one view's :class:`Cameras` (others pass unchanged)."""
+    if not isinstance(camera, Cameras):
+        return camera
+    if camera.num_views != 1:
+        raise ValueError(
+            f"`{name}` as Cameras must hold one view (B, 1, ...), got V={camera.num_views}; "
+            "pick it with cameras.select_views([v])"
+        )
+    return camera.projection_matrices()[:, 0]
 
 
 class HomographyWarpOutput(NamedTuple):
@@ -56,10 +75,7 @@ class HomographyWarpOutput(NamedTuple):
 def _grid(src_features, src_T_ref, depth_hypotheses, ref_size, hypotheses_grad, eps, pixels, with_mask):
     src_size = (src_features.shape[-2], src_features.shape[-1])
     dtype = sampling_dtype(src_features.dtype)
-    with (
-        torch.set_grad_enabled(hypotheses_grad and torch.is_grad_enabled()),
-        torch.autocast(src_features.device.type, enabled=False),
-    ):
+    with nullcontext() if hypotheses_grad else torch.no_grad(), torch.autocast(src_features.device.type, enabled=False):
         grid, in_front = homography_grid(
             src_T_ref.to(dtype), depth_hypotheses.to(dtype), ref_size, src_size, eps, pixels
         )
@@ -68,7 +84,8 @@ def _grid(src_features, src_T_ref, depth_hypotheses, ref_size, hypotheses_grad, 
 
 def sample_source_view(src_features: torch.Tensor, grid: torch.Tensor, align_corners: bool = True) -> torch.Tensor:
     """Bilinear, zero-padded samples of ``src_features (B, C, H_src, W_src)`` at ``grid (B, D, H, W, 2)``
-    (from :func:`mvsblocks.geometry.homography_grid`): ``(B, C, D, H, W)`` in the grid's dtype (no checks).
+    (from :func:`mvsblocks.geometry.homography_grid.homography_grid`): ``(B, C, D, H, W)`` in the grid's dtype
+    (no checks).
 
     Half-precision features are sampled (and returned) in float32: a half-precision grid is pixels off
     at 1600 px, and the variance of half-precision features cancels catastrophically. Never under autocast.
@@ -101,11 +118,11 @@ def warp_source_view(
 
     Args:
         src_features: ``(B, C, H_src, W_src)``.
-        src_T_ref: ``(B, 4, 4)``, e.g. from :func:`mvsblocks.geometry.relative_projection`.
+        src_T_ref: ``(B, 4, 4)``, e.g. from :func:`mvsblocks.geometry.homography_grid.relative_projection`.
         depth_hypotheses: ``(B, D)`` or ``(B, D, H, W)``.
         ref_size: the reference grid ``(H, W)``.
         hypotheses_grad, align_corners, eps: as for :func:`homography_warp`.
-        pixels: :func:`mvsblocks.geometry.homogeneous_pixels` of ``ref_size``, to reuse across calls.
+        pixels: :func:`mvsblocks.geometry.homography_grid.homogeneous_pixels` of ``ref_size``, to reuse across calls.
 
     Returns:
         ``(B, C, D, H, W)``.
@@ -115,9 +132,11 @@ def warp_source_view(
 
 
 def _validate_warp_inputs(
-    src_features: torch.Tensor, src_proj: torch.Tensor, ref_proj: torch.Tensor, depth_hypotheses: torch.Tensor
-) -> None:
-    """The checks every public warp runs: :func:`mvsblocks.geometry.validate_sweep_inputs`, one sync."""
+    src_features: torch.Tensor, src_proj: CameraLike, ref_proj: CameraLike, depth_hypotheses: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The checks every public warp runs (:func:`mvsblocks.geometry.validate_sweep_inputs`, one sync);
+    returns the two ``(B, 4, 4)`` projection matrices."""
+    src_proj, ref_proj = _projection(src_proj, "src_proj"), _projection(ref_proj, "ref_proj")
     rules = validate_sweep_inputs(
         ("src_features", src_features),
         {"src_proj": src_proj, "ref_proj": ref_proj},
@@ -125,6 +144,7 @@ def _validate_warp_inputs(
         views=False,
     )
     check_rules(rules)
+    return src_proj, ref_proj
 
 
 def _ref_size(src_features: torch.Tensor, depth_hypotheses: torch.Tensor) -> tuple[int, int]:
@@ -134,14 +154,13 @@ def _ref_size(src_features: torch.Tensor, depth_hypotheses: torch.Tensor) -> tup
 
 def homography_warp(
     src_features: torch.Tensor,
-    src_proj: torch.Tensor,
-    ref_proj: torch.Tensor,
+    src_proj: CameraLike,
+    ref_proj: CameraLike,
     depth_hypotheses: torch.Tensor,
     *,
     hypotheses_grad: bool = False,
     align_corners: bool = True,
     eps: float = 1e-6,
-    return_mask: Optional[bool] = None,
 ) -> torch.Tensor:
     """Warp source features onto the reference grid for every depth hypothesis.
 
@@ -149,8 +168,9 @@ def homography_warp(
 
     Args:
         src_features: ``(B, C, H, W)`` source-view features.
-        src_proj: ``(B, 4, 4)`` source projection matrix at the features' resolution.
-        ref_proj: ``(B, 4, 4)`` reference projection matrix at the features' resolution.
+        src_proj: ``(B, 4, 4)`` source projection matrix at the features' resolution, or the source's
+            :class:`~mvsblocks.geometry.Cameras` (one view, ``(B, 1, ...)``) at that resolution.
+        ref_proj: the reference's, in either form.
         depth_hypotheses: ``(B, D)`` fronto-parallel planes shared by all pixels, or ``(B, D, H, W)``
             per-pixel hypotheses (their ``H, W`` define the reference grid).
         hypotheses_grad: let the gradient reach ``depth_hypotheses`` and the projection matrices
@@ -159,7 +179,6 @@ def homography_warp(
         align_corners: ``True`` (default) samples pixel centres at integer coordinates. ``False``
             reproduces the official code run under torch >= 1.3, which is off by half a pixel.
         eps: minimal source-camera depth of a valid point.
-        return_mask: deprecated; use :func:`homography_warp_with_mask`.
 
     Returns:
         ``warped (B, C, D, H, W)``.
@@ -178,19 +197,13 @@ def homography_warp(
         >>> feats = torch.rand(1, 8, 24, 32)
         >>> homography_warp(feats, src_proj, ref_proj, torch.tensor([[1.0, 2.0, 4.0]])).shape
         torch.Size([1, 8, 3, 24, 32])
+        >>> from mvsblocks.geometry import Cameras
+        >>> cams = Cameras(K.expand(1, 2, 3, 3), torch.stack([torch.eye(4), E_src])[None])  # [reference, source]
+        >>> warped = homography_warp(feats, cams.select_views([1]), cams.select_views([0]), torch.tensor([[2.0]]))
+        >>> torch.equal(warped, homography_warp(feats, src_proj, ref_proj, torch.tensor([[2.0]])))
+        True
     """
-    if return_mask is not None:
-        warnings.warn(
-            "homography_warp(return_mask=...) is deprecated; call homography_warp_with_mask for the mask",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        if return_mask:
-            return homography_warp_with_mask(  # type: ignore[return-value]
-                src_features, src_proj, ref_proj, depth_hypotheses, hypotheses_grad=hypotheses_grad,
-                align_corners=align_corners, eps=eps,
-            )  # fmt: skip
-    _validate_warp_inputs(src_features, src_proj, ref_proj, depth_hypotheses)
+    src_proj, ref_proj = _validate_warp_inputs(src_features, src_proj, ref_proj, depth_hypotheses)
     src_T_ref = relative_projection(src_proj, ref_proj)
     return warp_source_view(
         src_features,
@@ -205,8 +218,8 @@ def homography_warp(
 
 def homography_warp_with_mask(
     src_features: torch.Tensor,
-    src_proj: torch.Tensor,
-    ref_proj: torch.Tensor,
+    src_proj: CameraLike,
+    ref_proj: CameraLike,
     depth_hypotheses: torch.Tensor,
     *,
     hypotheses_grad: bool = False,
@@ -229,7 +242,7 @@ def homography_warp_with_mask(
         >>> out.warped.shape, bool(out.mask.all())
         (torch.Size([1, 4, 2, 24, 32]), True)
     """
-    _validate_warp_inputs(src_features, src_proj, ref_proj, depth_hypotheses)
+    src_proj, ref_proj = _validate_warp_inputs(src_features, src_proj, ref_proj, depth_hypotheses)
     src_T_ref = relative_projection(src_proj, ref_proj)
     ref_size = _ref_size(src_features, depth_hypotheses)
     grid, mask = _grid(src_features, src_T_ref, depth_hypotheses, ref_size, hypotheses_grad, eps, None, True)
@@ -243,10 +256,9 @@ class DifferentiableHomography(nn.Module):
         hypotheses_grad: let the gradient reach the hypotheses through the sampling grid.
         align_corners: integer pixel centres (default) or the official torch>=1.3 half-pixel behaviour.
         eps: minimal source-camera depth of a valid point.
-        return_mask: deprecated; call :meth:`with_mask` for the mask.
 
     Shape:
-        - src_features: ``(B, C, H, W)``; src_proj, ref_proj: ``(B, 4, 4)``
+        - src_features: ``(B, C, H, W)``; src_proj, ref_proj: ``(B, 4, 4)`` or one view's ``Cameras``
         - depth_hypotheses: ``(B, D)`` or ``(B, D, H, W)``
         - output: ``(B, C, D, H, W)``; :meth:`with_mask` also gives the mask ``(B, D, H, W)``
 
@@ -265,16 +277,8 @@ class DifferentiableHomography(nn.Module):
         hypotheses_grad: bool = False,
         align_corners: bool = True,
         eps: float = 1e-6,
-        return_mask: Optional[bool] = None,
     ) -> None:
         super().__init__()
-        if return_mask is not None:
-            warnings.warn(
-                "DifferentiableHomography(return_mask=...) is deprecated; call .with_mask(...) for the mask",
-                DeprecationWarning,
-                stacklevel=2,
-            )
-        self.return_mask = bool(return_mask)
         self.hypotheses_grad = hypotheses_grad
         self.align_corners = align_corners
         self.eps = eps
@@ -283,14 +287,12 @@ class DifferentiableHomography(nn.Module):
         return {"hypotheses_grad": self.hypotheses_grad, "align_corners": self.align_corners, "eps": self.eps}
 
     def forward(
-        self, src_features: torch.Tensor, src_proj: torch.Tensor, ref_proj: torch.Tensor, depth_hypotheses: torch.Tensor
+        self, src_features: torch.Tensor, src_proj: CameraLike, ref_proj: CameraLike, depth_hypotheses: torch.Tensor
     ) -> torch.Tensor:
-        if self.return_mask:  # deprecated
-            return self.with_mask(src_features, src_proj, ref_proj, depth_hypotheses)  # type: ignore[return-value]
         return homography_warp(src_features, src_proj, ref_proj, depth_hypotheses, **self._settings())
 
     def with_mask(
-        self, src_features: torch.Tensor, src_proj: torch.Tensor, ref_proj: torch.Tensor, depth_hypotheses: torch.Tensor
+        self, src_features: torch.Tensor, src_proj: CameraLike, ref_proj: CameraLike, depth_hypotheses: torch.Tensor
     ) -> HomographyWarpOutput:
         """The warped volume and its validity mask (:func:`homography_warp_with_mask`)."""
         return homography_warp_with_mask(src_features, src_proj, ref_proj, depth_hypotheses, **self._settings())

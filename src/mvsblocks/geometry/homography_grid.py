@@ -35,14 +35,16 @@ __all__ = [
     "homography_grid_maps",
     "inside_mask",
     "relative_projection",
-    "sampling_dtype",
 ]
 
 _OUTSIDE = 3.0  # a normalised coordinate that samples only padding (at least one pixel beyond the border)
 
 
 def sampling_dtype(dtype: torch.dtype) -> torch.dtype:
-    """The dtype grids and sampled features are computed in: float64 for float64, else float32 (never half)."""
+    """The dtype grids and sampled features are computed in: float64 for float64, else float32 (never half).
+
+    Internal (not in ``__all__``); importable here for the model and the classical baselines.
+    """
     return torch.float64 if dtype == torch.float64 else torch.float32
 
 

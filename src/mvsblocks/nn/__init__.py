@@ -1,8 +1,7 @@
-"""Network blocks: ConvNormAct layers, the FPN feature net and the 3D U-Net regulariser."""
+"""Network blocks: ConvNormAct layers, the FPN feature net, the 3D U-Net regulariser, and their kernels."""
 
-from mvsblocks.nn.dtypes import cast_to_module, parameter_dtype
 from mvsblocks.nn.fpn import FeaturePyramid
-from mvsblocks.nn.kernels import KERNEL_MODES, kernel_mode, use_kernels
+from mvsblocks.nn.kernels import KERNEL_MODES, set_kernels
 from mvsblocks.nn.layers import (
     ConvNormAct2d,
     ConvNormAct3d,
@@ -23,8 +22,5 @@ __all__ = [
     "CostRegularizer3d",
     "FeaturePyramid",
     "LayerFactory",
-    "cast_to_module",
-    "kernel_mode",
-    "parameter_dtype",
-    "use_kernels",
+    "set_kernels",
 ]

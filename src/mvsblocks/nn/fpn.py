@@ -97,8 +97,9 @@ class FeaturePyramid(nn.Module, FeatureNet):
         for i in range(1, self.num_stages):
             lateral = apply_conv(getattr(self, f"inner{i}"), encoded[self.num_stages - 1 - i])
             upsampled = F.interpolate(intra, scale_factor=2.0, mode="nearest")
-            # without autograd, add in place: the finest level's 4·base channels are the FPN's largest tensors
-            intra = upsampled.add_(lateral) if not torch.is_grad_enabled() else upsampled + lateral
+            # in place (nearest upsampling keeps nothing for its backward): the finest level's 4·base channels
+            # are the FPN's largest tensors
+            intra = upsampled.add_(lateral)
             del lateral, upsampled
             outputs.append(apply_conv(getattr(self, f"out{i + 1}"), intra))
         return tuple(outputs)

@@ -14,7 +14,7 @@ from torch import nn
 from torch.nn.modules.batchnorm import _BatchNorm
 
 from mvsblocks.interfaces import DepthLocalBlock
-from mvsblocks.nn.kernels import conv_backend, conv_forward, explicit_padding
+from mvsblocks.nn.kernels import convolve, explicit_padding
 
 __all__ = [
     "ConvNormAct2d",
@@ -44,6 +44,8 @@ class ConvNormActNd(nn.Module):
 
     conv_type: type[nn.Module] = nn.Conv2d
     default_norm: type[nn.Module] = nn.BatchNorm2d
+    #: ``"plain"`` as built; :func:`mvsblocks.nn.set_kernels` converts the block (and its convolution)
+    kernels: str = "plain"
 
     def __init__(
         self,
@@ -81,30 +83,22 @@ class ConvNormActNd(nn.Module):
     def _apply_block(self, x: torch.Tensor, padding: Optional[tuple[int, ...]]) -> torch.Tensor:
         """The block with the convolution's padding replaced by ``padding`` (when given).
 
-        The convolution's backend and layout come from the kernel policy (:mod:`mvsblocks.nn.kernels`).
+        The convolution runs on the kernel :func:`mvsblocks.nn.set_kernels` gave it; converted to
+        ``"fast"``, an eval-mode BatchNorm is folded into it (:meth:`folded_parameters`).
         """
         if padding is None:
             x, padding = explicit_padding(self.conv, x)
-        if self.can_fold(x):
+        if self.kernels == "fast" and self.folds():
             weight, bias = self.folded_parameters()
-            relu = isinstance(self.act, nn.ReLU)
-            y = conv_forward(self.conv, x, weight, bias, relu=relu, padding=padding)
-            return y if relu else self.act(y)
-        y = conv_forward(self.conv, x, self.conv.weight, self.conv.bias, padding=padding)
-        return self.act(self.bn(y))
+            return self.act(convolve(self.conv, x, weight, bias, padding))
+        return self.act(self.bn(convolve(self.conv, x, self.conv.weight, self.conv.bias, padding)))
 
-    def can_fold(self, x: torch.Tensor) -> bool:
-        """Whether this call folds the norm into the convolution.
-
-        Folding needs an eval-mode BatchNorm with running statistics and the policy's direct oneDNN
-        inference call (:func:`mvsblocks.nn.kernels.conv_backend` ``== "onednn"``: fast mode, autograd
-        off, CPU float32): ``bn(conv(x))`` is then the convolution with rescaled weights and a bias,
-        which saves passes over the (often large) output. The ``"plain"`` mode never folds.
-        """
+    def folds(self) -> bool:
+        """Whether the fast form folds the norm into the convolution now: an eval-mode BatchNorm with
+        running statistics (``bn(conv(x))`` is then the convolution with rescaled weights and a bias,
+        which saves passes over the output). The ``"plain"`` form never folds."""
         bn = self.bn
-        if not isinstance(bn, _BatchNorm) or bn.training or bn.running_mean is None:
-            return False
-        return conv_backend(x, self.conv.weight) == "onednn"
+        return isinstance(bn, _BatchNorm) and not bn.training and bn.running_mean is not None
 
     def is_depth_local(self) -> bool:
         """Whether output depth plane ``d`` reads only input planes ``d-1 .. d+1`` in the current mode.

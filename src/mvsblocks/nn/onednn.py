@@ -95,11 +95,13 @@ def onednn_convolution(
 class OneDnnConvolution(torch.autograd.Function):
     """A convolution with autograd whose forward and backward both run on oneDNN (CPU float32).
 
-    ``OneDnnConvolution.apply(x, weight, bias, conv)`` equals ``conv(x)`` with ``conv``'s
-    hyper-parameters and the given parameters. The forward calls oneDNN directly on a channels-last
-    input; the backward calls ``aten.convolution_backward`` on channels-last tensors and, for the batch-1
-    inputs that PyTorch would send to its native kernel, on a batch padded with one zero sample (which
-    adds nothing to the weight and bias gradients). Double backward is not supported.
+    ``OneDnnConvolution.apply(x, weight, bias, conv, padding=None)`` equals ``conv(x)`` with ``conv``'s
+    hyper-parameters (``padding``, when given, replaces its padding) and the given parameters. Without
+    autograd it is the direct call (:func:`onednn_convolution`) and keeps nothing. The forward calls
+    oneDNN directly on a channels-last input; the backward calls ``aten.convolution_backward`` on
+    channels-last tensors and, for the batch-1 inputs that PyTorch would send to its native kernel, on a
+    batch padded with one zero sample (which adds nothing to the weight and bias gradients).
+    Double backward is not supported.
 
     Example:
         >>> conv = nn.Conv3d(2, 4, 3, padding=1, bias=False)
@@ -111,8 +113,8 @@ class OneDnnConvolution(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, x, weight, bias, conv):
-        hp = _hyper(conv, None)
+    def forward(ctx, x, weight, bias, conv, padding=None):
+        hp = _hyper(conv, padding)
         x = x.contiguous(memory_format=channels_last(x))
         ctx.hp, ctx.has_bias = hp, bias is not None
         ctx.save_for_backward(x, weight)
@@ -136,4 +138,4 @@ class OneDnnConvolution(torch.autograd.Function):
         )  # fmt: skip
         if grad_x is not None and grad_x.shape[0] != batch:
             grad_x = grad_x[:batch]
-        return grad_x, grad_w, grad_b if ctx.has_bias else None, None
+        return grad_x, grad_w, grad_b if ctx.has_bias else None, None, None

@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from mvsblocks.interfaces import StreamableRegularizer
-from mvsblocks.nn.kernels import apply_conv, streams_cost_volumes
+from mvsblocks.nn.kernels import apply_conv
 from mvsblocks.nn.layers import ConvNormAct3d, ConvTransposeNormAct3d, LayerFactory
 
 __all__ = ["CostRegularizer3d"]
@@ -36,6 +36,9 @@ class CostRegularizer3d(nn.Module, StreamableRegularizer):
         >>> CostRegularizer3d(16)(torch.rand(1, 16, 8, 16, 24)).shape
         torch.Size([1, 1, 8, 16, 24])
     """
+
+    #: ``"plain"`` as built; :func:`mvsblocks.nn.set_kernels` converts it (rows-banded last decoder block)
+    kernels: str = "plain"
 
     def __init__(
         self,
@@ -72,15 +75,16 @@ class CostRegularizer3d(nn.Module, StreamableRegularizer):
     def decode(self, conv0: torch.Tensor) -> torch.Tensor:
         """Everything after ``conv0``: ``(B, base, D, H, W) → (B, 1, D, H, W)``.
 
-        Without autograd the skip additions run in place and each skip is released as soon as it is
-        used. Under the ``"fast"`` kernel policy the last decoder block is also computed a band of rows
-        at a time and added into ``conv0`` in place (:meth:`ConvTransposeNormAct3d.forward_rows`), so the
-        upsampled full-resolution volume never exists whole (``conv0`` is then overwritten).
+        When nothing needs a gradient the skip additions run in place and each skip is released as soon as
+        it is used. Converted to ``"fast"`` (:func:`mvsblocks.nn.set_kernels`), the last decoder block is
+        also computed a band of rows at a time and added into ``conv0`` in place
+        (:meth:`ConvTransposeNormAct3d.forward_rows`), so the upsampled full-resolution volume never
+        exists whole (``conv0`` is then overwritten).
         """
         conv2 = self.conv2(self.conv1(conv0))
         conv4 = self.conv4(self.conv3(conv2))
         x = self.conv6(self.conv5(conv4))
-        if torch.is_grad_enabled():
+        if x.requires_grad:  # autograd keeps the activations: add out of place
             x = conv4 + self.conv7(x)
             x = conv2 + self.conv9(x)
             x = conv0 + self.conv11(x)
@@ -89,7 +93,7 @@ class CostRegularizer3d(nn.Module, StreamableRegularizer):
         del conv4
         x = self.conv9(x).add_(conv2)
         del conv2
-        if streams_cost_volumes() and self.conv11.can_slice_rows():
+        if self.kernels == "fast" and self.conv11.can_slice_rows():
             rows = conv0.shape[3]
             step = max(16, 2 * (rows // 16))  # about eight bands of rows, each with one extra output row
             for start in range(0, rows, step):
