@@ -15,7 +15,7 @@ import torch
 
 from mvsblocks.cli import main
 from mvsblocks.models import DDRNet, DDRNetConfig, load_checkpoint_file
-from mvsblocks.settings import field_flag, from_plain
+from mvsblocks.settings import cli_fields, field_flag, from_plain
 from mvsblocks.training import (
     TrainConfig,
     add_train_arguments,
@@ -300,7 +300,7 @@ def test_every_setting_has_a_flag():
     add_train_arguments(parser)
     text = parser.format_help()
     for cls in (TrainConfig, DDRNetConfig):
-        for field in dataclasses.fields(cls):
+        for field in cli_fields(cls):  # the settings (DDRNetConfig.sampler_options is none)
             if field.name != "model":
                 assert re.search(rf"{re.escape(field_flag(field))}\b", text), field.name
     # today's spellings keep working

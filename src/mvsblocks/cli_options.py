@@ -11,9 +11,9 @@ A command's options are one settings dataclass (:mod:`mvsblocks.settings`), poss
   flag(s) whose value the dataclass refused (no message is rewritten);
 - :func:`flags`: the flag of every field (``"fusion.min_views"`` → ``--min-views``).
 
-``mvsblocks demo`` takes :class:`mvsblocks.report.DemoConfig`, ``reconstruct``
-:class:`mvsblocks.reconstruct.ReconstructConfig`, ``train`` :class:`~mvsblocks.training.TrainConfig`,
-``generate`` :class:`GenerateOptions`; every command takes :class:`ProcessOptions`.
+``demo`` takes :class:`mvsblocks.report.DemoConfig`, ``reconstruct`` :class:`mvsblocks.reconstruct.ReconstructConfig`,
+``train`` :class:`~mvsblocks.training.TrainConfig`, ``generate`` :class:`GenerateOptions`; every command
+:class:`ProcessOptions`.
 
 Example:
     >>> import argparse
@@ -44,6 +44,7 @@ from mvsblocks.option_checks import check_size_multiples
 from mvsblocks.settings import (
     check_plain,
     cli_fields,
+    default_config,
     default_text,
     documented,
     field_choices,
@@ -149,9 +150,8 @@ def flags(cls: type) -> dict[str, str]:
     """``{field path: flag}`` of the command-line fields of ``cls``, nested ones as ``"fusion.min_views"``.
 
     Example:
-        >>> from mvsblocks.fusion import FusionConfig
-        >>> flags(FusionConfig)["min_views"]
-        '--min-views'
+        >>> flags(GenerateOptions)["num_depth"]
+        '--planes'
     """
     return {".".join(path): field_flag(field) for path, field in _leaves(cls)}
 
@@ -179,10 +179,10 @@ def _json_object(text: str) -> dict[str, Any]:
     return value
 
 
-def _add_flag(parser: Any, path: Path, field: dataclasses.Field, inner: Any) -> None:
+def _add_flag(parser: Any, path: Path, field: dataclasses.Field, inner: Any, config: Any) -> None:
     kwargs: dict[str, Any] = {"dest": _dest(path), "default": argparse.SUPPRESS}
     text = field_help(field)
-    text += "" if _STATED_DEFAULT.search(text) else f" (default: {default_text(field)})"
+    text += "" if _STATED_DEFAULT.search(text) else f" (default: {default_text(field, config)})"
     if inner is bool:
         kwargs["action"] = argparse.BooleanOptionalAction
     elif is_mapping(inner):
@@ -200,21 +200,24 @@ def _add_flag(parser: Any, path: Path, field: dataclasses.Field, inner: Any) -> 
     parser.add_argument(field_flag(field), help=text.replace("%", "%%"), **kwargs)  # one flag (pair) each
 
 
-def add_arguments(parser: Union[argparse.ArgumentParser, Any], cls: type, prefix: Path = ()) -> None:
+def add_arguments(
+    parser: Union[argparse.ArgumentParser, Any], cls: type, prefix: Path = (), config: Any = None
+) -> None:
     """Add one flag per setting of ``cls`` and of its nested settings classes to ``parser``.
 
     A field with a ``group`` is listed in that argument group, a nested settings class in a group of its
     own (after the others), titled by its field's name and described by its help text. Options are absent
-    from the parsed namespace unless given (``argparse.SUPPRESS``), so :func:`options_from_args` can layer
-    them over other sources. The destination is the field's path (``"fusion.min_views"``); one flag per
-    field (a boolean's ``--x/--no-x``), whose help ends ``(default: ...)`` unless the text states its default
-    itself.
+    from the namespace unless given (``argparse.SUPPRESS``), so :func:`options_from_args` can layer them over
+    other sources. The destination is the field's path (``"fusion.min_views"``); one flag (pair) per field,
+    whose help ends ``(default: ...)`` unless the text states its default itself.
 
     Args:
         parser: an ``ArgumentParser`` or an argument group.
         cls: the settings dataclass.
         prefix: the path of ``cls`` in an enclosing settings class (its flags' destinations start with it).
+        config: the instance whose values ``--help`` shows as defaults (default: ``cls()`` if it builds).
     """
+    config = default_config(cls) if config is None else config
     groups: dict[str, Any] = {}
     fields = cli_fields(cls)
     for field in sorted(fields, key=lambda f: nested_class(cls, f.name) is not None):  # nested groups last
@@ -227,9 +230,9 @@ def add_arguments(parser: Union[argparse.ArgumentParser, Any], cls: type, prefix
                 groups[title] = parser.add_argument_group(title, field_help(field) if inner is not None else None)
             target = groups[title]
         if inner is not None:
-            add_arguments(target, inner, path)
+            add_arguments(target, inner, path, getattr(config, field.name, None))
         else:
-            _add_flag(target, path, field, field_type(cls, field.name)[0])
+            _add_flag(target, path, field, field_type(cls, field.name)[0], config)
 
 
 def _given(cls: type, args: Union[argparse.Namespace, Mapping[str, Any]]) -> dict[str, Any]:

@@ -4,10 +4,9 @@ A setting is a dataclass field made with :func:`setting`. Its help text, choices
 the field's ``metadata``, and everything else is derived from it, for a settings class and the settings
 classes nested in it (``TrainConfig.model``, ``ReconstructConfig.fusion``):
 
-- :func:`to_plain` / :func:`from_plain`: JSON- and ``weights_only``-safe dicts in the nested form (tuples
-  as lists, a nested dataclass as a dict under its field's name), read back with type checks that name
-  the source and the key (:func:`check_plain`). A nested field's key at the top level is refused, naming
-  the nested form to write;
+- :func:`to_plain` / :func:`from_plain`: JSON-safe dicts in the nested form (a nested dataclass as a dict
+  under its field's name), read back with type checks naming the source and the key (:func:`check_plain`);
+  a nested field's key at the top level is refused, naming the nested form to write;
 - the command-line flags, and the dataclass back from them: :mod:`mvsblocks.cli_options`;
 - :func:`options_table`: the Markdown table of the options for the docs;
 - :func:`documented`: appends the ``Attributes:`` section of a class docstring from the help texts.
@@ -140,9 +139,19 @@ def cli_fields(cls: type) -> list[dataclasses.Field]:
     return [f for f in dataclasses.fields(cls) if f.metadata.get(_CLI, True) and _HELP in f.metadata]
 
 
-def default_text(field: dataclasses.Field) -> str:
-    """The default of a field as ``--help`` and the docs show it (a tuple's items, ``none`` when empty)."""
-    if field.default is not dataclasses.MISSING:
+def default_config(cls: type) -> Any:
+    """``cls()``, or ``None`` when ``cls`` needs a value to be built (e.g. an output path without default)."""
+    try:
+        return cls()
+    except (ValueError, TypeError):
+        return None
+
+
+def default_text(field: dataclasses.Field, config: Any = None) -> str:
+    """A field's default as ``--help`` and the docs show it: its value in ``config`` (else its declaration)."""
+    if config is not None:
+        value = getattr(config, field.name)
+    elif field.default is not dataclasses.MISSING:
         value = field.default
     elif field.default_factory is not dataclasses.MISSING:
         value = field.default_factory()
@@ -233,8 +242,7 @@ def _unknown_keys(cls: type, keys: Sequence[str], source: str) -> str:
 def check_plain(cls: type, values: Any, source: str = "config") -> dict[str, Any]:
     """Check and convert ``values`` (the nested form) into a nested dict of the given fields of ``cls``.
 
-    Nothing is built, so values that are valid only together with another source's pass; keys may use
-    ``-`` for ``_``, lists become tuples.
+    Nothing is built (values valid only with another source's pass); ``-`` may stand for ``_`` in keys.
 
     Raises:
         ValueError: not an object, an unknown key (a nested field's key at the top level names the nested
@@ -263,13 +271,7 @@ def _kwargs(cls: type, values: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def coerce_fields(cls: type, values: Mapping[str, Any], source: str = "config") -> dict[str, Any]:
-    """Check and convert ``values`` into keyword arguments of dataclass ``cls`` (nested ones built).
-
-    Keys may use ``-`` for ``_``; lists become tuples; nested dataclass fields take dicts of their fields.
-
-    Raises:
-        ValueError: an unknown key or a value of the wrong type, naming ``source`` and the key.
-    """
+    """:func:`check_plain`'s values as keyword arguments of ``cls`` (nested settings classes built)."""
     return _kwargs(cls, check_plain(cls, values, source))
 
 
@@ -287,14 +289,14 @@ def from_plain(cls: type[T], values: Mapping[str, Any], source: str = "config") 
 
 
 def options_table(cls: type, skip: Iterable[str] = (), group: Optional[str] = None) -> str:
-    """A Markdown table ``| flag | default | meaning |`` (the choices end the meaning) of the fields of ``cls``.
+    """The Markdown table ``| flag | default | meaning |`` of ``cls``'s fields (choices end the meaning).
 
     Args:
         cls: the settings dataclass (its nested settings classes have tables of their own).
         skip: field names left out.
         group: only the fields of this ``group`` (default: every field).
     """
-    skipped = set(skip)
+    skipped, config = set(skip), default_config(cls)
     rows = ["| flag | default | meaning |", "| --- | --- | --- |"]
     for field in cli_fields(cls):
         if field.name in skipped or nested_class(cls, field.name) is not None:
@@ -303,7 +305,7 @@ def options_table(cls: type, skip: Iterable[str] = (), group: Optional[str] = No
             continue
         choices = field_choices(field)
         meaning = field_help(field) + (f" One of {', '.join(f'`{c}`' for c in choices)}." if choices else "")
-        rows.append(f"| `{field_flag(field)}` | `{default_text(field)}` | {meaning} |")
+        rows.append(f"| `{field_flag(field)}` | `{default_text(field, config)}` | {meaning} |")
     return "\n".join(rows) + "\n"
 
 

@@ -6,7 +6,9 @@ the top level (``{"num_hypotheses": [16, 8, 8]}``) is refused, naming the nested
 use ``-`` or ``_``. Precedence, lowest first: the defaults, the resumed checkpoint's options (minus
 :data:`~mvsblocks.training.config.RUN_LOCAL_KEYS`), the ``--config`` file, the flags; the one options
 builder (:func:`mvsblocks.cli_options.options_from_args`) then makes the :class:`TrainConfig`, naming the
-flag of a refused value.
+flag of a refused value. What is not given anywhere is the default, or derived by the config itself: a
+``--sampler`` without ``--refined-loss-weights`` gets that sampler's β from
+:class:`~mvsblocks.models.DDRNetConfig`'s presets.
 
 Example:
     >>> import argparse
@@ -32,7 +34,6 @@ from typing import Any, Optional, Union
 
 from mvsblocks import cli_options, settings
 from mvsblocks.models.config import DDRNetConfig
-from mvsblocks.ranges.registry import SAMPLERS
 from mvsblocks.training.checkpoint import read_training_checkpoint
 from mvsblocks.training.config import GROUPS, RUN_LOCAL_KEYS, TrainConfig
 from mvsblocks.training.loop import Progress, TrainResult, train
@@ -104,19 +105,6 @@ def options_table() -> str:
     return "\n".join(tables)
 
 
-def _sampler_preset(args: argparse.Namespace, *sources: dict[str, Any]) -> dict[str, Any]:
-    """The β of a ``sampler`` given by a flag or a source that gives no ``refined_loss_weights``."""
-    model: dict[str, Any] = {}
-    for values in sources:
-        model.update(values.get("model", {}))
-    model.update({k[len("model.") :]: v for k, v in vars(args).items() if k.startswith("model.")})
-    if model.get("sampler") not in SAMPLERS or "refined_loss_weights" in model:
-        return {}
-    stages = len(model.get("num_hypotheses", DDRNetConfig().num_hypotheses))
-    needs_beta = SAMPLERS[model["sampler"]].needs_uncertainty
-    return {"model": {"refined_loss_weights": DDRNetConfig().refined_loss_weights[: stages - 1] if needs_beta else ()}}
-
-
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """The :class:`TrainConfig` of parsed ``mvsblocks train`` arguments.
 
@@ -130,10 +118,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     from_file = load_config_file(file_path) if file_path else {}
     resume = getattr(args, "resume", from_file.get("resume"))
     stored = stored_options(resume) if resume else {}
-    preset = _sampler_preset(args, stored, from_file)
-    return cli_options.options_from_args(
-        TrainConfig, args, base=[("checkpoint", stored), ("config file", from_file), ("options", preset)]
-    )
+    return cli_options.options_from_args(TrainConfig, args, base=[("checkpoint", stored), ("config file", from_file)])
 
 
 def run_from_args(args: argparse.Namespace, progress: Optional[Progress] = None) -> TrainResult:
