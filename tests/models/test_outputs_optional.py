@@ -21,7 +21,7 @@ def out():
 def test_keys_list_what_can_be_read(out):
     for stage in out.stages:
         assert stage.keys() == FIELDS and list(stage) == FIELDS and len(stage) == len(FIELDS)
-        assert [k for k, _ in stage.items()] == FIELDS
+        assert [k for k, _ in stage.items()] == FIELDS and len(stage.values()) == len(FIELDS)
         for key in stage.keys():  # every listed key reads, the same value as the attribute  # noqa: SIM118
             assert key in stage and stage[key] is getattr(stage, key)
     assert out.keys() == ["stage1", "stage2", "stage3", *FIELDS]

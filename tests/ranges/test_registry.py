@@ -77,6 +77,16 @@ def test_make_sampler_names_an_unknown_option():
         make_sampler("fixed", 8, 1.0, lam=2.0)
 
 
+def test_an_option_that_does_not_apply_is_refused():
+    from mvsblocks.ranges import LearnedRange
+
+    assert LearnedRange(8, 2.0, lam=3.0).lam == 3.0
+    with pytest.raises(ValueError, match="`scale` does not apply with `lam`"):
+        LearnedRange(8, 2.0, lam=3.0, scale=2.0)
+    with pytest.raises(ValueError, match="`scale` does not apply with `lam`"):
+        DDRNet(DDRNetConfig(range_lambda=3.0, range_scale=2.0))
+
+
 def test_register_refuses_what_is_no_sampler():
     with pytest.raises(TypeError, match="concrete DepthRangeSampler subclass"):
         register_sampler("no", torch.nn.Identity)

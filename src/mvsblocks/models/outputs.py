@@ -63,6 +63,9 @@ class _ReadsLikeADict:
     def items(self) -> list[tuple[str, Any]]:
         return [(k, self[k]) for k in self.keys()]
 
+    def values(self) -> list[Any]:
+        return [self[k] for k in self.keys()]
+
     def __iter__(self) -> Iterator[str]:
         return iter(self.keys())
 

@@ -158,7 +158,8 @@ class LearnedRange(RelativeRange):
         num_hypotheses, interval_ratio, clamp: see :class:`RelativeRange`.
         lam: ``λ`` in scene units. ``None`` (default) uses the official half-width
             ``scale · (D_k / 2) · r_k · Δ0 · C``, i.e. ``λ = scale · (D_k / 2) · r_k · Δ0``.
-        scale: the factor of the official form (1.5).
+        scale: the factor of the official form (1.5); it does not apply with ``lam`` (another value
+            than the default is then an error).
 
     Example:
         >>> scene = SceneRange.from_depth_values(torch.linspace(425.0, 935.0, 192)[None])
@@ -188,6 +189,8 @@ class LearnedRange(RelativeRange):
         scale: float = 1.5,
     ) -> None:
         super().__init__(num_hypotheses, interval_ratio, clamp=clamp)
+        if lam is not None and scale != 1.5:
+            raise ValueError(f"`scale` does not apply with `lam` (lam={lam!r} is the half-width), got scale={scale!r}")
         self.lam = lam
         self.scale = scale
 
