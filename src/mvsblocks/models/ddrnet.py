@@ -18,7 +18,6 @@ from torch import nn
 
 from mvsblocks._checks import (
     Rule,
-    check_choice,
     check_dim_size,
     check_floating,
     check_nonempty,
@@ -43,7 +42,7 @@ from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.models.official_keys import library_to_official_keys, official_to_library_keys
 from mvsblocks.models.outputs import DDRNetOutput, StageOutput
 from mvsblocks.nn.dtypes import parameter_dtype
-from mvsblocks.nn.kernels import KERNEL_MODES, use_kernels
+from mvsblocks.nn.kernels import set_kernels, stage_kernels
 from mvsblocks.ranges.sampler_base import PreviousStage
 from mvsblocks.ranges.scene import SceneRange
 from mvsblocks.settings import from_plain
@@ -126,7 +125,8 @@ class DDRNet(nn.Module):
         self.stages = nn.ModuleList(
             build_stage(config, k, channels[k], regularizers, rems) for k in range(config.num_stages)
         )
-        self.kernels: Optional[str] = None  # see set_kernels
+        self.kernels = "plain"  # the blocks as built; see set_kernels
+        self.set_kernels("fast")
         self._register_load_state_dict_pre_hook(accept_official_keys, with_module=True)
 
     # ------------------------------------------------------------------ inputs
@@ -212,9 +212,9 @@ class DDRNet(nn.Module):
         Returns:
             :class:`DDRNetOutput` with one :class:`StageOutput` per stage.
         """
-        if self.kernels is None or torch.compiler.is_compiling():
+        if torch.compiler.is_compiling():  # inductor picks its own kernels: whole volumes, no streaming
             return self._forward(imgs, cameras, depth_values)
-        with use_kernels(self.kernels):
+        with stage_kernels(self.kernels):  # the stages' cost-volume layout and streaming follow the blocks
             return self._forward(imgs, cameras, depth_values)
 
     def _forward(self, imgs: torch.Tensor, cameras: CameraInput, depth_values: torch.Tensor) -> DDRNetOutput:
@@ -242,21 +242,23 @@ class DDRNet(nn.Module):
         return DDRNetOutput(tuple(outputs))
 
     # ------------------------------------------------------------------ helpers
-    def set_kernels(self, mode: Optional[str] = "fast") -> DDRNet:
-        """Pin the kernel policy of this model's forward (:mod:`mvsblocks.nn.kernels`); returns ``self``.
+    def set_kernels(self, mode: str = "fast") -> DDRNet:
+        """Convert this model's blocks to the ``mode`` kernels, once; returns ``self``.
+
+        See :func:`mvsblocks.nn.set_kernels`.
+
+        A new model is ``"fast"``. Parameters, buffers and the state dict are unchanged by a conversion.
 
         Args:
             mode: ``"fast"``: on the CPU, float32 convolutions run on oneDNN in channels-last, in training
                 and in inference (folded BatchNorm, cost volumes streamed through the first
-                3D block without autograd). ``"plain"``: PyTorch's default kernels and whole cost volumes,
-                what the official code runs. ``None``: follow the ambient policy
-                (:func:`mvsblocks.nn.use_kernels`, ``"fast"`` by default), the initial state.
+                3D block without autograd). ``"plain"``: PyTorch's own modules and whole cost volumes,
+                what the official code runs.
 
         Raises:
             ValueError: an unknown mode.
         """
-        if mode is not None:
-            check_choice(mode, "mode", KERNEL_MODES)
+        set_kernels(self, mode)
         self.kernels = mode
         return self
 
