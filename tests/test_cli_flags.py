@@ -117,3 +117,25 @@ def test_evaluate_prints_the_evaluation_summary(tmp_path, capsys):
     assert main(["evaluate", str(cloud), "--gt-cloud", str(cloud), "--output", str(metrics)]) == 0
     written = {**json.loads(metrics.read_text()), "output": str(metrics)}
     assert capsys.readouterr().out.strip() == evaluation_summary(written).strip()
+
+
+def test_a_typed_error_at_run_time_is_reported_after_the_flag_of_its_argument(tmp_path, capsys, monkeypatch):
+    import mvsblocks.data.synthetic as synthetic
+    from mvsblocks.validation import RangeError
+
+    def refuse(argument):
+        def write(root, **kwargs):
+            raise RangeError(f"`{argument}` is refused here", argument=argument)
+
+        return write
+
+    monkeypatch.setattr(synthetic, "write_synthetic_scenes", refuse("num_views"))
+    assert main(["generate", str(tmp_path / "out"), "--views", "9"]) == 2
+    # GenerateOptions.num_views is the flag --views; the positional root is OUT
+    assert capsys.readouterr().err == "mvsblocks generate: error: --views: `num_views` is refused here\n"
+    monkeypatch.setattr(synthetic, "write_synthetic_scenes", refuse("root"))
+    assert main(["generate", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == "mvsblocks generate: error: OUT: `root` is refused here\n"
+    monkeypatch.setattr(synthetic, "write_synthetic_scenes", refuse("depth"))  # no setting of the command
+    assert main(["generate", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == "mvsblocks generate: error: `depth` is refused here\n"

@@ -276,7 +276,7 @@ def _run(args: argparse.Namespace) -> int:
 def _named(args: argparse.Namespace, error: BaseException, message: str) -> str:
     """``message`` after the flag the error is about, when the command's settings know it.
 
-    A refused value (:class:`~mvsblocks.OptionError`) names its flags itself; an existing output of
+    A refused value (:class:`~mvsblocks.cli_options.OptionError`) names its flags itself; an existing output of
     a command with a ``--force`` flag is about it; a typed input error names its ``argument``,
     a field (or a positional argument) of the command.
     """
