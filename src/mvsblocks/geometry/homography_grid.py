@@ -107,7 +107,7 @@ def grid_from_maps(
     """The grid and in-front mask of ``depth_hypotheses`` (``(B, D)`` or ``(B, D, H, W)``) from
     :class:`GridMaps` (see :func:`homography_grid`), in the maps' dtype.
 
-    Without autograd (or when neither the maps nor the hypotheses need a gradient) it is computed in
+    When neither the maps nor the hypotheses need a gradient (always under ``torch.no_grad``) it is computed in
     place, in contiguous planes, and written into the interleaved grid by the pass that also moves the
     points behind the camera out; otherwise (and while compiling) out of place, differentiably, and
     clamped to ``[-3, 3]``. Both give the same bits inside that range (and sample the same outside it).
@@ -115,7 +115,8 @@ def grid_from_maps(
     rays, translation, (height, width), (half_w, half_h) = maps
     B, D = depth_hypotheses.shape[0], depth_hypotheses.shape[1]
     depth = _compact(depth_hypotheses).to(rays.dtype).reshape(B, 1, D, -1)  # (B, 1, D, HW or 1)
-    needs_grad = torch.is_grad_enabled() and (rays.requires_grad or translation.requires_grad or depth.requires_grad)
+    # under no_grad nothing computed here requires a gradient, so the tensors alone decide
+    needs_grad = rays.requires_grad or translation.requires_grad or depth.requires_grad
     if needs_grad or torch.compiler.is_compiling():  # compiled graphs fuse this themselves
         # the official order: scale the rays by depth, translate, divide, normalise
         points = rays.unsqueeze(2) * depth + translation.unsqueeze(-1)  # (B, 3, D, HW)

@@ -52,7 +52,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mvsblocks.nn.onednn import OneDnnConvolution, is_transposed
+from mvsblocks.nn.onednn import OneDnnConvolution, is_transposed, onednn_convolution
 from mvsblocks.validation import check_choice
 
 __all__ = [
@@ -114,7 +114,9 @@ class _OneDnnConvNd:
         """
         if torch.is_autocast_enabled("cpu") or torch.compiler.is_compiling():
             return _plain_convolve(self, x, weight, bias, padding)
-        return OneDnnConvolution.apply(x, weight, bias, self, padding)
+        if torch.is_grad_enabled():  # the same oneDNN call; without autograd, skip the Function's bookkeeping
+            return OneDnnConvolution.apply(x, weight, bias, self, padding)
+        return onednn_convolution(self, x, weight, bias, padding)
 
     def forward(self, x: torch.Tensor, output_size: Optional[list[int]] = None) -> torch.Tensor:
         if output_size is not None:  # a transposed convolution's explicit output size: PyTorch's call
