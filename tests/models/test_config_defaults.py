@@ -86,3 +86,10 @@ def test_arguments_that_do_not_apply_are_refused():
     assert DDRNetConfig(aggregation="groupwise_correlation", groups=(4, 4, 4)).groups == (4, 4, 4)
     with pytest.raises(ValueError, match="`range_lambda` does not apply to sampler='fixed'"):
         DDRNetConfig(sampler="fixed", range_lambda=2.0)
+
+
+def test_the_stage_count_is_that_of_num_hypotheses():
+    """Per-stage fields never set the stage count: a length other than num_hypotheses' is an error."""
+    with pytest.raises(ValueError, match=r"`interval_ratios` must have one entry per stage \(3\)"):
+        DDRNetConfig(interval_ratios=(2.0, 1.0))
+    assert DDRNetConfig(num_hypotheses=(48, 32, 32, 8)).interval_ratios == (8.0, 4.0, 2.0, 1.0)

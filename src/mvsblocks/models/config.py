@@ -15,94 +15,19 @@ derived fields again (``config.replace(num_hypotheses=(32, 8))`` is a two-stage 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 from mvsblocks._checks import check_choice
 from mvsblocks.cost.volume import AGGREGATIONS
+from mvsblocks.models.config_rules import RULE, check_rule, ruled, stage_defaults
 from mvsblocks.ranges.registry import SAMPLERS, sampler_names
 from mvsblocks.settings import documented, field_choices, setting
 
 __all__ = ["DDRNetConfig"]
 
 CLAMP_POLICIES = ("always", "official", "never")
-
-_RULE = "mvsblocks.models.config.rule"  # a field's value rule, read by DDRNetConfig.__post_init__
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _positive(value: Any) -> bool:
-    return _is_number(value) and value > 0
-
-
-def _nonnegative(value: Any) -> bool:
-    return _is_number(value) and value >= 0
-
-
-def _positive_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
-
-
-def _hypotheses(value: Any) -> bool:
-    return _positive_int(value) and value % 8 == 0
-
-
-#: rule name → (test of one value, what the message says it must be)
-_RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
-    "positive": (_positive, "a finite number > 0"),
-    "nonnegative": (_nonnegative, "a finite number >= 0"),
-    "positive_int": (_positive_int, "an integer >= 1"),
-    "hypotheses": (_hypotheses, "a positive integer among the multiples of 8 (the 3D U-Net halves D three times)"),
-}
-
-
-def _ruled(field: Any, rule: str, per_stage: Optional[str] = None, optional: bool = False) -> Any:
-    """Attach a value rule to a :func:`setting` field.
-
-    ``per_stage``: ``"all"`` (one entry per stage), ``"ranges"`` (at most one per stage that passes a
-    range on, i.e. ``num_stages - 1``) or ``None`` (a scalar); ``optional``: ``None`` is allowed.
-    """
-    metadata = {**field.metadata, _RULE: (rule, per_stage, optional or field.default is None)}
-    return dataclasses.field(default=field.default, metadata=metadata)
-
-
-def _check_rule(name: str, value: Any, rule: tuple[str, Optional[str], bool], num_stages: int) -> None:
-    kind, per_stage, optional = rule
-    if value is None and optional:
-        return
-    test, must = _RULES[kind]
-    if per_stage is None:
-        if not test(value):
-            raise ValueError(f"`{name}` must be {must}{' or None' if optional else ''}, got {value!r}")
-        return
-    if not isinstance(value, tuple):
-        raise ValueError(f"`{name}` must be a tuple with one entry per stage ({num_stages}), got {value!r}")
-    bad = [v for v in value if not test(v)]
-    if bad:
-        raise ValueError(f"`{name}` entries must each be {must}, got {value!r}")
-    if per_stage == "all" and len(value) != num_stages:
-        raise ValueError(f"`{name}` must have one entry per stage ({num_stages}), got {len(value)}: {value!r}")
-    if per_stage == "ranges" and len(value) > num_stages - 1:
-        raise ValueError(
-            f"`{name}` may have at most one entry per stage that passes a range on ({num_stages - 1}; "
-            f"missing entries count as 0), got {len(value)}: {value!r}"
-        )
-
-
-def _stage_defaults(num_stages: int) -> dict[str, tuple[Any, ...]]:
-    """The per-stage defaults of ``num_stages`` stages, aligned on the last (full-resolution) stage."""
-    up = [num_stages - 1 - k for k in range(num_stages)]  # halvings from the full resolution
-    return {
-        "interval_ratios": tuple(float(2**u) for u in up),
-        "depth_loss_weights": tuple(2.0 / 2**u for u in up),
-        "regularizer_channels": (8,) * num_stages,
-        "groups": (8,) * (num_stages - 1) + (4,),
-    }
 
 
 def _sampler_options(sampler: str, options: Optional[Mapping[str, Any]]) -> Optional[dict[str, Any]]:
@@ -137,10 +62,10 @@ class DDRNetConfig:
         ((2.0, 1.0), (1.0, 2.0), (3.0,))
     """
 
-    num_hypotheses: tuple[int, ...] = _ruled(
+    num_hypotheses: tuple[int, ...] = ruled(
         setting((48, 32, 8), "D_k, hypotheses per stage (multiples of 8)."), "hypotheses", "all"
     )
-    interval_ratios: Optional[tuple[float, ...]] = _ruled(
+    interval_ratios: Optional[tuple[float, ...]] = ruled(
         setting(None, "r_k, the interval ratio per stage (default: 2^(N-1-k), 4 2 1 for three stages)."),
         "positive",
         "all",
@@ -150,31 +75,31 @@ class DDRNetConfig:
         "Next-stage range: DDR-Net's REM range, CasMVSNet's fixed range or UCSNet's variance range.",
         choices=sampler_names,
     )
-    range_scale: float = _ruled(
+    range_scale: float = ruled(
         setting(1.5, "Learned range half-width range_scale · (D_k/2) · r_k · Δ0 · C."), "positive", None
     )
-    range_lambda: Optional[float] = _ruled(
+    range_lambda: Optional[float] = ruled(
         setting(None, "An absolute λ in scene units for the learned range (overrides range_scale)."),
         "positive",
         None,
         optional=True,
     )
-    fixed_scale: float = _ruled(
+    fixed_scale: float = ruled(
         setting(1.0, "Factor of the fixed range's half-width (D_k/2) · r_k · Δ0."), "positive", None
     )
-    variance_lambda: float = _ruled(setting(1.5, "λ of the variance range."), "positive", None)
+    variance_lambda: float = ruled(setting(1.5, "λ of the variance range."), "positive", None)
     clamp: str = setting(
         "always",
         "Clamp the ranges to the scene bounds at every stage, only at stage 2 (the official DDR-Net), "
         "or never (CasMVSNet).",
         choices=CLAMP_POLICIES,
     )
-    depth_loss_weights: Optional[tuple[float, ...]] = _ruled(
+    depth_loss_weights: Optional[tuple[float, ...]] = ruled(
         setting(None, "α_k, depth-loss weight per stage (default: 2 / 2^(N-1-k), 0.5 1 2 for three stages)."),
         "positive",
         "all",
     )
-    refined_loss_weights: Optional[tuple[float, ...]] = _ruled(
+    refined_loss_weights: Optional[tuple[float, ...]] = ruled(
         setting(
             None,
             "β_k, clamp-refined loss weight per stage, missing entries count as 0 (default: the sampler's "
@@ -184,14 +109,14 @@ class DDRNetConfig:
         "nonnegative",
         "ranges",
     )
-    feature_channels: int = _ruled(setting(8, "FPN base width (8 gives 32/16/8 channels)."), "positive_int", None)
-    regularizer_channels: Optional[tuple[int, ...]] = _ruled(
+    feature_channels: int = ruled(setting(8, "FPN base width (8 gives 32/16/8 channels)."), "positive_int", None)
+    regularizer_channels: Optional[tuple[int, ...]] = ruled(
         setting(None, "3D U-Net base width per stage (default: 8 at every stage)."), "positive_int", "all"
     )
-    rem_channels: int = _ruled(setting(8, "REM base width (8 gives 16/32/32/16)."), "positive_int", None)
+    rem_channels: int = ruled(setting(8, "REM base width (8 gives 16/32/32/16)."), "positive_int", None)
     rem_plain_last: bool = setting(False, "REM ends in a plain conv, so C lies in (0, 1) instead of [0.5, 1).")
     aggregation: str = setting("variance", "Cost aggregation.", choices=AGGREGATIONS)
-    groups: Optional[tuple[int, ...]] = _ruled(
+    groups: Optional[tuple[int, ...]] = ruled(
         setting(
             None,
             "Groups per stage of the group-wise correlation, only with that aggregation "
@@ -205,7 +130,7 @@ class DDRNetConfig:
     align_corners: bool = setting(
         True, "Integer pixel centres in the warp (off: the official code under torch >= 1.3)."
     )
-    soft_temperature: Optional[float] = _ruled(
+    soft_temperature: Optional[float] = ruled(
         setting(
             None, "Soft clamp window of the refined depth, in hypothesis spacings (unset: the official hard clamp)."
         ),
@@ -213,7 +138,7 @@ class DDRNetConfig:
         None,
         optional=True,
     )
-    clamp_eps: float = _ruled(setting(1e-10, "eps of the clamp-refined depth."), "positive", None)
+    clamp_eps: float = ruled(setting(1e-10, "eps of the clamp-refined depth."), "positive", None)
     #: the sampler's own constructor options, ``{argument: value}``, over those the fields above supply
     #: (:meth:`sampler_kwargs`); not a command-line flag
     sampler_options: Optional[Mapping[str, Any]] = None
@@ -234,12 +159,12 @@ class DDRNetConfig:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "_derived", frozenset(derived))
         for f in dataclasses.fields(self):
-            if _RULE in f.metadata:
-                _check_rule(f.name, getattr(self, f.name), f.metadata[_RULE], len(self.num_hypotheses))
+            if RULE in f.metadata:
+                check_rule(f.name, getattr(self, f.name), f.metadata[RULE], len(self.num_hypotheses))
         object.__setattr__(self, "sampler_options", _sampler_options(self.sampler, self.sampler_options))
 
     def _refuse_what_does_not_apply(self) -> None:
-        default_groups = _stage_defaults(len(self.num_hypotheses))["groups"]
+        default_groups = stage_defaults(len(self.num_hypotheses))["groups"]
         if self.groups not in (None, default_groups) and self.aggregation != "groupwise_correlation":
             raise ValueError(
                 f"`groups` applies only to aggregation='groupwise_correlation', got groups={self.groups!r} "
@@ -262,7 +187,7 @@ class DDRNetConfig:
                 raise ValueError(f"sampler {self.sampler!r} presets `{name}`, which is no DDRNetConfig field")
             if getattr(self, name) is None:
                 derived[name] = tuple(value) if isinstance(value, list) else value
-        for name, value in _stage_defaults(num_stages).items():
+        for name, value in stage_defaults(num_stages).items():
             if getattr(self, name) is None and name not in derived:
                 derived[name] = value
         return derived
