@@ -89,6 +89,8 @@ def test_a_refined_weight_without_a_range_warns_once():
         plain, _ = MultiStageDepthLoss(refined_weights=())(outputs, gt, mask)
         casmvsnet, _ = cas_mvsnet_loss(outputs, gt, mask, dlossw=[0.5, 1.0, 2.0])  # the drop-in: no range anywhere
     assert torch.equal(total, plain) and torch.equal(again, plain) and torch.equal(casmvsnet, plain)
+    with pytest.warns(UserWarning, match="have a refined weight"):  # an explicit β is checked
+        cas_mvsnet_loss(outputs, gt, mask, dlossw=[0.5, 1.0, 2.0], refined_weights=(3.0, 0.0))
 
 
 def test_empty_mask_stage_contributes_zero_not_nan():

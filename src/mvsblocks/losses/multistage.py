@@ -248,15 +248,16 @@ def cas_mvsnet_loss(
     mask_ms: Mapping[str, torch.Tensor],
     dlossw: Optional[Sequence[float]] = None,
     *,
-    refined_weights: Optional[Sequence[float]] = (3.0, 0.0),
+    refined_weights: Optional[Sequence[float]] = _UNSET,
     scale_ms: Optional[Mapping[str, torch.Tensor]] = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Drop-in for CasMVSNet's ``cas_mvsnet_loss(inputs, depth_gt_ms, mask_ms, dlossw=...)``.
 
     Plain CasMVSNet outputs give exactly the CasMVSNet loss; DDR-Net outputs whose stages carry their
     ranges (:class:`mvsblocks.models.DDRNetOutput`) also get the refined terms with
-    ``β = refined_weights`` (default (3, 0)). Outputs that carry no range at all get no refined term and
-    no warning (the CasMVSNet case); see :class:`MultiStageDepthLoss` for the rest. Without ``dlossw``
+    ``β = refined_weights`` (default (3, 0)). With the default ``β``, outputs that carry no range at all
+    get no refined term and no warning (the CasMVSNet case); a ``β`` given explicitly warns like
+    :class:`MultiStageDepthLoss` for the stages it weighs that have no range. Without ``dlossw``
     every stage weighs 1, as in CasMVSNet's function; :class:`MultiStageDepthLoss` instead defaults to the
     paper's ``α = (0.5, 1, 2)`` (CasMVSNet's training scripts pass that too).
 
@@ -267,7 +268,8 @@ def cas_mvsnet_loss(
         >>> round(total.item(), 3)
         1.5
     """
-    loss = MultiStageDepthLoss(dlossw=None, refined_weights=refined_weights)
-    if not any(_first(inputs[k], "range_lo", "refined_depth") is not None for k in _stage_keys(inputs)):
+    given = refined_weights is not _UNSET
+    loss = MultiStageDepthLoss(dlossw=None, refined_weights=refined_weights if given else (3.0, 0.0))
+    if not given and not any(_first(inputs[k], "range_lo", "refined_depth") is not None for k in _stage_keys(inputs)):
         loss._warned = True  # CasMVSNet outputs: no range anywhere, so the CasMVSNet loss without a warning
     return loss(inputs, depth_gt_ms, mask_ms, dlossw, scale_ms)
