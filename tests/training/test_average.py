@@ -139,9 +139,9 @@ def test_the_command_writes_the_mean_and_names_its_arguments(files, tmp_path, ca
     assert main(["average", *files, "--out", str(out)]) == 2
     assert "mvsblocks average: error: " in capsys.readouterr().err
     assert main(["average", files[0], "--out", str(tmp_path / "x.pt")]) == 2
-    assert "CHECKPOINT must name at least two checkpoints" in capsys.readouterr().err
+    assert "CHECKPOINT: `checkpoints` must name at least two checkpoints" in capsys.readouterr().err
     assert main(["average", *files]) == 2
-    assert "--out must name the file to write" in capsys.readouterr().err
+    assert "--out: `out` must name the file to write" in capsys.readouterr().err
     assert not (tmp_path / "x.pt").exists()
 
 

@@ -49,11 +49,12 @@ def test_inconsistent_scene_options_are_refused(options, message):
 def test_the_command_names_the_flags(tmp_path, capsys):
     args = ["train", "--out", str(tmp_path / "run"), "--mixed-shapes"]
     assert main(args) == 2
-    assert "--mixed-shapes needs --scenes one of ('realistic'" in capsys.readouterr().err
+    assert "--mixed-shapes: `mixed_shapes` needs `scenes` one of ('realistic'" in capsys.readouterr().err
     assert main([*args, "--scenes", "realistic"]) == 2
-    assert "--mixed-shapes needs --batch-size 1" in capsys.readouterr().err
+    assert "--mixed-shapes: `mixed_shapes` needs `batch_size` 1" in capsys.readouterr().err
     assert main(["train", "--out", str(tmp_path / "run"), "--scenes", "realistic", "--data", str(tmp_path)]) == 2
-    assert "--scenes realistic generates synthetic data: it needs --data synthetic" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "`scenes` realistic generates synthetic data: it needs `data` synthetic" in err and "--scenes" in err
     assert not (tmp_path / "run").exists()
 
 

@@ -34,6 +34,7 @@ from mvsblocks.settings import documented, setting, to_plain
 from mvsblocks.training.checkpoint import atomic_save
 from mvsblocks.training.guard import nonfinite_names
 from mvsblocks.training.initial_weights import InitialWeights, config_differences, read_initial_weights
+from mvsblocks.validation import RangeError
 
 __all__ = ["AVERAGE_FORMAT", "AverageConfig", "average_weights", "write_average"]
 
@@ -58,7 +59,7 @@ class AverageConfig:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.out, str) and self.out):
-            raise ValueError(f"`out` must name the file to write, got {self.out!r}")
+            raise RangeError(f"`out` must name the file to write, got {self.out!r}", argument="out", got=self.out)
 
 
 def _read(source: str) -> InitialWeights:
@@ -110,7 +111,12 @@ def average_weights(sources: Sequence[str]) -> tuple[DDRNetConfig, dict[str, tor
     """
     sources = [str(source) for source in sources]
     if len(sources) < 2:
-        raise ValueError(f"`checkpoints` must name at least two checkpoints to average, got {len(sources)}")
+        raise RangeError(
+            f"`checkpoints` must name at least two checkpoints to average, got {len(sources)}",
+            argument="checkpoints",
+            expected="at least 2",
+            got=len(sources),
+        )
     first = _read(sources[0])
     total = {key: t.double() if t.is_floating_point() else t.clone() for key, t in first.state_dict.items()}
     for source in sources[1:]:
@@ -125,7 +131,7 @@ def average_weights(sources: Sequence[str]) -> tuple[DDRNetConfig, dict[str, tor
     }
     bad = nonfinite_names(state.items())
     if bad:
-        raise ValueError(f"`checkpoints`: the average has non-finite weights in {bad[:3]}")
+        raise RangeError(f"`checkpoints`: the average has non-finite weights in {bad[:3]}", argument="checkpoints")
     return first.config, state
 
 

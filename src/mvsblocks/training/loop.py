@@ -217,7 +217,7 @@ class _Run:
         if error.recoverable and self.state.run_dir is not None and self.guard.weights_problem() is None:
             path = self._save_checkpoint(keep_existing=True)
             barrier(self.ctx)
-            note = f"; the last good state is {path}: resume it with --skip-nonfinite (skip_nonfinite=True) to skip"
+            note = f"; the last good state is {path}: resume it with `skip_nonfinite` on (--skip-nonfinite) to skip"
             note += " such steps, or fix the data"
         raise NonFiniteError(f"training stopped: {error}{note}", error.recoverable) from None
 

@@ -28,6 +28,7 @@ from typing import Any, Optional
 
 from mvsblocks import settings
 from mvsblocks.training.config import RUN_LOCAL_KEYS, TrainConfig
+from mvsblocks.validation import RangeError
 
 __all__ = ["RESUMABLE_KEYS", "check_resumed_options", "recorded_config"]
 
@@ -90,7 +91,7 @@ def check_resumed_options(config: TrainConfig, resume: Mapping[str, Any]) -> Tra
     takes the checkpoint's, so that the run keeps recording what it started from.
 
     Raises:
-        ValueError: an option outside :data:`RESUMABLE_KEYS` differs from the
+        RangeError: (a ``ValueError`` about ``resume``) an option outside :data:`RESUMABLE_KEYS` differs from the
             checkpoint's (the message names each, with both values), or the stored options are malformed.
     """
     path = Path(str(resume["path"]))
@@ -98,7 +99,7 @@ def check_resumed_options(config: TrainConfig, resume: Mapping[str, Any]) -> Tra
     changed = [(name, value, getattr(config, name)) for name, value in stored.items()]
     changed = [item for item in changed if not _same(*item)]
     if changed:
-        raise ValueError(_conflict_message(path.parent, changed))
+        raise RangeError(_conflict_message(path.parent, changed), argument="resume", got=[c[0] for c in changed])
     train_config = resume.get("train_config")
     started = train_config.get("init_weights") if isinstance(train_config, Mapping) else None
     if config.init_weights is None and isinstance(started, str) and started:

@@ -135,11 +135,11 @@ def _accumulate(sums: torch.Tensor, loss: float, out: Any, batch: Mapping[str, A
         if errors.count > errors.nonfinite:  # finite_mae is NaN when no prediction is finite
             sums[tail + 1] += errors.finite_mae * (errors.count - errors.nonfinite)
     for k in range(num_stages - 1):
-        stage = out.stages[k]
-        if stage.lo is None or stage.hi is None:
+        proposed = out.stages[k + 1]  # the range stage k proposed, carried by stage k + 1 at stage k's resolution
+        if proposed.range_lo is None or proposed.range_hi is None:
             continue
         key = f"stage{k + 1}"
-        stats = range_stats(stage.lo, stage.hi, batch["depth"][key], batch["mask"][key])
+        stats = range_stats(proposed.range_lo, proposed.range_hi, batch["depth"][key], batch["mask"][key])
         if stats.count == 0:
             continue
         base = _range_base(k)
