@@ -96,9 +96,11 @@ class ConvNormActNd(nn.Module):
     def folds(self) -> bool:
         """Whether the fast form folds the norm into the convolution now: an eval-mode BatchNorm with
         running statistics (``bn(conv(x))`` is then the convolution with rescaled weights and a bias,
-        which saves passes over the output). The ``"plain"`` form never folds."""
+        which saves passes over the output), in float32 or float64 (half-precision weights would round the
+        rescaled ones). The ``"plain"`` form never folds."""
         bn = self.bn
-        return isinstance(bn, _BatchNorm) and not bn.training and bn.running_mean is not None
+        folding = isinstance(bn, _BatchNorm) and not bn.training and bn.running_mean is not None
+        return folding and self.conv.weight.dtype in (torch.float32, torch.float64)
 
     def is_depth_local(self) -> bool:
         """Whether output depth plane ``d`` reads only input planes ``d-1 .. d+1`` in the current mode.
