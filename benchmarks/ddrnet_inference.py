@@ -7,7 +7,8 @@ convolution backends, BatchNorm as a separate pass). The fast path is ``model(..
 ``torch.inference_mode()`` with the default kernel policy: cost volumes streamed through the first 3D
 block, oneDNN convolutions in ``channels_last_3d`` with folded BatchNorm, the last decoder block in row
 bands, in-place skips.
-The same model with ``set_kernels("plain")`` (PyTorch's default kernels, whole volumes) is timed too.
+A copy of the model converted with ``set_kernels(copy, "plain")`` (PyTorch's default kernels, whole volumes)
+is timed too, and the naive path runs on it.
 
     python benchmarks/ddrnet_inference.py                         # 512x640 V=3 and 1184x1600 V=5
     python benchmarks/ddrnet_inference.py --cases dtu_train       # only the DTU training size
@@ -19,6 +20,7 @@ On CUDA (``--device cuda``, the default when one is present) the allocator's pea
 from __future__ import annotations
 
 import argparse
+import copy
 import statistics
 import time
 
@@ -30,7 +32,7 @@ from cost_volume import naive_cost_volume
 from mvsblocks.data.synthetic import make_sample
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet, casmvsnet_projection_matrices
 from mvsblocks.models import DDRNet, DDRNetConfig
-from mvsblocks.nn import use_kernels
+from mvsblocks.nn import set_kernels
 from mvsblocks.regression import photometric_confidence
 
 
@@ -74,11 +76,8 @@ def naive_hypotheses(cur_depth, uncertainty, D, interval, size, stage_size, boun
 
 
 def naive_forward(model, imgs, proj_matrices, depth_values):
-    with use_kernels("plain"):  # the FPN is called as a module: keep PyTorch's default kernels in it
-        return _naive_forward(model, imgs, proj_matrices, depth_values)
-
-
-def _naive_forward(model, imgs, proj_matrices, depth_values):
+    """The official approach on ``model``'s weights; ``model`` is a plain copy (``set_kernels(copy, "plain")``),
+    so the FPN, called as a module, runs PyTorch's default kernels."""
     cfg = model.config
     dmin, dmax = float(depth_values[0, 0]), float(depth_values[0, -1])
     interval = (dmax - dmin) / depth_values.shape[1]
@@ -125,13 +124,14 @@ def run_case(name, args, device):
     """Time and peak of the naive, plain-kernel and fast paths on one case; returns whether targets hold."""
     height, width, views = CASES[name]
     torch.manual_seed(args.seed)
-    model = DDRNet(DDRNetConfig.official_ddrnet()).eval().to(device)
+    model = DDRNet(DDRNetConfig.official_ddrnet()).eval().to(device)  # fast from construction
+    plain = set_kernels(copy.deepcopy(model), "plain")  # the same weights on PyTorch's default kernels
     imgs, cams, layout, depth_values, sample = _inputs(height, width, views, args.seed, device)
     print(f"\n## {name}: B=1 V={views} {height}x{width}, D=(48, 32, 8)")
     paths = {
-        "naive (official approach)": lambda: naive_forward(model, imgs, layout, depth_values),
-        "plain kernels (set_kernels('plain'))": lambda: model.set_kernels("plain")(imgs, cams, depth_values),
-        "fast (default)": lambda: model.set_kernels("fast")(imgs, cams, depth_values),
+        "naive (official approach)": lambda: naive_forward(plain, imgs, layout, depth_values),
+        "plain kernels (set_kernels('plain'))": lambda: plain(imgs, cams, depth_values),
+        "fast (default)": lambda: model(imgs, cams, depth_values),
     }
     rows, outputs = {}, {}
     with torch.inference_mode():
@@ -148,7 +148,7 @@ def run_case(name, args, device):
                 outputs["fast + bf16 autocast"] = fn()
                 rows["fast + bf16 autocast"] = [median_time(fn, args.repeats, device)]
         if args.compile:
-            compiled = torch.compile(model.set_kernels(None), dynamic=False)
+            compiled = torch.compile(model, dynamic=False)
             start = time.perf_counter()
             outputs["torch.compile"] = compiled(imgs, cams, depth_values)
             print(f"torch.compile: first call (compilation) {time.perf_counter() - start:.1f} s")

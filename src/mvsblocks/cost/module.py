@@ -67,6 +67,7 @@ class CostVolume(nn.Module):
 
     #: ``"plain"`` as built; converted to ``"fast"`` (:func:`mvsblocks.nn.set_kernels`), the volume is
     #: built in ``channels_last_3d`` by default and streamed through a regulariser's first block in inference
+    #: (while ``torch.compile`` traces, whole contiguous volumes: inductor picks its own layouts)
     kernels: str = "plain"
 
     def forward(
@@ -77,9 +78,10 @@ class CostVolume(nn.Module):
         memory_format: Optional[torch.memory_format] = None,
     ) -> torch.Tensor:
         """The volume, in ``memory_format`` (default: ``torch.channels_last_3d`` when converted to
-        ``"fast"``, else contiguous; see :func:`cost_volume`)."""
+        ``"fast"``, else contiguous, and while ``torch.compile`` traces; see :func:`cost_volume`)."""
         if memory_format is None:
-            memory_format = torch.channels_last_3d if self.kernels == "fast" else torch.contiguous_format
+            fast = self.kernels == "fast" and not torch.compiler.is_compiling()
+            memory_format = torch.channels_last_3d if fast else torch.contiguous_format
         return cost_volume(
             features, proj, hypotheses, self.aggregation, self.groups, self.depth_chunk, self.align_corners,
             memory_format=memory_format,
@@ -87,10 +89,23 @@ class CostVolume(nn.Module):
 
     def can_stream_into(self, block: object) -> bool:
         """Whether this volume streams into ``block`` now: converted to ``"fast"``
-        (:func:`mvsblocks.nn.set_kernels`), autograd off, and a depth-local ``block``
+        (:func:`mvsblocks.nn.set_kernels`), autograd off, not while ``torch.compile`` traces (a compiled
+        model builds whole volumes), and a depth-local ``block``
         (:func:`~mvsblocks.cost.fused.can_fuse_first_block`). :meth:`stream_first_block` itself takes any
-        depth-local block without autograd."""
-        return self.kernels == "fast" and not torch.is_grad_enabled() and can_fuse_first_block(block)
+        depth-local block without autograd.
+
+        Example:
+            >>> from mvsblocks.nn import ConvNormAct3d, set_kernels
+            >>> cv, block = CostVolume(), ConvNormAct3d(8, 8).eval()
+            >>> with torch.no_grad():
+            ...     plain = cv.can_stream_into(block)
+            ...     fast = set_kernels(cv, "fast").can_stream_into(block)
+            >>> plain, fast, cv.can_stream_into(block)  # the last with autograd on
+            (False, True, False)
+        """
+        if self.kernels != "fast" or torch.is_grad_enabled() or torch.compiler.is_compiling():
+            return False
+        return can_fuse_first_block(block)
 
     def stream_first_block(
         self, features: torch.Tensor, proj: ProjectionLike, hypotheses: torch.Tensor, block: DepthLocalBlock

@@ -42,7 +42,7 @@ from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.models.official_keys import library_to_official_keys, official_to_library_keys
 from mvsblocks.models.outputs import DDRNetOutput, StageOutput
 from mvsblocks.nn.dtypes import parameter_dtype
-from mvsblocks.nn.kernels import set_kernels, stage_kernels
+from mvsblocks.nn.kernels import kernels_of, set_kernels
 from mvsblocks.ranges.sampler_base import PreviousStage
 from mvsblocks.ranges.scene import SceneRange
 from mvsblocks.settings import from_plain
@@ -125,7 +125,6 @@ class DDRNet(nn.Module):
         self.stages = nn.ModuleList(
             build_stage(config, k, channels[k], regularizers, rems) for k in range(config.num_stages)
         )
-        self.kernels = "plain"  # the blocks as built; see set_kernels
         self.set_kernels("fast")
         self._register_load_state_dict_pre_hook(accept_official_keys, with_module=True)
 
@@ -212,12 +211,6 @@ class DDRNet(nn.Module):
         Returns:
             :class:`DDRNetOutput` with one :class:`StageOutput` per stage.
         """
-        if torch.compiler.is_compiling():  # inductor picks its own kernels: whole volumes, no streaming
-            return self._forward(imgs, cameras, depth_values)
-        with stage_kernels(self.kernels):  # the stages' cost-volume layout and streaming follow the blocks
-            return self._forward(imgs, cameras, depth_values)
-
-    def _forward(self, imgs: torch.Tensor, cameras: CameraInput, depth_values: torch.Tensor) -> DDRNetOutput:
         rules = self._validate(imgs, depth_values)
         stage_proj, camera_rules = self._stage_projections(cameras, imgs)
         check_rules(camera_rules + rules)  # every value check of the call, one device sync
@@ -259,8 +252,12 @@ class DDRNet(nn.Module):
             ValueError: an unknown mode.
         """
         set_kernels(self, mode)
-        self.kernels = mode
         return self
+
+    @property
+    def kernels(self) -> str:
+        """``"fast"`` while a convolution runs on oneDNN, else ``"plain"`` (see :func:`~mvsblocks.nn.set_kernels`)."""
+        return kernels_of(self)
 
     def loss(self) -> MultiStageDepthLoss:
         """The paper's loss (Eq. 8) with this config's weights: ``loss(out, depth_gt_ms, mask_ms)``."""

@@ -24,7 +24,6 @@ from mvsblocks.cost.module import CostVolume
 from mvsblocks.interfaces import StreamableRegularizer
 from mvsblocks.models.outputs import StageOutput
 from mvsblocks.nn.dtypes import cast_to_module, parameter_dtype
-from mvsblocks.nn.kernels import preferred_memory_format, streams_cost_volumes
 from mvsblocks.ranges.sampler_base import DepthRangeSampler, PreviousStage
 from mvsblocks.ranges.scene import SceneRange
 from mvsblocks.regression.soft_argmin import SoftArgmin
@@ -43,9 +42,10 @@ class DepthStage(nn.Module):
         soft_argmin: the :class:`mvsblocks.regression.SoftArgmin` applied to the logits (default: logits).
         rem: a REM applied to this stage's probability volume, or ``None``.
 
-    Under the ``"fast"`` kernel policy (:mod:`mvsblocks.nn.kernels`) and without autograd, the cost
-    volume is streamed through a :class:`~mvsblocks.interfaces.StreamableRegularizer`'s first block
-    instead of being materialised (:mod:`mvsblocks.cost.fused`); ``"plain"`` builds it whole.
+    Converted to the ``"fast"`` kernels (:func:`mvsblocks.nn.set_kernels`), the cost volume is built in
+    ``channels_last_3d`` and, without autograd, streamed through a
+    :class:`~mvsblocks.interfaces.StreamableRegularizer`'s first block instead of being materialised
+    (:meth:`mvsblocks.cost.CostVolume.can_stream_into` decides); ``"plain"`` builds it whole.
 
     Shape:
         - features: ``(B, V, C, H, W)``; proj: ``(B, V, 4, 4)`` at this stage's resolution
@@ -106,8 +106,8 @@ class DepthStage(nn.Module):
         )
 
     def _streams(self, features: torch.Tensor) -> bool:
-        """Stream the cost volume through the regulariser's first block (the kernel policy decides when)."""
-        if not (streams_cost_volumes() and isinstance(self.regularizer, StreamableRegularizer)):
+        """Stream the cost volume through the regulariser's first block (the cost volume's kernels decide when)."""
+        if not isinstance(self.regularizer, StreamableRegularizer):
             return False
         # the streamed volume is built in the cost volume's dtype (>= float32): the block must share it
         same_dtype = parameter_dtype(self.regularizer) == torch.promote_types(features.dtype, torch.float32)
@@ -119,7 +119,7 @@ class DepthStage(nn.Module):
             regularizer: StreamableRegularizer = self.regularizer  # type: ignore[assignment]
             first = self.cost_volume.stream_first_block(features, proj, hypotheses, regularizer.first_block())
             return regularizer.decode(first)
-        # built in the layout the regulariser's convolutions take (channels-last on the fast CPU path);
-        # half-precision features give a float32 volume; a half-precision regulariser takes it in its dtype
-        volume = self.cost_volume(features, proj, hypotheses, memory_format=preferred_memory_format(features))
+        # built in the layout of the cost volume's kernels (channels-last when fast); half-precision
+        # features give a float32 volume; a half-precision regulariser takes it in its dtype
+        volume = self.cost_volume(features, proj, hypotheses)
         return self.regularizer(cast_to_module(volume, self.regularizer))

@@ -43,9 +43,6 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
-from contextvars import ContextVar
 from typing import Optional
 
 import torch
@@ -272,34 +269,3 @@ def kernels_of(module: nn.Module) -> str:
         ('plain', 'fast')
     """
     return "fast" if any(isinstance(m, _OneDnnConvNd) for m in module.modules()) else "plain"
-
-
-# ---------------------------------------------------------------------------------------------- stage seam
-# The stage (``mvsblocks.models.stage``) still asks these two questions without a module at hand; the
-# model's forward answers them for its own mode. Blocks never read this: their kernels are their classes.
-_STAGE_MODE: ContextVar[str] = ContextVar("mvsblocks_stage_kernels", default="plain")
-
-
-@contextmanager
-def stage_kernels(mode: str) -> Iterator[None]:
-    token = _STAGE_MODE.set(mode)
-    try:
-        yield
-    finally:
-        _STAGE_MODE.reset(token)
-
-
-def _stage_fast() -> bool:
-    """The model's mode is ``"fast"`` (never while compiling: the compiled model builds whole volumes)."""
-    return not torch.compiler.is_compiling() and _STAGE_MODE.get() == "fast"
-
-
-def preferred_memory_format(x: torch.Tensor) -> torch.memory_format:
-    """The layout a stage builds a cost volume like ``x`` in: channels-last for a fast CPU float32 model."""
-    fast = x.device.type == "cpu" and x.dtype == torch.float32 and _stage_fast()
-    return torch.channels_last_3d if fast else torch.contiguous_format
-
-
-def streams_cost_volumes() -> bool:
-    """Whether a stage may stream its cost volume (a fast model, autograd off; the cost volume decides the rest)."""
-    return not torch.is_grad_enabled() and _stage_fast()
