@@ -76,6 +76,7 @@ nav:
   - Guides:
       - REM in your own network: guides/rem_in_your_net.md
       - The loss in CasMVSNet-style training: guides/loss_dropin.md
+      - Porting CasMVSNet to mvsblocks: guides/porting-casmvsnet.md
       - Official checkpoints: guides/official_checkpoints.md
       - "Your photos → point cloud": guides/photos.md
       - Reconstructing your data: reconstruction.md
@@ -98,6 +99,7 @@ nav:
       - fusion: api/fusion.md
       - metrics: api/metrics.md
       - baselines: api/baselines.md
+      - validation: api/validation.md
       - training: api/training.md
       - reconstruct: api/reconstruct.md
       - panel and study: api/evaluation.md

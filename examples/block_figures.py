@@ -36,6 +36,7 @@ from mvsblocks import (
 )
 from mvsblocks.data.synthetic import horizontal_rig, make_realistic_sample, make_sample, render_plane_views
 from mvsblocks.geometry import projection_matrices
+from mvsblocks.losses import refined_depths
 from mvsblocks.ranges import PreviousStage, SceneRange
 
 DPI = 80
@@ -330,9 +331,10 @@ def _window(L: torch.Tensor, lo: float, hi: float, temperature: float) -> torch.
 def clamp_loss_figure(out: Path) -> Path:
     """One stage-1 pixel whose next range cuts off part of the probability: original, hard, soft."""
     sample, result = _network_run()
-    stage = result.stages[0]
+    stage, following = result.stages[0], result.stages[1]  # stage 2 carries the range stage 1 proposed
     probability, hypotheses = stage.probability[0], stage.hypotheses[0]
-    lo_map, hi_map = stage.lo[0], stage.hi[0]
+    lo_map, hi_map = following.range_lo[0], following.range_hi[0]  # at stage 1's resolution
+    refined = refined_depths(result)[0][0]
     inside = (hypotheses >= lo_map) & (hypotheses <= hi_map)
     kept = (probability * inside).sum(0)
     gt = sample.depth_ms["stage1"]
@@ -340,9 +342,9 @@ def clamp_loss_figure(out: Path) -> Path:
     # the official clamp's float32 rounding, (L - hi) + hi != L, drops a few in-range planes at some pixels:
     # keep to pixels where the library's refined depth is this figure's own average over lo <= L <= hi
     own = (probability * inside * hypotheses).sum(0) / kept.clamp_min(1e-30)
-    covers &= (own - stage.refined_depth[0]).abs() < 1e-3 * (hi_map - lo_map)
+    covers &= (own - refined).abs() < 1e-3 * (hi_map - lo_map)
     # the pixel whose refined depth gains most on the soft-argmin, among those whose range holds the truth
-    gain = (stage.depth[0] - gt).abs() - (stage.refined_depth[0] - gt).abs()
+    gain = (stage.depth[0] - gt).abs() - (refined - gt).abs()
     v, u = divmod(int(torch.where(covers, gain, -torch.inf).flatten().argmax()), gt.shape[1])
     p, L = probability[:, v, u], hypotheses[:, v, u]
     lo, hi = float(lo_map[v, u]), float(hi_map[v, u])
@@ -350,8 +352,8 @@ def clamp_loss_figure(out: Path) -> Path:
     args = (
         stage.probability[:, :, v : v + 1, u : u + 1],
         stage.hypotheses[:, :, v : v + 1, u : u + 1],
-        stage.lo[:, v : v + 1, u : u + 1],
-        stage.hi[:, v : v + 1, u : u + 1],
+        following.range_lo[:, v : v + 1, u : u + 1],
+        following.range_hi[:, v : v + 1, u : u + 1],
     )
     hard = float(clamp_refined_depth(*args))
     soft = float(clamp_refined_depth(*args, soft_temperature=temperature))

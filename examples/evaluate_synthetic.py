@@ -66,14 +66,14 @@ def main() -> None:
                 sums[name] += torch.tensor([e.mae, e.median, *e.within], dtype=torch.float64)
             for name, out in outputs.items():
                 s1 = range_stats(
-                    out["stage1"]["lo"],
-                    out["stage1"]["hi"],
+                    out["stage2"]["range_lo"],  # the range stage 1 proposed, at its resolution
+                    out["stage2"]["range_hi"],
                     item["depth"]["stage1"][None],
                     item["mask"]["stage1"][None],
                 )
                 s2 = range_stats(
-                    out["stage2"]["lo"],
-                    out["stage2"]["hi"],
+                    out["stage3"]["range_lo"],  # the range stage 2 proposed, at its resolution
+                    out["stage3"]["range_hi"],
                     item["depth"]["stage2"][None],
                     item["mask"]["stage2"][None],
                 )

@@ -113,8 +113,9 @@ class TwoStageNet(nn.Module):
         # stage 2: warp at the detached hypotheses, regress with the live ones (as DepthStage does)
         volume = self.cost_volume(fine, casmvsnet_projection_matrices(proj["stage2"]), sample.hypotheses.detach())
         second = self.soft_argmin(self.regularizers[1](volume), sample.hypotheses)
-        stage1 = {"depth": first.depth, "probability": first.probability, "hypotheses": planes, "lo": lo, "hi": hi}
-        return {"stage1": stage1, "stage2": {"depth": second.depth}, "range": sample, "uncertainty": uncertainty}
+        stage1 = {"depth": first.depth, "probability": first.probability, "hypotheses": planes}
+        stage2 = {"depth": second.depth, "range_lo": lo, "range_hi": hi}  # the range stage 2 sampled
+        return {"stage1": stage1, "stage2": stage2, "range": sample, "uncertainty": uncertainty}
 
 
 def scenes(length: int, seed: int, height: int, width: int) -> DataLoader:
@@ -124,7 +125,7 @@ def scenes(length: int, seed: int, height: int, width: int) -> DataLoader:
 
 
 def train(model: TwoStageNet, steps: int, height: int, width: int, lr: float) -> None:
-    # α = (1, 2) on the two depth maps, β = 3 on stage 1's clamp-refined depth (it reads stage1's lo/hi)
+    # α = (1, 2) on the two depth maps, β = 3 on stage 1's clamp-refined depth (within stage2's range_lo, range_hi)
     loss_fn = MultiStageDepthLoss(dlossw=(1.0, 2.0), refined_weights=(3.0,))
     optimizer = torch.optim.Adam(model.parameters(), lr=lr)
     model.train()

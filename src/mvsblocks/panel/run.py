@@ -68,8 +68,9 @@ def panel_datasets(config: PanelConfig) -> dict[str, RealisticMVSDataset]:
 
 def _range_metrics(outputs: Any, batch: dict[str, Any]) -> dict[str, float]:
     metrics = {}
-    for stage in ("stage1", "stage2"):
-        lo, hi = outputs[stage]["lo"].float().cpu(), outputs[stage]["hi"].float().cpu()
+    for stage, following in (("stage1", "stage2"), ("stage2", "stage3")):
+        # the range stage k proposed is carried by stage k + 1, at stage k's resolution
+        lo, hi = outputs[following]["range_lo"].float().cpu(), outputs[following]["range_hi"].float().cpu()
         gt, mask = batch["depth"][stage], batch["mask"][stage].bool()
         stats = range_stats(lo, hi, gt, mask)
         valid = mask & (gt > 0)
