@@ -7,7 +7,7 @@ import dataclasses
 
 import pytest
 
-from mvsblocks import settings
+from mvsblocks import cli_options, settings
 from mvsblocks.report import DemoConfig
 
 
@@ -38,7 +38,7 @@ def test_bad_values_name_the_field(changes, message):
 
 def test_every_field_is_a_flag_with_help():
     parser = argparse.ArgumentParser()
-    settings.add_arguments(parser, DemoConfig)
+    cli_options.add_arguments(parser, DemoConfig)
     args = parser.parse_args(["--out", "r", "--views", "3", "--max-size", "96", "--force"])
     assert (args.out, args.views, args.max_size, args.force) == ("r", 3, 96, True)
     for field in dataclasses.fields(DemoConfig):

@@ -6,8 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from mvsblocks import settings
-from mvsblocks.cli_options import options_from_args
+from mvsblocks.cli_options import add_arguments, options_from_args
 from mvsblocks.models import DDRNetConfig
 from mvsblocks.settings import options_table
 from mvsblocks.study import VARIANTS, StudyConfig, command_line, variant_config
@@ -53,7 +52,7 @@ def test_variants_change_only_sampler_and_loss():
         config = variant_config(name, base)
         assert (config.sampler, config.refined_loss_weights, config.soft_temperature) == (sampler, beta, soft)
         changed = ("sampler", "refined_loss_weights", "soft_temperature")
-        same = {k: v for k, v in vars(config).items() if k not in changed}
+        same = {k: v for k, v in vars(config).items() if k not in changed and not k.startswith("_")}  # public fields
         assert same == {k: v for k, v in vars(base).items() if k in same}
 
 
@@ -84,7 +83,7 @@ def test_initial_state_shares_the_backbone_and_draws_rem_from_the_seed():
 def test_command_line_parses_back_to_the_config():
     config = StudyConfig(out="runs/study", seeds=(3, 4), variants=("rem", "fixed"), steps=60, lr=5e-4, force=True)
     parser = argparse.ArgumentParser()
-    settings.add_arguments(parser, StudyConfig)
+    add_arguments(parser, StudyConfig)
     words = command_line(config).split()
     assert words[:2] == ["mvsblocks", "study"]
     assert options_from_args(StudyConfig, parser.parse_args(words[2:])) == config

@@ -55,7 +55,8 @@ def test_existing_report_needs_force_and_other_options_are_refused(study, capsys
     changed = [*TOY]
     changed[1] = "4"  # --steps
     assert main(["study", "--out", str(study), "--force", *changed]) == 2
-    assert "--steps: folder 2 vs now 4" in capsys.readouterr().err
+    err = capsys.readouterr().err  # a typed error about `out`, reported after its flag
+    assert "--out: " in err and "`steps`: folder 2 vs now 4" in err
 
 
 def test_rerun_reuses_runs_and_resumes_a_lost_result(study):

@@ -33,6 +33,7 @@ from mvsblocks.study.scenes import study_scenes
 from mvsblocks.study.timing import measure_study
 from mvsblocks.study.training import run_name, train_run
 from mvsblocks.study.variants import VARIANTS
+from mvsblocks.validation import RangeError
 
 __all__ = ["REPORT_FILE", "command_line", "run_study"]
 
@@ -71,7 +72,8 @@ def _check_folder(config: StudyConfig, root: Path) -> None:
         differ = [key for key in current if key not in RUN_LOCAL and stored[key] != current[key]]
         if differ:
             shown = "; ".join(f"`{k}`: folder {stored[k]!r} vs now {current[k]!r}" for k in differ)
-            raise ValueError(f"`out` {root} holds a study with other options ({shown}); use another folder")
+            message = f"`out` {root} holds a study with other options ({shown}); use another folder"
+            raise RangeError(message, argument="out", expected="a folder of this study's options", got=differ)
     elif root.is_dir() and any(root.iterdir()):
         raise FileExistsError(f"`out` {root} is a non-empty folder without a study's config.json; use another folder")
     if (root / REPORT_FILE).exists() and not config.force:
@@ -123,7 +125,8 @@ def run_study(config: StudyConfig, progress: Optional[Callable[..., Iterable]] =
         "duration_s"}``.
 
     Raises:
-        ValueError: no ``out``, or ``out`` holds a study with other options.
+        ValueError: no ``out``, or ``out`` holds a study with other options (a
+            :class:`~mvsblocks.validation.RangeError` about ``out``).
         FileExistsError: ``out`` is a non-empty folder of something else, or ``study.json`` exists
             without ``force``.
     """
