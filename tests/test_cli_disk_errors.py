@@ -42,7 +42,7 @@ def test_an_existing_folder_as_the_output_file_is_one_line_naming_the_path(tmp_p
     assert main(["average", "synthetic", "synthetic", "--out", str(folder), "--force"]) == 2
     line = _one_error_line(capsys, "average")
     assert str(folder) in line and "directory" in line.lower()
-    assert ".tmp" not in line  # the temporary beside the output is no name the user knows
+    assert ".partial" not in line  # the temporary beside the output is no name the user knows
     assert sorted(p.name for p in folder.iterdir()) == ["kept"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["soup.pt"]  # no temporary file left beside it
 

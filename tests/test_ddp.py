@@ -14,7 +14,8 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from mvsblocks.train import TrainConfig, train
+from mvsblocks.models import DDRNetConfig
+from mvsblocks.training import TrainConfig, train
 
 WORLD_SIZE = 2
 TIMEOUT_S = 120
@@ -30,7 +31,7 @@ def _toy(out: Path, **changes) -> TrainConfig:
     config = TrainConfig(
         out=str(out),
         device="cpu",
-        num_hypotheses=(16, 8, 8),
+        model=DDRNetConfig(num_hypotheses=(16, 8, 8)),
         height=32,
         width=64,
         views=2,

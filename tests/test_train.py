@@ -114,7 +114,7 @@ def test_refuses_to_overwrite_without_force(tmp_path, capsys):
         atomic_save({"x": torch.zeros(1)}, run / "model_000000.ckpt")
     assert main([*args, "--force"]) == 0
     assert (run / "model_000000.ckpt").stat().st_mtime_ns != before
-    assert not [p for p in run.iterdir() if p.name.endswith(".tmp")]
+    assert not [p for p in run.iterdir() if p.name.endswith(".partial")]  # atomic_file's temporaries
 
 
 def test_resume_reproduces_the_uninterrupted_run(tmp_path):

@@ -10,7 +10,7 @@ A checkpoint is a dict of plain Python types and tensors only, so ``torch.load(w
      "model": state_dict,     # DDRNet's keys (no "module." prefix)
      "optimizer": ..., "scheduler": ...,
      "config": dict,          # DDRNetConfig fields, settings.to_plain(model.config) (tuples as lists)
-     "train_config": dict,    # settings.to_plain(TrainConfig), nested {"model": {...}, ...} (older: flat)
+     "train_config": dict,    # settings.to_plain(TrainConfig), nested {"model": {...}, ...}
      "rng": {"torch": ByteTensor, "cuda": [ByteTensor], "numpy": {...}, "python": [...]},
      "epoch_totals": {"loss_sum": float, "loss_count": int, "skipped_steps": int},  # the epoch so far
      "skipped_steps": int,    # non-finite steps skipped in total (skip_nonfinite)
@@ -157,8 +157,8 @@ def atomic_save(payload: Mapping[str, Any], path: Union[str, os.PathLike], force
     path = Path(path)
     if path.exists() and not force:
         raise FileExistsError(f"checkpoint {path} already exists; pass --force (force=True) to overwrite it")
-    with atomic_file(path, overwrite=force, sync_folder=True) as temporary:
-        torch.save(dict(payload), temporary)
+    with atomic_file(path, overwrite=force, sync_folder=True) as temporary, open(temporary, "xb") as handle:
+        torch.save(dict(payload), handle)  # a Python file: a failed write is an OSError (ENOSPC), not torch's
     return path
 
 

@@ -44,7 +44,7 @@ _KEPT_KEYS = frozenset(f.name for f in dataclasses.fields(TrainConfig)) - {"mode
 
 
 def _stored_options(train_config: Any, source: str) -> dict[str, Any]:
-    """The kept options a checkpoint's ``train_config`` (nested or flat) stores, converted to field types."""
+    """The kept options a checkpoint's ``train_config`` (nested) stores, converted to field types."""
     if not isinstance(train_config, Mapping):
         return {}
     kept = {}
