@@ -16,6 +16,7 @@ from mvsblocks.training import read_training_checkpoint, train
 from mvsblocks.training.distributed import setup, teardown
 from mvsblocks.training.options import add_train_arguments, config_from_args
 from mvsblocks.training.state import build_state
+from mvsblocks.validation import RangeError
 from tests._train_toy import TOY_CONFIG
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -86,17 +87,18 @@ def test_official_and_bare_state_dicts_load_on_their_weights_alone(tmp_path):
 
 def test_weights_of_another_architecture_are_refused_naming_the_flag_and_the_mismatch(source, tmp_path, capsys):
     run = tmp_path / "run"
-    with pytest.raises(ValueError, match=r"--init-weights 'synthetic-v1'.*num_hypotheses.*\(48, 32, 8\)") as info:
+    with pytest.raises(ValueError, match=r"`init_weights` 'synthetic-v1'.*num_hypotheses.*\(48, 32, 8\)") as info:
         train(TOY.replace(out=str(run), init_weights="synthetic-v1"))
+    assert isinstance(info.value, RangeError) and info.value.argument == "init_weights"  # the command names its flag
     assert "shape mismatches" in str(info.value) and "stages.0.rem" in str(info.value)
     assert not run.exists()  # refused before the run folder is written
     other = TOY.replace(model=TOY.model.replace(aggregation="groupwise_correlation"), init_weights=str(source[1]))
-    with pytest.raises(ValueError, match=r"--init-weights.*aggregation.*'variance' vs now 'groupwise_correlation'"):
+    with pytest.raises(ValueError, match=r"`init_weights`.*aggregation.*'variance' vs now 'groupwise_correlation'"):
         train(other)
     toy = ["--device", "cpu", "--height", "32", "--width", "64", "--views", "2", "--num-depth", "32"]
     toy += ["--num-hypotheses", "16", "8", "8", "--train-size", "2", "--val-size", "0", "--epochs", "1"]
     assert main(["train", "--out", str(run), "--init-weights", "synthetic-v1", *toy]) == 2
-    assert "--init-weights 'synthetic-v1'" in capsys.readouterr().err
+    assert "error: --init-weights: `init_weights` 'synthetic-v1'" in capsys.readouterr().err
 
 
 def test_unknown_weights_name_the_shipped_ones(tmp_path):
@@ -128,10 +130,10 @@ def test_a_resumed_run_keeps_its_checkpoint_weights_and_its_init_weights_option(
     resumed = train(inherited)  # the checkpoint's weights, not the initial ones again
     assert resumed.step == 3 and resumed.losses == full.losses[1:]
     assert read_training_checkpoint(resumed.checkpoint)["train_config"]["init_weights"] == start
-    with pytest.raises(ValueError, match=r"--init-weights 'synthetic-v1' with --resume.*started from --init-weights"):
+    with pytest.raises(ValueError, match=r"`init_weights` 'synthetic-v1' with `resume`.*started from `init_weights`"):
         train(inherited.replace(init_weights="synthetic-v1", max_steps=4, force=True))
     plain = tmp_path / "plain"
     train(TOY.replace(out=str(plain), max_steps=1))
-    with pytest.raises(ValueError, match="started without --init-weights"):
+    with pytest.raises(ValueError, match="started without `init_weights`"):
         train(TOY.replace(resume=str(plain), init_weights=start, max_steps=2))
     assert train(TOY.replace(resume=str(plain), max_steps=2)).step == 2  # unset on resume: nothing to check

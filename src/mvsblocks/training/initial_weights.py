@@ -41,6 +41,7 @@ from mvsblocks.models import (
     shipped_weights,
 )
 from mvsblocks.training.checkpoint import latest_checkpoint, model_config_from_dict
+from mvsblocks.validation import RangeError
 
 __all__ = ["InitialWeights", "config_differences", "load_initial_weights", "read_initial_weights"]
 
@@ -116,8 +117,9 @@ def load_initial_weights(model: nn.Module, source: str) -> InitialWeights:
 
     Raises:
         FileNotFoundError: see :func:`read_initial_weights`.
-        ValueError: unreadable weights, or weights of another architecture than ``model``'s: the message
-            names ``--init-weights``, the model fields that differ and the mismatching keys or shapes.
+        ValueError: unreadable weights, or (a :class:`~mvsblocks.validation.RangeError` about ``init_weights``,
+            which the command reports after ``--init-weights``) weights of another architecture than ``model``'s:
+            the message names the model fields that differ and the mismatching keys or shapes.
     """
     weights = read_initial_weights(source)
     differences = config_differences(weights.config, model.config) if weights.config is not None else []
@@ -125,9 +127,11 @@ def load_initial_weights(model: nn.Module, source: str) -> InitialWeights:
         load_state_dict_strict(model, weights.state_dict, weights.description)
     except CheckpointError as error:
         fields = f" (their model config differs in {'; '.join(differences)})" if differences else ""
-        raise ValueError(
-            f"--init-weights {source!r}: the weights do not fit the run's model{fields}; {error}. "
-            "Pass the model options of those weights, or other weights"
+        raise RangeError(
+            f"`init_weights` {source!r}: the weights do not fit the run's model{fields}; {error}. "
+            "Pass the model options of those weights, or other weights",
+            argument="init_weights",
+            got=source,
         ) from None
     if differences:
         logger.warning(

@@ -30,6 +30,7 @@ from mvsblocks.training.distributed import DistContext, barrier
 from mvsblocks.training.initial_weights import config_differences, load_initial_weights
 from mvsblocks.training.resumed import check_resumed_options
 from mvsblocks.training.run_folder import check_run_folder, prepare_run_folder
+from mvsblocks.validation import RangeError
 
 __all__ = ["TrainState", "build_state"]
 
@@ -129,10 +130,13 @@ def _check_init_weights_on_resume(config: TrainConfig, resume: Mapping[str, Any]
     """A resumed run keeps its checkpoint's weights: ``init_weights`` must be unset or the one it started from."""
     stored = resume["train_config"].get("init_weights") if isinstance(resume.get("train_config"), Mapping) else None
     if config.init_weights is not None and config.init_weights != stored:
-        started = f"started from --init-weights {stored!r}" if stored is not None else "started without --init-weights"
-        raise ValueError(
-            f"--init-weights {config.init_weights!r} with --resume: a resumed run continues from the weights of "
-            f"{resume['path']} (its run {started}); drop --init-weights, or start a new run from that checkpoint"
+        started = f"started from `init_weights` {stored!r}" if stored is not None else "started without `init_weights`"
+        raise RangeError(
+            f"`init_weights` {config.init_weights!r} with `resume`: a resumed run continues from the weights of "
+            f"{resume['path']} (its run {started}); leave `init_weights` unset, or start a new run from that "
+            "checkpoint",
+            argument="init_weights",
+            got=config.init_weights,
         )
 
 
