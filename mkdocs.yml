@@ -64,6 +64,7 @@ extra_javascript:
 nav:
   - Getting started: index.md
   - Conventions: conventions.md
+  - Architecture: architecture.md
   - Blocks:
       - Overview: blocks.md
       - Homography warp: blocks/homography.md

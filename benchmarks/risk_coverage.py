@@ -1,8 +1,9 @@
 """Risk-coverage of the confidences fusion filters with: the network's against the plane sweep's.
 
 On held-out realistic scenes of the panel (``mvsblocks.panel``: held-out textures and seeds, each
-condition), both estimators of ``mvsblocks reconstruct`` run on the same batches, with their range-aware
-confidences (``mvsblocks.reconstruct.range_confidence``). Pixels are pooled over the scenes, sorted by
+condition), both estimators of ``mvsblocks reconstruct`` run on the same batches, with the confidences
+``reconstruct`` writes (``network_confidence`` and the sweep's, both range-aware); the network's last-stage
+confidence alone (what the official code writes) is the third row. Pixels are pooled over the scenes, sorted by
 confidence (most confident first), and at each share kept (coverage) the risk is the bad@tau rate of the
 kept pixels (tau: one pixel of reprojection in the best source view). A confidence that ranks errors well
 has a low area under the curve (AURC) relative to the best possible ordering of the same errors:
@@ -26,8 +27,9 @@ from mvsblocks.data.synthetic import CONDITIONS, RealisticMVSDataset, item_seed
 from mvsblocks.geometry import Cameras
 from mvsblocks.metrics import reprojection_tolerance
 from mvsblocks.reconstruct import ReconstructConfig, load_network
-from mvsblocks.reconstruct.depth_stage import estimate_depth
+from mvsblocks.reconstruct.depth_stage import network_confidence
 from mvsblocks.reconstruct.estimators import estimate_sweep_depth
+from mvsblocks.reconstruct.range_confidence import range_aware_confidence
 from mvsblocks.reconstruct.views import ViewBatch
 
 COVERAGES = np.linspace(0.05, 1.0, 20)
@@ -66,6 +68,22 @@ def _curve(error_ok: np.ndarray, confidence: np.ndarray) -> dict:
             "auroc": float(auroc), "bad_rate": float(bad.mean()), "pixels": int(bad.size)}  # fmt: skip
 
 
+NETWORK = "network (reconstruct's confidence)"
+LAST_STAGE = "network (last stage's confidence)"
+SWEEP = "plane sweep (census)"
+
+
+def _estimates(network, sweep, batch, device):
+    """``(name, (depth, confidence))`` of each method on one batch; the network runs once for both of its rows."""
+    out = network(batch.imgs, batch.cameras, batch.depth_values)
+    depth, first = out.depth[0].float(), out.stages[0]
+    planes, probability = first.hypotheses[0, :, 0, 0].float(), first.probability[0].float()
+    last = range_aware_confidence(out.confidence[0].float(), depth, planes, probability)
+    yield NETWORK, (depth, network_confidence(out, batch))
+    yield LAST_STAGE, (depth, last)
+    yield SWEEP, estimate_sweep_depth(batch, sweep, device)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=8, help="scenes per condition")
@@ -79,12 +97,11 @@ def main() -> None:
     device = torch.device("cpu")
     network = load_network(None, device)
     sweep = ReconstructConfig(method="plane-sweep")
-    pooled = {"network": ([], []), "plane sweep (census)": ([], [])}
+    pooled = {name: ([], []) for name in (NETWORK, LAST_STAGE, SWEEP)}
     for _, sample, batch in _batches(args.scenes, args.conditions, args.height, args.width):
         gt, mask = sample.depth_ms["stage3"].double(), sample.mask_ms["stage3"]
         tol = reprojection_tolerance(gt, sample.intrinsics, sample.extrinsics)
-        for name, (depth, conf) in (("network", estimate_depth(network, batch, device)),
-                                    ("plane sweep (census)", estimate_sweep_depth(batch, sweep, device))):  # fmt: skip
+        for name, (depth, conf) in _estimates(network, sweep, batch, device):
             ok = (depth.double() - gt).abs() <= tol
             pooled[name][0].append(ok[mask].numpy())
             pooled[name][1].append(conf[mask].double().numpy())
@@ -94,7 +111,7 @@ def main() -> None:
         result["methods"][name] = _curve(np.concatenate(oks), np.concatenate(confs))
         row = result["methods"][name]
         print(
-            f"{name:22s} bad@tau {100 * row['bad_rate']:5.1f} %  AURC {row['aurc']:.4f}  "
+            f"{name:36s} bad@tau {100 * row['bad_rate']:5.1f} %  AURC {row['aurc']:.4f}  "
             f"E-AURC {row['e_aurc']:.4f}  AUROC {row['auroc']:.3f}  risk at 50 % kept {100 * row['risk'][9]:.1f} %"
         )
     args.out.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")

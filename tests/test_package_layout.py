@@ -136,3 +136,40 @@ def test_every_module_imports_on_its_own():
     )
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr[-2000:]
+
+
+#: The building blocks, and the applications built from them: a block never imports an application.
+#: (``settings`` and ``option_checks`` are shared infrastructure: the settings dataclass fields and checks.)
+BLOCKS = ("geometry", "cost", "regression", "ranges", "losses", "nn", "models", "validation", "_checks")
+APPLICATIONS = (
+    "reconstruct", "panel", "study", "report", "training", "evaluation", "cli", "cli_options", "cli_errors",
+    "threads",
+)  # fmt: skip
+
+
+def _layer(name: str, layers: tuple) -> bool:
+    parts = name.split(".")
+    return len(parts) > 1 and parts[1] in layers
+
+
+def test_the_layer_rule_sees_an_upward_import():
+    assert _layer("mvsblocks.models.stage", BLOCKS) and _layer("mvsblocks.training.loop", APPLICATIONS)
+    assert not _layer("mvsblocks", BLOCKS) and not _layer("mvsblocks.data.io", APPLICATIONS)
+
+
+@pytest.mark.parametrize("name", sorted(n for n in MODULES if _layer(n, BLOCKS)))
+def test_blocks_import_no_applications(name):
+    upward = sorted(target for target in _edges(name) if _layer(target, APPLICATIONS))
+    assert not upward, f"the block {name} imports applications {upward}"
+
+
+def test_no_deprecation_machinery():
+    """The package is unreleased: no deprecated aliases, shims or warnings (see CHANGELOG's Removed)."""
+    words = ("DeprecationWarning", "FutureWarning", "PendingDeprecationWarning", "deprecated")
+    found = [
+        f"{path.relative_to(ROOT)}: {word}"
+        for path in sorted(ROOT.rglob("*.py"))
+        for word in words
+        if word.lower() in path.read_text(encoding="utf-8").lower()
+    ]
+    assert not found, "deprecation machinery: " + ", ".join(found)

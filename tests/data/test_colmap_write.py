@@ -239,17 +239,3 @@ def test_bad_models_are_refused_before_anything_is_written(tmp_path, edit, messa
 def test_only_models_are_written():
     with pytest.raises(TypeError, match="`model` must be a ColmapModel, got dict"):
         write_colmap_text("unused", {})
-
-
-def test_the_old_reconstruct_writer_warns_and_writes_what_the_new_one_writes(tmp_path):
-    from mvsblocks.reconstruct import colmap_input
-
-    write_colmap_text(tmp_path / "new", _model())
-    (tmp_path / "old").mkdir()
-    (tmp_path / "old" / "cameras.txt").write_text("stale")
-    with pytest.warns(
-        DeprecationWarning, match=r"mvsblocks.data.io.write_colmap_text\(folder, model, overwrite=True\)"
-    ):
-        colmap_input.write_colmap_text(_model(), tmp_path / "old")  # the old order, and it replaced files
-    for name in COLMAP_TEXT_FILES:
-        assert (tmp_path / "old" / name).read_text() == (tmp_path / "new" / name).read_text()

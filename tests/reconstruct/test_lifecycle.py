@@ -199,7 +199,6 @@ def test_the_writers_own_temporary_files_are_not_other_files(scan, tmp_path):
     out.mkdir()
     (out / ".pair.txt.0123456789ab.partial").write_text("left by a killed run")
     (out / ".fused.ply.ba9876543210.partial").write_text("left by a killed run")
-    (out / ".fused.ply.k3_9x0zq.tmp").write_text("left by a killed run")
     (out / f".out.{'c' * 12}.partial").mkdir()
     result = reconstruct(scan, out, FAST)
     assert len(result.depth_paths) == NUM_VIEWS

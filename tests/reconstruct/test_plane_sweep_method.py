@@ -99,7 +99,7 @@ def test_cli_plane_sweep_with_zncc_and_the_checkpoint_conflict(scan, tmp_path, c
     err = capsys.readouterr().err
     assert "--checkpoint" in err and "--method" in err
     assert main([*args, "--sweep-window", "4"]) == 2
-    assert "--sweep-window must be odd" in capsys.readouterr().err
+    assert "--sweep-window: `sweep_window` must be odd" in capsys.readouterr().err
 
 
 def test_config_checks_and_defaults():

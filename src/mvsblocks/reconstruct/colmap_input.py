@@ -13,7 +13,6 @@ that every undistorted pixel sees (no black border reaches the estimator) and st
 from __future__ import annotations
 
 import logging
-import warnings
 from pathlib import Path, PurePosixPath
 from typing import Dict, NamedTuple
 
@@ -38,26 +37,12 @@ from mvsblocks.data.io.undistort import (
 )
 from mvsblocks.reconstruct.depth_range import SparseEvidence, sparse_evidence
 
-__all__ = ["SCENE_NAME", "ColmapScene", "colmap_scene", "convert_colmap", "sparse_evidences", "write_colmap_text"]
+__all__ = ["SCENE_NAME", "ColmapScene", "colmap_scene", "convert_colmap", "sparse_evidences"]
 
 logger = logging.getLogger(__name__)
 
 #: The scan folder name the converted scene gets inside the work folder.
 SCENE_NAME = "scene"
-
-
-def write_colmap_text(model: ColmapModel, folder: Path) -> Path:
-    """Deprecated: use :func:`mvsblocks.data.io.write_colmap_text` (``sparse_dir`` first, refuses to overwrite).
-
-    This form keeps its old behaviour: it replaces the model files in ``folder``.
-    """
-    warnings.warn(
-        "mvsblocks.reconstruct.colmap_input.write_colmap_text(model, folder) is deprecated; use "
-        "mvsblocks.data.io.write_colmap_text(folder, model, overwrite=True)",
-        DeprecationWarning,
-        stacklevel=2,
-    )
-    return write_text_model(Path(folder), model, overwrite=True)
 
 
 def _check_model(model: ColmapModel, sparse_dir: Path) -> None:

@@ -14,15 +14,17 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, NamedTuple, Optional
 
 import torch
+import torch.nn.functional as F
 
+from mvsblocks.baselines import match_confidence
 from mvsblocks.data.io import ViewPair, write_cam, write_image, write_pfm
-from mvsblocks.models import DDRNet
+from mvsblocks.models import DDRNet, DDRNetOutput
 from mvsblocks.reconstruct.out_dir import OutputPaths
 from mvsblocks.reconstruct.previews import colorize_depth
 from mvsblocks.reconstruct.range_confidence import range_aware_confidence
 from mvsblocks.reconstruct.views import SceneViews, ViewBatch
 
-__all__ = ["DepthStageResult", "Estimate", "estimate_depth", "run_depth_stage"]
+__all__ = ["DepthStageResult", "Estimate", "estimate_depth", "network_confidence", "run_depth_stage"]
 
 logger = logging.getLogger(__name__)
 
@@ -43,12 +45,36 @@ class DepthStageResult(NamedTuple):
     skipped: int
 
 
-def estimate_depth(model: DDRNet, batch: ViewBatch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-    """The final depth and its range-aware photometric confidence ``(H, W)`` (float32, CPU) of one batch.
+def network_confidence(out: DDRNetOutput, batch: ViewBatch) -> torch.Tensor:
+    """``(H, W)`` the confidence a reconstruction gives the network's final depth (float32, CPU).
 
-    The confidence is the last stage's photometric confidence, zeroed where the first stage's probability
-    piles up at an end of its sweep or the depth sits at a bound of the range
+    The geometric mean of every stage's photometric confidence (bilinearly upsampled to the final size)
+    and of the classical match check of the final depth over the first stage's range
+    (:func:`~mvsblocks.baselines.match_confidence`), zeroed where the first stage's probability piles up
+    at an end of its sweep or the depth sits at a bound of the range
     (:func:`~mvsblocks.reconstruct.range_confidence.range_aware_confidence`).
+
+    Why: the last stage's own confidence (the probability mass of 4 of its few, closely spaced planes) is
+    high almost everywhere, so it hardly ranks errors (AUROC 0.50 on the held-out panel); the coarse
+    stages say whether the match was unique over the scene's range, and the match check adds the images'
+    evidence (texture-less and noisy patches, where every depth matches alike). See
+    ``docs/benchmarks.md`` (risk-coverage).
+    """
+    depth = out.depth[0].float().cpu()
+    size = tuple(depth.shape)
+    first = out.stages[0]
+    planes = first.hypotheses[0, :, 0, 0].float().cpu()
+    factors = [F.interpolate(stage.photometric_confidence[:1, None].float().cpu(), size=size, mode="bilinear",
+                             align_corners=False)[0, 0] for stage in out.stages]  # fmt: skip
+    images = batch.imgs.float()
+    proj = batch.cameras.projection_matrices().float()
+    factors.append(match_confidence(images, proj, depth[None], planes[:1], planes[-1:])[0])
+    product = torch.stack(factors).clamp(0.0, 1.0).log().mean(dim=0).exp()
+    return range_aware_confidence(product, depth, planes, first.probability[0].float().cpu())
+
+
+def estimate_depth(model: DDRNet, batch: ViewBatch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """The final depth and its confidence ``(H, W)`` (float32, CPU) of one batch (:func:`network_confidence`).
 
     Example:
         >>> from mvsblocks.geometry import Cameras
@@ -56,8 +82,8 @@ def estimate_depth(model: DDRNet, batch: ViewBatch, device: torch.device) -> tup
         >>> E = torch.eye(4).repeat(1, 2, 1, 1); E[0, 1, 0, 3] = -1.0
         >>> batch = ViewBatch(torch.rand(1, 2, 3, 64, 64), Cameras(K, E), torch.linspace(10, 20, 32)[None], None, None)
         >>> depth, confidence = estimate_depth(DDRNet().eval(), batch, torch.device("cpu"))
-        >>> depth.shape, confidence.shape
-        (torch.Size([64, 64]), torch.Size([64, 64]))
+        >>> depth.shape, confidence.shape, bool(((confidence >= 0) & (confidence <= 1)).all())
+        (torch.Size([64, 64]), torch.Size([64, 64]), True)
     """
     dtype = next(model.parameters()).dtype
     with torch.inference_mode():
@@ -66,12 +92,7 @@ def estimate_depth(model: DDRNet, batch: ViewBatch, device: torch.device) -> tup
             batch.cameras.to(device),
             batch.depth_values.to(device),
         )
-        first = out.stages[0]
-        depth = out.depth[0].float().cpu()
-        planes = first.hypotheses[0, :, 0, 0].float().cpu()
-        probability = first.probability[0].float().cpu()
-        confidence = range_aware_confidence(out.confidence[0].float().cpu(), depth, planes, probability)
-        return depth, confidence
+        return out.depth[0].float().cpu(), network_confidence(out, batch)
 
 
 def _write_view(paths: OutputPaths, batch: ViewBatch, depth: torch.Tensor, confidence: torch.Tensor) -> None:

@@ -70,9 +70,9 @@ OWNED = (
 )  # fmt: skip
 #: The owned entries that are files (the others are folders).
 _OWNED_FILES = (MANIFEST, "pair.txt", "image_names.txt", "ranges.json", "fused.ply")
-#: The names of the writers' temporaries: :func:`~mvsblocks.data.io.atomic_file`'s and
-#: :func:`~mvsblocks.data.io.staged_dir`'s (``.partial``, ``.old``), :func:`~mvsblocks.fusion.write_ply`'s (``.tmp``).
-_TEMPORARY = re.compile(r"\..+\.(?:[0-9a-f]{12}\.(?:partial|old)|[0-9a-z_]{8}\.tmp)")
+#: The names of the writers' temporaries: :func:`~mvsblocks.data.io.atomic_file`'s (which every file writer,
+#: ``write_ply`` included, goes through) and :func:`~mvsblocks.data.io.staged_dir`'s (``.partial``, ``.old``).
+_TEMPORARY = re.compile(r"\..+\.[0-9a-f]{12}\.(?:partial|old)")
 
 
 class OutputPaths(NamedTuple):
