@@ -20,7 +20,6 @@ from mvsblocks.geometry import depth_to_points
 
 H, W = 96, 128
 K_GT = np.array([[100.0, 0, 63.5], [0, 100.0, 47.5], [0, 0, 1]])
-FLAGS = {**settings.flag_names(EvaluateConfig), "reconstruction": "RECONSTRUCTION"}
 
 
 def _extrinsic(x=0.0):
@@ -186,23 +185,22 @@ def test_the_summary_of_an_empty_cloud_says_so():
     assert "undefined" in text and "0 points" in text
 
 
-def test_messages_name_the_flags_and_the_path_typed(tmp_path):
+def test_messages_name_the_flags_and_the_path_typed(tmp_path, capsys):
+    from mvsblocks.cli import main
+
     gt = _gt_scene(tmp_path / "scan", np.full((H, W), 650.0))
     recon = _prediction(tmp_path / "recon", np.full((H, W), 650.0), K_GT)
-    config = EvaluateConfig(gt_depths=str(gt))
-    run_evaluation(recon, config)
-    with pytest.raises(FileExistsError) as error:
-        run_evaluation(recon, config)
-    message = settings.flag_message(str(error.value), FLAGS)
-    assert "--force" in message and "overwrite" not in message
-    with pytest.raises(FileNotFoundError) as error:
-        run_evaluation(tmp_path / "nowhere", config)
-    message = settings.flag_message(str(error.value), FLAGS)
-    assert "RECONSTRUCTION" in message and str(tmp_path / "nowhere") in message and "pred_dir" not in message
-    with pytest.raises(FileNotFoundError) as error:
+    assert main(["evaluate", str(recon), "--gt-depths", str(gt)]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(recon), "--gt-depths", str(gt)]) == 2
+    assert "error: --force: " in capsys.readouterr().err
+    assert main(["evaluate", str(tmp_path / "nowhere"), "--gt-depths", str(gt)]) == 2
+    err = capsys.readouterr().err
+    assert "error: RECONSTRUCTION: " in err and str(tmp_path / "nowhere") in err
+    assert main(["evaluate", str(recon), "--gt-depths", str(tmp_path / "no_gt")]) == 2
+    assert "error: --gt-depths: " in capsys.readouterr().err
+    with pytest.raises(FileNotFoundError):  # still a FileNotFoundError for library callers
         run_evaluation(recon, EvaluateConfig(gt_depths=str(tmp_path / "no_gt")))
-    message = settings.flag_message(str(error.value), FLAGS)
-    assert "--gt-depths" in message and "gt_dir" not in message
 
 
 def test_the_help_says_the_units():

@@ -36,6 +36,7 @@ from mvsblocks.metrics.results import UNITS, evaluate_cloud, evaluate_depth_maps
 from mvsblocks.metrics.scan_truth import cams_root, gt_cloud_from_depths
 from mvsblocks.metrics.summary import summary_lines
 from mvsblocks.settings import documented, setting
+from mvsblocks.validation import MissingPathError
 
 __all__ = [
     "UNITS",
@@ -99,12 +100,12 @@ class EvaluateConfig:
 
 
 def _existing(path: Optional[str], name: str, kind: str) -> None:
-    """Raise a :class:`FileNotFoundError` naming the config field ``name`` when ``path`` is not a ``kind``."""
+    """Raise a ``MissingPathError`` (a ``FileNotFoundError``) naming the field ``name`` if ``path`` is no ``kind``."""
     if path is None:
         return
     ok = Path(path).is_dir() if kind == "folder" else Path(path).is_file()
     if not ok:
-        raise FileNotFoundError(f"`{name}` must be a {kind}, got {str(path)!r}")
+        raise MissingPathError(f"`{name}` must be a {kind}, got {str(path)!r}", argument=name, expected=kind)
 
 
 def _check_inputs(root: Path, config: EvaluateConfig) -> None:
@@ -115,7 +116,7 @@ def _check_inputs(root: Path, config: EvaluateConfig) -> None:
         _existing(str(root), "reconstruction", "file")
     elif not root.is_dir():
         message = f"`reconstruction` must be a reconstruct output folder or a .ply file, got {str(root)!r}"
-        raise FileNotFoundError(message)
+        raise MissingPathError(message, argument="reconstruction", expected="folder or .ply file")
     _existing(config.gt_depths, "gt_depths", "folder")
     _existing(config.masks, "masks", "folder")
     for name in ("gt_cloud", "obs_mask", "plane"):

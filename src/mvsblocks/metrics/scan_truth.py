@@ -28,6 +28,7 @@ from mvsblocks.data.io import CamFile, read_cam, read_image_size, read_mask, rea
 from mvsblocks.geometry import depth_to_points, scale_intrinsics
 from mvsblocks.metrics.pointcloud import downsample_points
 from mvsblocks.metrics.resample import resample_to_camera
+from mvsblocks.validation import MissingPathError
 
 __all__ = ["cams_root", "existing_folder", "gt_cloud_from_depths", "gt_on_prediction_grid"]
 
@@ -42,7 +43,7 @@ def existing_folder(path: PathLike, sub: str, what: str) -> Path:
     """
     path = Path(path)
     if not path.is_dir():
-        raise FileNotFoundError(f"`{what}` must be a folder, got {str(path)!r}")
+        raise MissingPathError(f"`{what}` must be a folder, got {str(path)!r}", argument=what, expected="folder")
     return path / sub if (path / sub).is_dir() else path
 
 

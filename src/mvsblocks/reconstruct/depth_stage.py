@@ -29,6 +29,8 @@ __all__ = ["DepthStageResult", "Estimate", "estimate_depth", "network_confidence
 logger = logging.getLogger(__name__)
 
 Progress = Callable[..., Iterable]
+#: The source views (the first of ``pair.txt``) and the planes of the range the match check compares with.
+MATCH_SOURCES, MATCH_PLANES = 2, 8
 #: ``estimate(batch) -> (depth, confidence)``, both ``(H, W)`` float32 on the CPU.
 Estimate = Callable[[ViewBatch], tuple[torch.Tensor, torch.Tensor]]
 
@@ -49,8 +51,9 @@ def network_confidence(out: DDRNetOutput, batch: ViewBatch) -> torch.Tensor:
     """``(H, W)`` the confidence a reconstruction gives the network's final depth (float32, CPU).
 
     The geometric mean of every stage's photometric confidence (bilinearly upsampled to the final size)
-    and of the classical match check of the final depth over the first stage's range
-    (:func:`~mvsblocks.baselines.match_confidence`), zeroed where the first stage's probability piles up
+    and of the classical match check of the final depth against :data:`MATCH_PLANES` planes of the first
+    stage's range in the best :data:`MATCH_SOURCES` source views (:func:`~mvsblocks.baselines.match_confidence`),
+    zeroed where the first stage's probability piles up
     at an end of its sweep or the depth sits at a bound of the range
     (:func:`~mvsblocks.reconstruct.range_confidence.range_aware_confidence`).
 
@@ -66,9 +69,10 @@ def network_confidence(out: DDRNetOutput, batch: ViewBatch) -> torch.Tensor:
     planes = first.hypotheses[0, :, 0, 0].float().cpu()
     factors = [F.interpolate(stage.photometric_confidence[:1, None].float().cpu(), size=size, mode="bilinear",
                              align_corners=False)[0, 0] for stage in out.stages]  # fmt: skip
-    images = batch.imgs.float()
-    proj = batch.cameras.projection_matrices().float()
-    factors.append(match_confidence(images, proj, depth[None], planes[:1], planes[-1:])[0])
+    views = slice(0, 1 + MATCH_SOURCES)  # the reference and its best sources (pair.txt order)
+    images = batch.imgs[:, views].float()
+    proj = batch.cameras.projection_matrices()[:, views].float()
+    factors.append(match_confidence(images, proj, depth[None], planes[:1], planes[-1:], MATCH_PLANES)[0])
     product = torch.stack(factors).clamp(0.0, 1.0).log().mean(dim=0).exp()
     return range_aware_confidence(product, depth, planes, first.probability[0].float().cpu())
 

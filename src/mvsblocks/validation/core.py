@@ -12,7 +12,8 @@ clauses keep working, and each carries the argument's name (``argument``), what 
   increasing, a singular matrix, a number outside its interval;
 - :class:`ChoiceError` (``ValueError``): an option that is not one of its choices;
 - :class:`DataFormatError` (``ValueError``): a malformed data file (every reader of
-  :mod:`mvsblocks.data.io` raises it, naming the file and the line).
+  :mod:`mvsblocks.data.io` raises it, naming the file and the line);
+- :class:`MissingPathError` (``FileNotFoundError``): an argument names a file or folder that is not there.
 
 **The switch.** Value checks (finite, positive, increasing, invertible, the camera rules) read tensor
 values, so they synchronise with the device. :func:`set_checks` turns them off for the whole process,
@@ -44,6 +45,7 @@ __all__ = [
     "DataFormatError",
     "DeviceError",
     "InputError",
+    "MissingPathError",
     "RangeError",
     "ShapeError",
     "checks",
@@ -124,7 +126,18 @@ class DataFormatError(InputError, ValueError):
         return type(self), (self.path, self.reason, self.line)
 
 
-for _error in (InputError, ShapeError, DTypeError, DeviceError, RangeError, ChoiceError, DataFormatError):
+class MissingPathError(InputError, FileNotFoundError):
+    """An argument names a file or folder that does not exist (``expected`` says which kind).
+
+    Example:
+        >>> error = MissingPathError("`gt_depths` must be a folder, got 'gt'", argument="gt_depths")
+        >>> isinstance(error, FileNotFoundError), error.argument
+        (True, 'gt_depths')
+    """
+
+
+for _error in (InputError, ShapeError, DTypeError, DeviceError, RangeError, ChoiceError, DataFormatError,
+               MissingPathError):  # fmt: skip
     _error.__module__ = "mvsblocks.validation"  # where users import them from (tracebacks, pickling)
 
 
