@@ -140,7 +140,7 @@ def test_every_module_imports_on_its_own():
 
 #: The building blocks, and the applications built from them: a block never imports an application.
 #: (``settings`` and ``option_checks`` are shared infrastructure: the settings dataclass fields and checks.)
-BLOCKS = ("geometry", "cost", "regression", "ranges", "losses", "nn", "models", "validation", "_checks")
+BLOCKS = ("geometry", "cost", "regression", "ranges", "losses", "nn", "models", "validation")
 APPLICATIONS = (
     "reconstruct", "panel", "study", "report", "training", "evaluation", "cli", "cli_options", "cli_errors",
     "threads",

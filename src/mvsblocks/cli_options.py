@@ -38,7 +38,6 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Optional, TypeVar, Union
 
-from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.option_checks import check_size_multiples
 from mvsblocks.settings import (
@@ -56,6 +55,7 @@ from mvsblocks.settings import (
     nested_class,
     setting,
 )
+from mvsblocks.validation import check_choice, check_positive_int
 
 __all__ = ["GenerateOptions", "OptionError", "ProcessOptions", "add_arguments", "flags", "options_from_args"]
 

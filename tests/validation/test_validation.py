@@ -10,8 +10,6 @@ import pytest
 import torch
 from torch.overrides import TorchFunctionMode
 
-import mvsblocks._checks as private_checks
-from mvsblocks import validation
 from mvsblocks.geometry import Cameras, homography_warp, projection_matrices
 from mvsblocks.validation import (
     ChoiceError,
@@ -164,6 +162,8 @@ def test_set_checks_is_global_restored_by_the_context_and_refuses_non_bools():
         set_checks(0)
 
 
-def test_the_private_path_gives_the_same_objects():
-    for name in private_checks.__all__:
-        assert getattr(private_checks, name) is getattr(validation, name)
+def test_the_transitional_paths_are_gone():
+    import importlib.util
+
+    assert importlib.util.find_spec("mvsblocks._checks") is None
+    assert importlib.util.find_spec("mvsblocks.geometry.validation") is None

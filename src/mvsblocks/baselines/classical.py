@@ -29,7 +29,6 @@ from typing import NamedTuple, Optional
 import torch
 from torch import nn
 
-from mvsblocks._checks import check_choice
 from mvsblocks.baselines.filters import guided_filter_unchecked, masked_box_filter, validate_radius_eps
 from mvsblocks.baselines.sweep_costs import (
     SweepCost,
@@ -37,6 +36,7 @@ from mvsblocks.baselines.sweep_costs import (
     validate_cost_window,
     validate_matching_inputs,
 )
+from mvsblocks.validation import check_choice
 
 __all__ = ["AGGREGATIONS", "ClassicalPlaneSweep", "PlaneSweepResult", "classical_plane_sweep", "validate_sweep_options"]
 

@@ -19,7 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mvsblocks._checks import check_dim_size, check_finite, check_floating, check_positive_int, check_shape
+from mvsblocks.validation import check_dim_size, check_finite, check_floating, check_positive_int, check_shape
 
 __all__ = [
     "GuidedFilter",

@@ -29,8 +29,8 @@ from typing import Optional
 import torch
 import torch.nn.functional as F
 
-from mvsblocks._checks import check_finite, check_floating, check_positive_int, check_shape
 from mvsblocks.baselines.filters import box_filter
+from mvsblocks.validation import check_finite, check_floating, check_positive_int, check_shape
 
 __all__ = [
     "CENSUS_TIE",

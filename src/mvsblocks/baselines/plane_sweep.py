@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from mvsblocks._checks import check_positive_int, check_shape
 from mvsblocks.cost.volume import cost_volume
+from mvsblocks.validation import check_positive_int, check_shape
 
 __all__ = ["plane_sweep"]
 

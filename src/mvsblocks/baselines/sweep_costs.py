@@ -26,7 +26,6 @@ from typing import NamedTuple, Optional
 
 import torch
 
-from mvsblocks._checks import Rule, check_choice, check_dim_size, check_rules
 from mvsblocks.baselines.filters import masked_box_filter
 from mvsblocks.baselines.matching import census_hamming, census_tolerance, check_window, window_zncc
 from mvsblocks.geometry.homography import sample_source_view
@@ -39,7 +38,7 @@ from mvsblocks.geometry.homography_grid import (
     relative_projection,
     sampling_dtype,
 )
-from mvsblocks.geometry.validation import validate_sweep_inputs
+from mvsblocks.validation import Rule, check_choice, check_dim_size, check_rules, validate_sweep_inputs
 
 __all__ = [
     "COSTS",

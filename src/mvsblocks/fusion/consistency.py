@@ -26,8 +26,8 @@ import torch
 import torch.nn.functional as F
 from kornia.geometry import create_meshgrid
 
-from mvsblocks._checks import check_floating, check_shape
 from mvsblocks.geometry import projection_matrices
+from mvsblocks.validation import check_floating, check_shape
 
 __all__ = ["Consistency", "consistent_depths", "geometric_consistency", "valid_depth"]
 

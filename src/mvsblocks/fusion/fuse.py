@@ -21,12 +21,12 @@ from typing import Any, Callable, NamedTuple, Optional
 import torch
 from kornia.geometry import create_meshgrid
 
-from mvsblocks._checks import check_floating, check_shape
 from mvsblocks.fusion.config import FusionConfig
 from mvsblocks.fusion.consistency import consistent_depths, valid_depth
 from mvsblocks.fusion.normals import depth_normals
 from mvsblocks.fusion.types import FusionView, PointCloud, empty_cloud
 from mvsblocks.geometry import depth_to_points
+from mvsblocks.validation import check_floating, check_shape
 
 __all__ = [
     "FilterCounts",

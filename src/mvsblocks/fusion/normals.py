@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import torch
 
-from mvsblocks._checks import check_shape
 from mvsblocks.geometry import depth_to_points
+from mvsblocks.validation import check_shape
 
 __all__ = ["depth_normals"]
 

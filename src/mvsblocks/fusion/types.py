@@ -6,7 +6,7 @@ from typing import NamedTuple, Optional
 
 import torch
 
-from mvsblocks._checks import check_floating, check_shape
+from mvsblocks.validation import check_floating, check_shape
 
 __all__ = ["FusionView", "PointCloud", "check_cloud", "empty_cloud"]
 

@@ -16,9 +16,9 @@ from typing import Optional
 import torch
 from torch import nn
 
-from mvsblocks._checks import check_dim_size, check_floating, check_same_shape, check_shape
 from mvsblocks.losses.masked import masked_smooth_l1
 from mvsblocks.losses.numerics import accumulation_dtype, check_nonnegative
+from mvsblocks.validation import check_dim_size, check_floating, check_same_shape, check_shape
 
 __all__ = ["ClampRefinedDepthLoss", "clamp_refined_depth"]
 

@@ -11,8 +11,8 @@ from typing import Optional
 import torch
 import torch.nn.functional as F
 
-from mvsblocks._checks import check_floating, check_real, check_shape
 from mvsblocks.losses.numerics import accumulation_dtype, check_nonnegative, valid_depth_mask
+from mvsblocks.validation import check_floating, check_real, check_shape
 
 __all__ = ["masked_smooth_l1"]
 

@@ -19,8 +19,8 @@ from typing import NamedTuple
 
 import torch
 
-from mvsblocks._checks import check_shape
 from mvsblocks.losses.numerics import valid_depth_mask
+from mvsblocks.validation import check_shape
 
 __all__ = ["ToleranceErrors", "reprojection_tolerance", "tolerance_errors", "tolerance_ms"]
 

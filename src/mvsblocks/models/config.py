@@ -19,11 +19,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Optional
 
-from mvsblocks._checks import check_choice
 from mvsblocks.cost.volume import AGGREGATIONS
 from mvsblocks.models.config_rules import RULE, check_rule, ruled, stage_defaults
 from mvsblocks.ranges.registry import SAMPLERS, sampler_names
 from mvsblocks.settings import documented, field_choices, setting
+from mvsblocks.validation import check_choice
 
 __all__ = ["DDRNetConfig"]
 

@@ -16,17 +16,8 @@ from typing import Any, Optional, Union
 import torch
 from torch import nn
 
-from mvsblocks._checks import (
-    Rule,
-    check_dim_size,
-    check_floating,
-    check_nonempty,
-    check_rules,
-    check_shape,
-)
 from mvsblocks.geometry.cameras import Cameras, check_casmvsnet_layout
 from mvsblocks.geometry.homography_grid import sampling_dtype
-from mvsblocks.geometry.validation import depth_values_rules, extrinsics_rules, intrinsics_rules
 from mvsblocks.interfaces import FeatureNet
 from mvsblocks.losses.multistage import MultiStageDepthLoss
 from mvsblocks.models.builders import (
@@ -46,7 +37,18 @@ from mvsblocks.nn.kernels import kernels_of, set_kernels
 from mvsblocks.ranges.sampler_base import PreviousStage
 from mvsblocks.ranges.scene import SceneRange
 from mvsblocks.settings import from_plain
-from mvsblocks.validation import checks
+from mvsblocks.validation import (
+    Rule,
+    check_dim_size,
+    check_floating,
+    check_nonempty,
+    check_rules,
+    check_shape,
+    checks,
+    depth_values_rules,
+    extrinsics_rules,
+    intrinsics_rules,
+)
 
 __all__ = ["DDRNet", "shipped_weights"]
 

@@ -23,11 +23,11 @@ from typing import Any, Union
 
 import torch
 
-from mvsblocks._checks import check_choice
 from mvsblocks.models.checkpoint import CheckpointError, check_state_dict, load_checkpoint_file, state_dict_of
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.models.ddrnet import DDRNet
 from mvsblocks.models.official_keys import official_to_library_keys
+from mvsblocks.validation import check_choice
 
 __all__ = ["detect_kind", "load_official_checkpoint", "official_config_for"]
 

@@ -9,10 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
-from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.data.synthetic import CONDITIONS, TEXTURE_SOURCES
 from mvsblocks.option_checks import check_size_multiples
 from mvsblocks.settings import documented, setting
+from mvsblocks.validation import check_choice, check_positive_int
 
 __all__ = ["BASELINES", "PanelConfig"]
 

@@ -19,9 +19,9 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
-from mvsblocks._checks import check_choice
 from mvsblocks.ranges.sampler_base import DepthRangeSampler
 from mvsblocks.ranges.samplers import FixedRange, LearnedRange, VarianceRange
+from mvsblocks.validation import check_choice
 
 __all__ = ["SAMPLERS", "make_sampler", "register_sampler", "sampler_names"]
 

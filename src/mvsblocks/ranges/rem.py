@@ -12,8 +12,8 @@ from typing import Optional
 import torch
 from torch import nn
 
-from mvsblocks._checks import check_shape
 from mvsblocks.nn.layers import ConvNormAct2d, LayerFactory
+from mvsblocks.validation import check_shape
 
 __all__ = ["REM", "RangeEstimationModule"]
 

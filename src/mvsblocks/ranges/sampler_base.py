@@ -33,8 +33,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mvsblocks._checks import check_dim_size, check_floating, check_positive_int, check_same_shape, check_shape
 from mvsblocks.ranges.scene import SceneRange, uniform_hypotheses
+from mvsblocks.validation import check_dim_size, check_floating, check_positive_int, check_same_shape, check_shape
 
 __all__ = [
     "DepthRangeSampler",

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import torch
 
-from mvsblocks._checks import check_floating, check_increasing, check_positive, check_shape
+from mvsblocks.validation import check_floating, check_increasing, check_positive, check_shape
 
 __all__ = ["SceneRange", "uniform_hypotheses"]
 

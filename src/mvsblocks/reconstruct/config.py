@@ -13,10 +13,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple, Optional
 
-from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.baselines import AGGREGATIONS, COSTS, validate_sweep_options
 from mvsblocks.fusion import FusionConfig
 from mvsblocks.settings import documented, setting
+from mvsblocks.validation import check_choice, check_positive_int
 
 __all__ = ["METHODS", "MIN_SIZE", "NETWORK", "PLANE_SWEEP", "ReconstructConfig", "ReconstructResult"]
 

@@ -23,7 +23,7 @@ from typing import Optional
 import torch
 import torch.nn.functional as F
 
-from mvsblocks._checks import check_shape
+from mvsblocks.validation import check_shape
 
 __all__ = ["at_range_bounds", "edge_of_sweep", "range_aware_confidence"]
 

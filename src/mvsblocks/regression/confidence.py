@@ -9,7 +9,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from mvsblocks._checks import check_floating, check_shape
+from mvsblocks.validation import check_floating, check_shape
 
 __all__ = ["photometric_confidence"]
 

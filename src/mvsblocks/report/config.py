@@ -16,10 +16,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mvsblocks._checks import check_positive_int
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.option_checks import check_size_multiple, check_size_multiples
 from mvsblocks.settings import documented, setting
+from mvsblocks.validation import check_positive_int
 
 __all__ = ["DemoConfig"]
 

@@ -19,12 +19,12 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, Optional
 
-from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.data.synthetic import TEXTURE_SOURCES
 from mvsblocks.data.synthetic.realism import SCENE_PRESETS
 from mvsblocks.option_checks import check_number, check_size_multiples
 from mvsblocks.settings import documented, setting
 from mvsblocks.study.variants import VARIANTS
+from mvsblocks.validation import check_choice, check_positive_int
 
 __all__ = ["RUN_LOCAL", "StudyConfig"]
 

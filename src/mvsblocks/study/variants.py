@@ -27,8 +27,8 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Any, NamedTuple
 
-from mvsblocks._checks import check_choice
 from mvsblocks.models.config import DDRNetConfig
+from mvsblocks.validation import check_choice
 
 __all__ = ["VARIANTS", "Variant", "variant_config"]
 

@@ -24,12 +24,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Optional
 
-from mvsblocks._checks import check_choice, check_positive_int
 from mvsblocks.data.synthetic.realism import SCENE_PRESETS
 from mvsblocks.models.config import DDRNetConfig
 from mvsblocks.nn.kernels import KERNEL_MODES
 from mvsblocks.option_checks import check_number, check_size_multiple, check_size_multiples
 from mvsblocks.settings import documented, field_choices, setting, to_plain
+from mvsblocks.validation import check_choice, check_positive_int
 
 __all__ = ["GROUPS", "LOSS_UNITS", "PAPER_MILESTONE_FRACTIONS", "RUN_LOCAL_KEYS", "TrainConfig", "lr_milestones"]
 
