@@ -6,7 +6,7 @@ d + above]`` ranges) and uses the helpers :func:`upsample_map`, :func:`stage_int
 ``DDRNetConfig(sampler=...)`` choice.
 """
 
-from mvsblocks.ranges.registry import SAMPLERS, make_sampler, register_sampler, sampler_names
+from mvsblocks.ranges.registry import SAMPLERS, make_sampler, register_sampler, sampler_names, unregister_sampler
 from mvsblocks.ranges.rem import REM, RangeEstimationModule
 from mvsblocks.ranges.sampler_base import (
     DepthRangeSampler,
@@ -39,5 +39,6 @@ __all__ = [
     "sampler_names",
     "stage_interval",
     "uniform_hypotheses",
+    "unregister_sampler",
     "upsample_map",
 ]

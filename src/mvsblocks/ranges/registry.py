@@ -23,13 +23,15 @@ from mvsblocks.ranges.sampler_base import DepthRangeSampler
 from mvsblocks.ranges.samplers import FixedRange, LearnedRange, VarianceRange
 from mvsblocks.validation import check_choice
 
-__all__ = ["SAMPLERS", "make_sampler", "register_sampler", "sampler_names"]
+__all__ = ["SAMPLERS", "make_sampler", "register_sampler", "sampler_names", "unregister_sampler"]
 
 _REGISTRY: dict[str, type[DepthRangeSampler]] = {
     "learned": LearnedRange,  # DDR-Net: REM uncertainty, paper Eq. 4
     "fixed": FixedRange,  # CasMVSNet
     "variance": VarianceRange,  # UCSNet
 }
+
+_BUILTIN = tuple(_REGISTRY)
 
 #: read-only view of the registry, ``{name: sampler class}``
 SAMPLERS: Mapping[str, type[DepthRangeSampler]] = MappingProxyType(_REGISTRY)
@@ -56,6 +58,7 @@ def register_sampler(name: str, cls: type[DepthRangeSampler]) -> None:
         ...     pass
         >>> register_sampler("wide-doc", Wide); "wide-doc" in sampler_names()
         True
+        >>> unregister_sampler("wide-doc")  # e.g. to register a redefined class again
     """
     if not isinstance(name, str):
         raise TypeError(f"`name` must be a string, got {type(name).__name__}")
@@ -66,6 +69,25 @@ def register_sampler(name: str, cls: type[DepthRangeSampler]) -> None:
     if name in _REGISTRY and _REGISTRY[name] is not cls:
         raise ValueError(f"a sampler named {name!r} is already registered ({_REGISTRY[name].__name__})")
     _REGISTRY[name] = cls
+
+
+def unregister_sampler(name: str) -> None:
+    """Remove the sampler registered as ``name`` (the built-in ``learned``, ``fixed`` and ``variance`` stay).
+
+    Raises:
+        ValueError: ``name`` is a built-in sampler or names no registered sampler.
+
+    Example:
+        >>> from mvsblocks.ranges import FixedRange
+        >>> register_sampler("tmp-doc", type("Tmp", (FixedRange,), {}))
+        >>> unregister_sampler("tmp-doc"); "tmp-doc" in sampler_names()
+        False
+    """
+    if name in _BUILTIN:
+        raise ValueError(f"`name` {name!r} is a built-in sampler; it cannot be unregistered")
+    if name not in _REGISTRY:
+        raise ValueError(f"`name` {name!r} names no registered sampler; registered: {sampler_names()}")
+    del _REGISTRY[name]
 
 
 def make_sampler(
