@@ -25,16 +25,10 @@ import torch
 
 from mvsblocks.baselines.filters import masked_box_filter
 from mvsblocks.baselines.sweep_costs import prepare_matching, validate_matching_inputs
+from mvsblocks.ranges import uniform_hypotheses
 from mvsblocks.validation import check_shape
 
 __all__ = ["match_confidence"]
-
-
-def _planes(near: torch.Tensor, far: torch.Tensor, num: int) -> torch.Tensor:
-    """``(B, num)`` depths uniform in inverse depth from ``near`` to ``far``."""
-    steps = torch.linspace(0.0, 1.0, num, dtype=near.dtype, device=near.device)
-    inverse = near.reciprocal()[:, None] + steps * (far.reciprocal() - near.reciprocal())[:, None]
-    return inverse.reciprocal()
 
 
 def match_confidence(
@@ -90,7 +84,7 @@ def match_confidence(
             raise ValueError(f"`near` and `far` must satisfy 0 < near < far, got {near.tolist()} and {far.tolist()}")
         valid = torch.isfinite(depth) & (depth > 0)
         at = torch.where(valid, depth.to(dtype), near[:, None, None].expand(B, H, W))
-        planes = _planes(near, far, num_planes)[:, :, None, None].expand(B, num_planes, H, W)
+        planes = uniform_hypotheses(near, far, num_planes, inverse=True)[:, :, None, None].expand(B, num_planes, H, W)
         hypotheses = torch.cat([at[:, None], planes], dim=1)
         validate_matching_inputs(images, proj, hypotheses, "census", window)
         cost, seen = prepare_matching(images.to(dtype), proj.to(dtype), "census", window, True).costs(hypotheses)
