@@ -1,9 +1,9 @@
 """Risk-coverage of the confidences fusion filters with: the network's against the plane sweep's.
 
 On held-out realistic scenes of the panel (``mvsblocks.panel``: held-out textures and seeds, each
-condition), both estimators of ``mvsblocks reconstruct`` run on the same batches, with the confidences
-``reconstruct`` writes (``network_confidence`` and the sweep's, both range-aware); the network's last-stage
-confidence alone (what the official code writes) is the third row. Pixels are pooled over the scenes, sorted by
+condition), both estimators of ``mvsblocks reconstruct`` run on the same batches. The network gets two rows:
+``network_confidence`` (the stages with the match check) and the last stage's confidence that ``reconstruct``
+writes (the official one); the sweep's is its own. All are range-aware. Pixels are pooled over the scenes, sorted by
 confidence (most confident first), and at each share kept (coverage) the risk is the bad@tau rate of the
 kept pixels (tau: one pixel of reprojection in the best source view). A confidence that ranks errors well
 has a low area under the curve (AURC) relative to the best possible ordering of the same errors:
@@ -68,8 +68,8 @@ def _curve(error_ok: np.ndarray, confidence: np.ndarray) -> dict:
             "auroc": float(auroc), "bad_rate": float(bad.mean()), "pixels": int(bad.size)}  # fmt: skip
 
 
-NETWORK = "network (reconstruct's confidence)"
-LAST_STAGE = "network (last stage's confidence)"
+NETWORK = "network (stages x match check)"
+LAST_STAGE = "network (last stage, what reconstruct writes)"
 SWEEP = "plane sweep (census)"
 
 

@@ -14,11 +14,11 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, NamedTuple, Optional
 
 import torch
-import torch.nn.functional as F
 
 from mvsblocks.baselines import match_confidence
 from mvsblocks.data.io import ViewPair, write_cam, write_image, write_pfm
 from mvsblocks.models import DDRNet, DDRNetOutput
+from mvsblocks.ranges import upsample_map
 from mvsblocks.reconstruct.out_dir import OutputPaths
 from mvsblocks.reconstruct.previews import colorize_depth
 from mvsblocks.reconstruct.range_confidence import range_aware_confidence
@@ -67,8 +67,7 @@ def network_confidence(out: DDRNetOutput, batch: ViewBatch) -> torch.Tensor:
     size = tuple(depth.shape)
     first = out.stages[0]
     planes = first.hypotheses[0, :, 0, 0].float().cpu()
-    factors = [F.interpolate(stage.photometric_confidence[:1, None].float().cpu(), size=size, mode="bilinear",
-                             align_corners=False)[0, 0] for stage in out.stages]  # fmt: skip
+    factors = [upsample_map(stage.photometric_confidence[:1].float().cpu(), size)[0] for stage in out.stages]
     views = slice(0, 1 + MATCH_SOURCES)  # the reference and its best sources (pair.txt order)
     images = batch.imgs[:, views].float()
     proj = batch.cameras.projection_matrices()[:, views].float()
@@ -78,7 +77,11 @@ def network_confidence(out: DDRNetOutput, batch: ViewBatch) -> torch.Tensor:
 
 
 def estimate_depth(model: DDRNet, batch: ViewBatch, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-    """The final depth and its confidence ``(H, W)`` (float32, CPU) of one batch (:func:`network_confidence`).
+    """The final depth and its confidence ``(H, W)`` (float32, CPU) of one batch.
+
+    The confidence is the last stage's photometric confidence, range-aware (what fusion's 0.8 threshold is
+    made for). :func:`network_confidence` ranks errors better but is lower in scale and sensitive to camera
+    error: on an SfM model fusion kept 1,253 of 491,520 pixels with it, so it is not written by default.
 
     Example:
         >>> from mvsblocks.geometry import Cameras
@@ -96,7 +99,9 @@ def estimate_depth(model: DDRNet, batch: ViewBatch, device: torch.device) -> tup
             batch.cameras.to(device),
             batch.depth_values.to(device),
         )
-        return out.depth[0].float().cpu(), network_confidence(out, batch)
+        depth, first = out.depth[0].float().cpu(), out.stages[0]
+        planes, probability = first.hypotheses[0, :, 0, 0].float().cpu(), first.probability[0].float().cpu()
+        return depth, range_aware_confidence(out.confidence[0].float().cpu(), depth, planes, probability)
 
 
 def _write_view(paths: OutputPaths, batch: ViewBatch, depth: torch.Tensor, confidence: torch.Tensor) -> None:
