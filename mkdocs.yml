@@ -5,6 +5,11 @@ docs_dir: docs
 exclude_docs: |
   _hooks/
 site_dir: site
+# the site opens from disk (site/index.html under file://): links name .html files, not folders
+use_directory_urls: false
+# docs/_hooks/offline.py: equations to MathML at build time; the built site checked for what breaks offline
+hooks:
+  - docs/_hooks/offline.py
 
 theme:
   name: material
@@ -20,6 +25,8 @@ theme:
 
 plugins:
   - search
+  # search from file://: the index also as search/search_index.js (the worker stand-in is extra.polyfills)
+  - offline
   - mkdocstrings:
       default_handler: python
       handlers:
@@ -56,10 +63,10 @@ markdown_extensions:
       base_path: ["."]
       check_paths: true
 
-extra_javascript:
-  - javascripts/mathjax.js
-  # rendered in the browser when online; offline the TeX source shows, next to each equation in words
-  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+extra:
+  # loaded in every page's head; a local one named iframe-worker keeps the offline plugin from adding a CDN copy
+  polyfills:
+    - javascripts/iframe-worker.js
 
 nav:
   - Getting started: index.md
