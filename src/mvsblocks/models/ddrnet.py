@@ -9,6 +9,7 @@ Convention:
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from typing import Any, Optional, Union
@@ -50,18 +51,33 @@ from mvsblocks.validation import (
     intrinsics_rules,
 )
 
-__all__ = ["DDRNet", "shipped_weights"]
+__all__ = ["DDRNet", "resolve_weights", "shipped_weights"]
 
 CameraInput = Union[Cameras, Mapping[str, torch.Tensor]]
 
 
 def shipped_weights() -> list[str]:
-    """The names of the weights that ship inside the package (``mvsblocks/weights/{name}.pt``), sorted.
+    """The names :meth:`DDRNet.pretrained` accepts, sorted: every file ``mvsblocks/weights/{family}-v{N}.pt`` by
+    its versioned name, which always holds the same numbers, and each family's alias (``synthetic``) for its
+    highest ``N`` shipped, which moves when a newer version ships (:func:`resolve_weights` says which)."""
+    return sorted(_shipped_names())
 
-    A versioned name (``synthetic-v1``) always holds the same numbers; ``synthetic`` holds the current ones.
-    """
+
+def resolve_weights(name: str) -> str:
+    """The versioned name that ``name`` loads (itself, or an alias's newest version); else a ValueError."""
+    names = _shipped_names()
+    if name not in names:
+        raise ValueError(f"no shipped weights named {name!r}; available: {sorted(names)}")
+    return names[name]
+
+
+def _shipped_names() -> dict[str, str]:
     folder = resources.files("mvsblocks").joinpath("weights")
-    return sorted(p.name[:-3] for p in folder.iterdir() if p.name.endswith(".pt")) if folder.is_dir() else []
+    files = sorted(p.name[:-3] for p in folder.iterdir() if p.name.endswith(".pt")) if folder.is_dir() else []
+    names = {name: name for name in files}
+    for family, version in sorted((m[1], int(m[2])) for m in map(re.compile(r"(.+)-v(\d+)").fullmatch, files) if m):
+        names[family] = f"{family}-v{version}"  # ascending, so the highest version is the last one written
+    return names
 
 
 def _check_feature_net(feature_net: nn.Module, num_stages: int) -> None:
@@ -278,17 +294,15 @@ class DDRNet(nn.Module):
     def pretrained(cls, name: str = "synthetic", map_location: Any = "cpu") -> DDRNet:
         """Load weights shipped with the package (see ``docs/weights.md``), in eval mode.
 
-        ``name`` is one of :func:`shipped_weights`: ``"synthetic"`` (the current weights, which may change
-        between releases) or a versioned name such as ``"synthetic-v1"`` (always the same numbers).
+        ``name`` is one of :func:`shipped_weights`: a versioned name such as ``"synthetic-v2"`` (always the same
+        numbers; pin one for reproducible results) or the alias ``"synthetic"`` (the newest version).
 
         Raises:
             ValueError: no shipped weights of that name (the available ones are listed).
         """
-        available = shipped_weights()
-        if name not in available:
-            raise ValueError(f"no shipped weights named {name!r}; available: {available}")
+        version = resolve_weights(name)
         folder = resources.files("mvsblocks").joinpath("weights")
-        with resources.as_file(folder.joinpath(f"{name}.pt")) as path:
+        with resources.as_file(folder.joinpath(f"{version}.pt")) as path:
             payload = torch.load(path, map_location=map_location, weights_only=True)
         model = cls(from_plain(DDRNetConfig, payload["config"], f"shipped weights {name!r}"))
         load_state_dict_strict(model, payload["model"], f"shipped weights {name!r}")
