@@ -70,6 +70,7 @@ extra:
 
 nav:
   - Getting started: index.md
+  - Multi-view stereo in 10 minutes: primer.md
   - Conventions: conventions.md
   - Architecture: architecture.md
   - Blocks:
@@ -91,8 +92,10 @@ nav:
       - Training: training.md
   - Results:
       - Shipped weights: weights.md
+      - Training history of the weights: training-history.md
       - The range study: study.md
       - Benchmarks: benchmarks.md
+  - FAQ and troubleshooting: faq.md
   - What the library fixes: fixes.md
   - API reference:
       - Top level: api/index.md
