@@ -99,20 +99,23 @@ nav:
   - What the library fixes: fixes.md
   - API reference:
       - Top level: api/index.md
-      - geometry: api/geometry.md
-      - cost: api/cost.md
-      - regression: api/regression.md
-      - ranges: api/ranges.md
-      - losses: api/losses.md
-      - nn: api/nn.md
-      - models: api/models.md
+      - "Blocks: geometry": api/geometry.md
+      - "Blocks: cost": api/cost.md
+      - "Blocks: regression": api/regression.md
+      - "Blocks: ranges": api/ranges.md
+      - "Blocks: losses": api/losses.md
+      - "Blocks: nn": api/nn.md
+      - "Blocks: models": api/models.md
+      - "Blocks: validation": api/validation.md
+      - io (file formats): api/io.md
       - data: api/data.md
+      - synthetic (renderer): api/synthetic.md
       - fusion: api/fusion.md
       - metrics: api/metrics.md
       - baselines: api/baselines.md
-      - validation: api/validation.md
-      - training: api/training.md
-      - reconstruct: api/reconstruct.md
-      - panel and study: api/evaluation.md
-      - report: api/report.md
+      - "Apps: estimators, weights, CLI": api/apps.md
+      - "Apps: training": api/training.md
+      - "Apps: reconstruct": api/reconstruct.md
+      - "Apps: evaluation, panel and study": api/evaluation.md
+      - "Apps: report": api/report.md
   - Changelog: changelog.md

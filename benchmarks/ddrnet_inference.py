@@ -29,11 +29,11 @@ import torch.nn.functional as F
 from _common import configure_malloc, median_time, mib, peak_memory
 from cost_volume import naive_cost_volume
 
-from mvsblocks.data.synthetic import make_sample
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet, casmvsnet_projection_matrices
 from mvsblocks.models import DDRNet, DDRNetConfig
 from mvsblocks.nn import set_kernels
 from mvsblocks.regression import photometric_confidence
+from mvsblocks.synthetic import make_sample
 
 
 def _plain_block(block, x):

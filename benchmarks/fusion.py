@@ -23,9 +23,10 @@ import time
 import torch
 from _common import configure_malloc, median_time, mib, peak_memory
 
-from mvsblocks.data.synthetic import dtu_like_rig
-from mvsblocks.fusion import FusionConfig, FusionView, PointCloud, fuse_depth_maps, geometric_consistency
+from mvsblocks.fusion import FusionConfig, FusionView, fuse_depth_maps, geometric_consistency
 from mvsblocks.geometry import depth_to_points
+from mvsblocks.io import PointCloud
+from mvsblocks.synthetic import dtu_like_rig
 
 NOISE, SOURCES = 0.002, 10
 

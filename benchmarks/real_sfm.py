@@ -1,6 +1,6 @@
 """The user's path on photo-like scenes with exact geometry: photos -> pycolmap SfM -> default reconstruct.
 
-For each seed, a held-out realistic synthetic scene (:mod:`mvsblocks.panel.sfm_check`) is written as JPEG
+For each seed, a held-out realistic synthetic scene (:mod:`mvsblocks.apps.panel.sfm_check`) is written as JPEG
 photos (with the EXIF 35 mm focal length a camera writes) and reconstructed twice with the default
 options: from the bare photo folder (SfM through pycolmap, ranges from the sparse points and the probe)
 and from its true cameras and true depth range. Both are scored against the exact geometry after the
@@ -20,7 +20,7 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from mvsblocks.panel.sfm_check import run_check
+from mvsblocks.apps.panel.sfm_check import run_check
 
 
 def main() -> None:

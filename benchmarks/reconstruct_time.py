@@ -1,6 +1,6 @@
 """Seconds per view of ``reconstruct`` with its defaults, on a COLMAP workspace whose views are open.
 
-The workspace is the held-out photo-like scene of :mod:`mvsblocks.panel.sfm_check`, written as a COLMAP
+The workspace is the held-out photo-like scene of :mod:`mvsblocks.apps.panel.sfm_check`, written as a COLMAP
 TEXT model from its true cameras with sparse points on a coarse pixel grid of the nearer half of each
 view's depths only (the far half has none, as after a narrow-baseline SfM run), so every view is probed.
 Run it against another checkout with ``PYTHONPATH=OTHER/src`` to compare versions on the same machine;
@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mvsblocks.data.io import ColmapModel, ColmapPoint3D, colmap_model_from_cameras, write_colmap_text, write_image
-from mvsblocks.data.synthetic import make_realistic_sample, render_depth
+from mvsblocks.apps.reconstruct import reconstruct
 from mvsblocks.geometry import depth_to_points, project_points
-from mvsblocks.reconstruct import reconstruct
+from mvsblocks.io import ColmapModel, ColmapPoint3D, colmap_model_from_cameras, write_colmap_text, write_image
+from mvsblocks.synthetic import make_realistic_sample, render_depth
 
 
 def workspace(root: Path, views: int, height: int, width: int) -> Path:

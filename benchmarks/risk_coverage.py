@@ -1,6 +1,6 @@
 """Risk-coverage of the confidences fusion filters with: the network's against the plane sweep's.
 
-On held-out realistic scenes of the panel (``mvsblocks.panel``: held-out textures and seeds, each
+On held-out realistic scenes of the panel (``mvsblocks.apps.panel``: held-out textures and seeds, each
 condition), both estimators of ``mvsblocks reconstruct`` run on the same batches. The network gets two rows:
 ``network_confidence`` (the stages with the match check) and the last stage's confidence that ``reconstruct``
 writes (the official one); the sweep's is its own. All are range-aware. Pixels are pooled over the scenes, sorted by
@@ -23,14 +23,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mvsblocks.data.synthetic import CONDITIONS, RealisticMVSDataset, item_seed
+from mvsblocks.apps.estimators import network_estimator
+from mvsblocks.apps.reconstruct import ReconstructConfig
+from mvsblocks.apps.reconstruct.depth_stage import network_confidence
+from mvsblocks.apps.reconstruct.estimators import depth_estimator, estimate_view
+from mvsblocks.apps.reconstruct.views import ViewBatch
 from mvsblocks.geometry import Cameras
 from mvsblocks.metrics import reprojection_tolerance
-from mvsblocks.reconstruct import ReconstructConfig, load_network
-from mvsblocks.reconstruct.depth_stage import network_confidence
-from mvsblocks.reconstruct.estimators import estimate_sweep_depth
-from mvsblocks.reconstruct.range_confidence import range_aware_confidence
-from mvsblocks.reconstruct.views import ViewBatch
+from mvsblocks.synthetic import CONDITIONS, RealisticMVSDataset, item_seed
 
 COVERAGES = np.linspace(0.05, 1.0, 20)
 
@@ -46,7 +46,7 @@ def _batches(scenes: int, conditions: list[str], height: int, width: int):
             width=width,
             num_depth=192,
             realism=CONDITIONS[name],
-        )  # fmt: skip  (the panel's scenes: mvsblocks.panel.run.panel_datasets)
+        )  # fmt: skip  (the panel's scenes: mvsblocks.apps.panel.run.panel_datasets)
         for item in range(scenes):
             sample = data.sample(item, with_points=False)
             cameras = Cameras(sample.intrinsics[None], sample.extrinsics[None])
@@ -73,15 +73,12 @@ LAST_STAGE = "network (last stage, what reconstruct writes)"
 SWEEP = "plane sweep (census)"
 
 
-def _estimates(network, sweep, batch, device):
+def _estimates(network, sweep, batch):
     """``(name, (depth, confidence))`` of each method on one batch; the network runs once for both of its rows."""
     out = network(batch.imgs, batch.cameras, batch.depth_values)
-    depth, first = out.depth[0].float(), out.stages[0]
-    planes, probability = first.hypotheses[0, :, 0, 0].float(), first.probability[0].float()
-    last = range_aware_confidence(out.confidence[0].float(), depth, planes, probability)
-    yield NETWORK, (depth, network_confidence(out, batch))
-    yield LAST_STAGE, (depth, last)
-    yield SWEEP, estimate_sweep_depth(batch, sweep, device)
+    yield NETWORK, (out.depth[0], network_confidence(out.outputs, batch))
+    yield LAST_STAGE, (out.depth[0], out.confidence[0])
+    yield SWEEP, estimate_view(sweep, batch)
 
 
 def main() -> None:
@@ -95,13 +92,13 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_grad_enabled(False)
     device = torch.device("cpu")
-    network = load_network(None, device)
-    sweep = ReconstructConfig(method="plane-sweep")
+    network = network_estimator(None, device)
+    sweep = depth_estimator(ReconstructConfig(method="plane-sweep"), device)
     pooled = {name: ([], []) for name in (NETWORK, LAST_STAGE, SWEEP)}
     for _, sample, batch in _batches(args.scenes, args.conditions, args.height, args.width):
         gt, mask = sample.depth_ms["stage3"].double(), sample.mask_ms["stage3"]
         tol = reprojection_tolerance(gt, sample.intrinsics, sample.extrinsics)
-        for name, (depth, conf) in _estimates(network, sweep, batch, device):
+        for name, (depth, conf) in _estimates(network, sweep, batch):
             ok = (depth.double() - gt).abs() <= tol
             pooled[name][0].append(ok[mask].numpy())
             pooled[name][1].append(conf[mask].double().numpy())

@@ -25,8 +25,8 @@ import torch
 from _common import configure_malloc, median_time, mib, peak_memory
 from torch.utils.data import default_collate
 
-from mvsblocks.data import SyntheticMVSDataset
 from mvsblocks.models import DDRNet
+from mvsblocks.synthetic import SyntheticMVSDataset
 
 CASES = {"128x160": (128, 160, 3, 2, 0.3), "256x320": (256, 320, 3, 2, 0.3), "512x640": (512, 640, 3, 1, 0.5)}
 

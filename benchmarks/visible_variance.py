@@ -20,8 +20,8 @@ import torch
 from _common import configure_malloc, dtu_like_projections, median_time, mib, peak_memory
 
 from mvsblocks import Cameras, CostVolume, DDRNet
-from mvsblocks.data.synthetic import make_realistic_sample
 from mvsblocks.geometry import homography_warp_with_mask
+from mvsblocks.synthetic import make_realistic_sample
 
 
 def naive_visible_variance(features: torch.Tensor, proj: torch.Tensor, hypotheses: torch.Tensor) -> torch.Tensor:

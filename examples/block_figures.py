@@ -3,7 +3,7 @@
     python examples/block_figures.py                       # writes docs/figures/blocks/*.png
     python examples/block_figures.py --out /tmp/figures    # elsewhere
 
-Every figure is deterministic: the scenes are analytic (``mvsblocks.data.synthetic``) with fixed seeds, and the
+Every figure is deterministic: the scenes are analytic (``mvsblocks.synthetic``) with fixed seeds, and the
 network figures (soft-argmin, REM, ranges, clamp loss, DDRNet) share one run of the shipped
 ``DDRNet.pretrained("synthetic")`` weights on a held-out realistic scene. About 4 s on one CPU thread.
 """
@@ -34,10 +34,10 @@ from mvsblocks import (
     cost_volume,
     homography_warp_with_mask,
 )
-from mvsblocks.data.synthetic import horizontal_rig, make_realistic_sample, make_sample, render_plane_views
 from mvsblocks.geometry import projection_matrices
 from mvsblocks.losses import refined_depths
 from mvsblocks.ranges import PreviousStage, SceneRange
+from mvsblocks.synthetic import horizontal_rig, make_realistic_sample, make_sample, render_plane_views
 
 DPI = 80
 SCENE_SEED = 9  # the held-out realistic scene the network figures share

@@ -15,13 +15,13 @@ import argparse
 import torch
 from torch.utils.data import DataLoader
 
-# ------------------------------------------------------------------------------------------
-from mvsblocks.data.synthetic import SyntheticMVSDataset
-
 # --- the only change against CasMVSNet's train.py -----------------------------------------
 # from models import cas_mvsnet_loss as model_loss
 from mvsblocks.losses import cas_mvsnet_loss as model_loss
 from mvsblocks.models import DDRNet, DDRNetConfig
+
+# ------------------------------------------------------------------------------------------
+from mvsblocks.synthetic import SyntheticMVSDataset
 
 
 def train_sample(model, optimizer, sample, dlossw):

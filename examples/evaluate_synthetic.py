@@ -16,16 +16,16 @@ import argparse
 import torch
 
 from mvsblocks.baselines import plane_sweep
-from mvsblocks.data.synthetic import SyntheticMVSDataset
 from mvsblocks.geometry import casmvsnet_projection_matrices
 from mvsblocks.metrics import depth_errors, range_stats
 from mvsblocks.models import DDRNet, load_checkpoint_file
+from mvsblocks.synthetic import SyntheticMVSDataset
 
 
 def _model(args) -> DDRNet:
     if args.checkpoint is None:
         return DDRNet.pretrained(args.weights)
-    from mvsblocks.training import model_config_from_dict, read_training_checkpoint
+    from mvsblocks.apps.training import model_config_from_dict, read_training_checkpoint
 
     payload = read_training_checkpoint(args.checkpoint)
     model = DDRNet(model_config_from_dict(payload["config"]))

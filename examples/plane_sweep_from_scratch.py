@@ -18,9 +18,9 @@ import torch
 
 from mvsblocks import SoftArgmin, cost_volume, homography_warp, homography_warp_with_mask
 from mvsblocks.baselines import box_filter
-from mvsblocks.data.synthetic import SyntheticSample, make_sample
 from mvsblocks.geometry import projection_matrices
 from mvsblocks.metrics import DepthErrors, depth_errors
+from mvsblocks.synthetic import SyntheticSample, make_sample
 
 
 def warped_variance(images: torch.Tensor, proj: torch.Tensor, planes: torch.Tensor) -> torch.Tensor:

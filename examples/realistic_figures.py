@@ -21,7 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import torch
 
-from mvsblocks.panel import PanelConfig, panel_datasets
+from mvsblocks.apps.panel import PanelConfig, panel_datasets
 
 
 def scenes_figure(out: Path, height: int, width: int) -> Path:

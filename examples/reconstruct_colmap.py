@@ -3,7 +3,7 @@
 An analytic synthetic scene is written as a COLMAP workspace (``images/`` and a TEXT model in
 ``sparse/``: PINHOLE cameras, poses as quaternions, sparse points with their tracks, COLMAP's +0.5 pixel
 centres), exactly what ``colmap image_undistorter`` leaves behind. The library's reconstruction pipeline
-(:func:`mvsblocks.reconstruct.reconstruct`, the API behind ``mvsblocks reconstruct``) then estimates a
+(:func:`mvsblocks.apps.reconstruct.reconstruct`, the API behind ``mvsblocks reconstruct``) then estimates a
 depth map per view, with the shipped DDRNet weights (``--method network``) or the classical plane sweep
 (``--method plane-sweep``), and fuses them into ``fused.ply``. The cloud is scored with the DTU protocol
 (:func:`mvsblocks.metrics.dtu_metrics`) against the exact ground-truth surface points, in scene units (mm).
@@ -25,20 +25,21 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mvsblocks.data.io import (
+from mvsblocks.apps.reconstruct import ReconstructConfig, reconstruct
+from mvsblocks.apps.reconstruct.config import METHODS, NETWORK
+from mvsblocks.apps.report import orbit_extrinsics, render_points
+from mvsblocks.fusion import FusionConfig
+from mvsblocks.geometry import depth_to_points, project_points
+from mvsblocks.io import (
     ColmapModel,
     ColmapPoint3D,
     colmap_model_from_cameras,
+    read_ply,
     write_colmap_text,
     write_image,
 )
-from mvsblocks.data.synthetic import SyntheticSample, make_sample, render_depth
-from mvsblocks.fusion import FusionConfig, read_ply
-from mvsblocks.geometry import depth_to_points, project_points
 from mvsblocks.metrics import dtu_metrics
-from mvsblocks.reconstruct import ReconstructConfig, reconstruct
-from mvsblocks.reconstruct.config import METHODS, NETWORK
-from mvsblocks.report import orbit_extrinsics, render_points
+from mvsblocks.synthetic import SyntheticSample, make_sample, render_depth
 
 #: COLMAP puts the centre of the top-left pixel at (0.5, 0.5), the library at (0, 0) (keypoints shift by it)
 COLMAP_OFFSET = 0.5

@@ -25,10 +25,10 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from mvsblocks import REM, CostVolume, MultiStageDepthLoss, SceneRange, SoftArgmin, make_sampler
-from mvsblocks.data.synthetic import SyntheticMVSDataset
 from mvsblocks.geometry import casmvsnet_projection_matrices
 from mvsblocks.metrics import depth_errors, range_stats
 from mvsblocks.ranges import PreviousStage, uniform_hypotheses
+from mvsblocks.synthetic import SyntheticMVSDataset
 
 #: planes of the dataset's sweep (``Δ0 = range / D0``), of stage 1 and of stage 2, and stage 2's ratio ``r``
 NUM_DEPTH, STAGE1_PLANES, STAGE2_PLANES, STAGE2_RATIO = 192, 32, 16, 2.0

@@ -1,8 +1,8 @@
 """The toy training run the trainer tests share: 32x64 images, 2 views, (16, 8, 8) hypotheses, 2 epochs of
 2 steps (about 0.2 s per step on one CPU thread)."""
 
+from mvsblocks.apps.training import TrainConfig
 from mvsblocks.models import DDRNetConfig
-from mvsblocks.training import TrainConfig
 
 TOY_CONFIG = TrainConfig(
     device="cpu",

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from mvsblocks.cli import _build_parser
+from mvsblocks.apps.cli.main import _build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]

@@ -80,7 +80,7 @@ def test_plane_sweep_from_scratch_recovers_the_analytic_depth(tmp_path):
 
 
 def test_reconstruct_colmap_example_fuses_an_accurate_cloud(tmp_path):
-    from mvsblocks.fusion import read_ply
+    from mvsblocks.io import read_ply
 
     out_dir = tmp_path / "run"
     args = ["--out", str(out_dir), "--height", "96", "--width", "128", "--views", "5"]

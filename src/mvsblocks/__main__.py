@@ -2,6 +2,6 @@
 
 import sys
 
-from mvsblocks.cli import main
+from mvsblocks.apps.cli import main
 
 sys.exit(main())

@@ -7,7 +7,7 @@ classes nested in it (``TrainConfig.model``, ``ReconstructConfig.fusion``):
 - :func:`to_plain` / :func:`from_plain`: JSON-safe dicts in the nested form (a nested dataclass as a dict
   under its field's name), read back with type checks naming the source and the key (:func:`check_plain`);
   a nested field's key at the top level is refused, naming the nested form to write;
-- the command-line flags, and the dataclass back from them: :mod:`mvsblocks.cli_options`;
+- the command-line flags, and the dataclass back from them: :mod:`mvsblocks.apps.cli.options`;
 - :func:`options_table`: the Markdown table of the options for the docs;
 - :func:`documented`: appends the ``Attributes:`` section of a class docstring from the help texts.
 

@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from mvsblocks.baselines import ClassicalPlaneSweep, classical_plane_sweep, matching_cost_volume, plane_sweep
-from mvsblocks.data.synthetic import horizontal_rig, make_sample, render_plane_views
 from mvsblocks.geometry import projection_matrices
+from mvsblocks.synthetic import horizontal_rig, make_sample, render_plane_views
 
 H, W, FOCAL, BASELINE = 48, 64, 50.0, 1.5
 PLANES = (12.0 + 0.5 * torch.arange(48.0))[None]  # interval 0.5

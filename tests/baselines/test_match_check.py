@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from mvsblocks.baselines import classical_plane_sweep, match_confidence
-from mvsblocks.data.synthetic import horizontal_rig, render_plane_views
 from mvsblocks.geometry import projection_matrices
+from mvsblocks.synthetic import horizontal_rig, render_plane_views
 
 H, W, FOCAL, BASELINE = 48, 64, 50.0, 1.5
 NEAR, FAR = torch.tensor([12.0]), torch.tensor([40.0])

@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from mvsblocks import CostVolume, soft_argmin
-from mvsblocks.data.synthetic import dtu_like_rig, make_texture, render_plane_views
 from mvsblocks.geometry import homography_warp, homography_warp_with_mask, projection_matrices
+from mvsblocks.synthetic import dtu_like_rig, make_texture, render_plane_views
 
 H, W = 96, 128
 

@@ -9,9 +9,10 @@ import pytest
 import torch
 from torch.utils.data import DataLoader, default_collate
 
-from mvsblocks.data import MVSDataset, SyntheticMVSDataset, as_cameras, as_casmvsnet, collate_mvs
-from mvsblocks.data.io import write_eval_layout
+from mvsblocks.data import MVSDataset, as_cameras, as_casmvsnet, collate_mvs
 from mvsblocks.geometry import Cameras
+from mvsblocks.io import write_eval_layout
+from mvsblocks.synthetic import SyntheticMVSDataset
 from mvsblocks.validation import ChoiceError
 
 OPTIONS = {"num_views": 3, "height": 32, "width": 32, "num_depth": 16}

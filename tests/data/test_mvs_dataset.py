@@ -6,7 +6,8 @@ import torch
 from torch.utils.data import DataLoader
 
 from mvsblocks.data.image_fit import stride_sample
-from mvsblocks.data.io import (
+from mvsblocks.data.mvs_dataset import MVSDataset, make_depth_values
+from mvsblocks.io import (
     CamFile,
     write_cam,
     write_eval_layout,
@@ -15,7 +16,6 @@ from mvsblocks.data.io import (
     write_pair,
     write_pfm,
 )
-from mvsblocks.data.mvs_dataset import MVSDataset, make_depth_values
 
 STAGES = ("stage1", "stage2", "stage3")
 

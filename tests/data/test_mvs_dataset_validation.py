@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from mvsblocks.data import MVSDataset, make_depth_values
-from mvsblocks.data.io import CamFile, DataFormatError, write_cam, write_eval_layout, write_image, write_pair
+from mvsblocks.io import CamFile, DataFormatError, write_cam, write_eval_layout, write_image, write_pair
 
 
 def _scene(root, scan="scan1", num_views=3, depth_num=64, with_gt=True, image_ext=".png"):

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import torch
 
-from mvsblocks.data.synthetic import Plane, Sphere, dtu_like_rig, render_depth
 from mvsblocks.fusion import FusionView
 from mvsblocks.geometry import project_points
+from mvsblocks.synthetic import Plane, Sphere, dtu_like_rig, render_depth
 
 #: the DTU depth interval (2.5 mm x 1.06), the unit of the accuracy bounds
 INTERVAL = 2.65

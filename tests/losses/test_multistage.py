@@ -5,12 +5,12 @@ import torch
 import torch.nn.functional as F
 
 from mvsblocks import MultiStageDepthLoss, cas_mvsnet_loss, clamp_refined_depth, refined_depths
-from tests.data.reference import golden as load_golden
+from tests.models.reference import golden as load_golden
 
 
 @pytest.fixture(scope="module")
 def golden():
-    return load_golden()  # vendored under tests/data/reference; a missing file fails
+    return load_golden()  # vendored under tests/models/reference; a missing file fails
 
 
 def _official_stage_dicts(golden, kind):

@@ -7,7 +7,7 @@ import pytest
 import scipy.io
 import torch
 
-from mvsblocks.data.io import DataFormatError
+from mvsblocks.io import DataFormatError
 from mvsblocks.metrics import (
     ObservationMask,
     downsample_points,

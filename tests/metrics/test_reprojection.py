@@ -5,8 +5,8 @@ import math
 import pytest
 import torch
 
-from mvsblocks.data.synthetic import capture_rig, horizontal_rig
 from mvsblocks.metrics import reprojection_tolerance, tolerance_errors, tolerance_ms
+from mvsblocks.synthetic import capture_rig, horizontal_rig
 
 
 def test_rectified_stereo_gives_one_pixel_of_disparity():

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from mvsblocks.data.io import write_pfm
-from mvsblocks.evaluation import evaluate_cloud, evaluate_depth_maps, json_ready
+from mvsblocks.apps.evaluation import evaluate_cloud, evaluate_depth_maps, json_ready
+from mvsblocks.io import write_pfm
 from mvsblocks.metrics import depth_errors, dtu_metrics, fscore, range_stats, tolerance_errors
 
 POINTS = torch.tensor([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]], dtype=torch.float64)

@@ -5,7 +5,7 @@ import torch
 
 from mvsblocks.losses import refined_depths
 from mvsblocks.models import load_official_checkpoint, official_outputs
-from tests.data.reference import golden as load_golden
+from tests.models.reference import golden as load_golden
 
 KEYS = {
     "depth": "depth",
@@ -18,7 +18,7 @@ KEYS = {
 
 @pytest.fixture(scope="module")
 def golden():
-    return load_golden()  # vendored under tests/data/reference; a missing file fails
+    return load_golden()  # vendored under tests/models/reference; a missing file fails
 
 
 # Probabilities lie in [0, 1] and move by p (1 - p) times a logit change: on the fast kernels (oneDNN,

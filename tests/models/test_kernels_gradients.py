@@ -6,11 +6,11 @@ import pytest
 import torch
 from torch.utils.data import default_collate
 
-from mvsblocks.data import SyntheticMVSDataset
 from mvsblocks.models import DDRNet, DDRNetConfig
 from mvsblocks.nn import CostRegularizer3d, FeaturePyramid
 from mvsblocks.nn.onednn import OneDnnConvolution
 from mvsblocks.ranges import RangeEstimationModule
+from mvsblocks.synthetic import SyntheticMVSDataset
 
 
 def _smooth_ddrnet(config: DDRNetConfig) -> DDRNet:

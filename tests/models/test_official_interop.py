@@ -15,7 +15,7 @@ from mvsblocks.models import (
     load_official_checkpoint,
     official_config_for,
 )
-from tests.data.reference import golden as load_golden
+from tests.models.reference import golden as load_golden
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +132,7 @@ def test_grid_sample_option(ddr_sd):
 
 @pytest.mark.parametrize("kind", ["ddrnet", "casmvsnet"])
 def test_the_two_grid_sample_settings_give_different_outputs(kind):
-    golden = load_golden()  # vendored under tests/data/reference; a missing file fails
+    golden = load_golden()  # vendored under tests/models/reference; a missing file fails
     inputs = golden["inputs"]
     expected = golden[kind]["stages"]["stage1"]["depth"]
     model = load_official_checkpoint(golden[kind]["state_dict"], grid_sample="torch>=1.3")

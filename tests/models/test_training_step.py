@@ -8,8 +8,8 @@ from torch import nn
 from torch.nn.modules.batchnorm import _BatchNorm
 from torch.utils.data import default_collate
 
-from mvsblocks.data.synthetic import SyntheticMVSDataset
 from mvsblocks.models import DDRNet, DDRNetConfig
+from mvsblocks.synthetic import SyntheticMVSDataset
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

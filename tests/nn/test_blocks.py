@@ -13,7 +13,7 @@ from mvsblocks.nn import (
 )
 from mvsblocks.nn import kernels as kernel_module
 from mvsblocks.nn.kernels import OneDnnConv2d, OneDnnConv3d, OneDnnConvTranspose3d, apply_conv, kernels_of
-from tests.data.reference import official_shapes
+from tests.models.reference import official_shapes
 
 
 def _official(prefix: str) -> dict[str, tuple[int, ...]]:

@@ -5,7 +5,7 @@ import torch
 from torch import nn
 
 from mvsblocks import REM, RangeEstimationModule
-from tests.data.reference import official_shapes
+from tests.models.reference import official_shapes
 
 
 def _official_rem_keys(index: int) -> dict[str, tuple[int, ...]]:

@@ -64,7 +64,7 @@ def validate_sweep_options(cost: str, window: int, aggregation: str, radius: int
     """Raise ``ValueError`` for settings :func:`classical_plane_sweep` cannot take.
 
     ``prefix`` is prepended to the names in the messages (``"sweep_"`` names the
-    :class:`~mvsblocks.reconstruct.ReconstructConfig` fields).
+    :class:`~mvsblocks.apps.reconstruct.ReconstructConfig` fields).
 
     Example:
         >>> validate_sweep_options("zncc", 4, "box", 2, 1e-4)
@@ -185,7 +185,7 @@ def classical_plane_sweep(
         :class:`PlaneSweepResult` ``(depth, confidence, index)``, each ``(B, H, W)``.
 
     Example:
-        >>> from mvsblocks.data.synthetic import horizontal_rig, render_plane_views
+        >>> from mvsblocks.synthetic import horizontal_rig, render_plane_views
         >>> from mvsblocks.geometry import projection_matrices
         >>> K, E = horizontal_rig(3, 32, 48, focal=40.0, baseline=2.0)
         >>> views = render_plane_views(K, E, 32, 48, torch.tensor([0, 0, 20.0]), torch.tensor([0, 0, 1.0]))

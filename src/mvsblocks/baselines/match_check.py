@@ -57,7 +57,7 @@ def match_confidence(
         ``(B, H, W)`` float32 (float64 for float64 images), no gradient.
 
     Example:
-        >>> from mvsblocks.data.synthetic import horizontal_rig, render_plane_views
+        >>> from mvsblocks.synthetic import horizontal_rig, render_plane_views
         >>> from mvsblocks.geometry import projection_matrices
         >>> K, E = horizontal_rig(3, 32, 48, focal=40.0, baseline=2.0)
         >>> views = render_plane_views(K, E, 32, 48, torch.tensor([0, 0, 20.0]), torch.tensor([0, 0, 1.0]))

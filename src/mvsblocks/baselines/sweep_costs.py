@@ -230,7 +230,7 @@ def matching_cost_volume(
         ``(B, D, H, W)``, lower is better (float32; float64 for float64 images).
 
     Example:
-        >>> from mvsblocks.data.synthetic import horizontal_rig, render_plane_views
+        >>> from mvsblocks.synthetic import horizontal_rig, render_plane_views
         >>> from mvsblocks.geometry import projection_matrices
         >>> K, E = horizontal_rig(3, 32, 48, focal=40.0, baseline=2.0)
         >>> views = render_plane_views(K, E, 32, 48, torch.tensor([0, 0, 20.0]), torch.tensor([0, 0, 1.0]))

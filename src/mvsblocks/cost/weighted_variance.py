@@ -16,9 +16,9 @@ import torch
 
 __all__ = ["VIEW_TEMPERATURE", "view_weighted_variance_aggregation"]
 
-#: ``T`` of ``aggregation="view_weighted_variance"`` (chosen on a validation panel, see ``docs/weights.md``): a
-#: source whose mismatch is the mean of the seeing sources' weighs ``e^(-1/T)`` of a perfect match's (before
-#: the renormalisation).
+#: ``T`` of ``aggregation="view_weighted_variance"`` (chosen on a validation panel, see
+#: ``docs/training-history.md``): a source whose mismatch is the mean of the seeing sources' weighs
+#: ``e^(-1/T)`` of a perfect match's (before the renormalisation).
 VIEW_TEMPERATURE = 0.5
 
 

@@ -1,16 +1,15 @@
-"""Data: the MVS datasets (DTU/CasMVSNet folders, analytic synthetic scenes) and their batches.
+"""Data: the MVS dataset of DTU/CasMVSNet folders, and the batches every dataset gives.
 
-The file formats are :mod:`mvsblocks.data.io`; the renderer is :mod:`mvsblocks.data.synthetic`.
+The file formats are :mod:`mvsblocks.io`; the renderer and its dataset of analytic scenes are
+:mod:`mvsblocks.synthetic` (:class:`~mvsblocks.synthetic.SyntheticMVSDataset`).
 """
 
 from mvsblocks.data.batches import CAMERA_FORMS, as_cameras, as_casmvsnet, collate_mvs
 from mvsblocks.data.mvs_dataset import MVSDataset, make_depth_values
-from mvsblocks.data.synthetic import SyntheticMVSDataset
 
 __all__ = [
     "CAMERA_FORMS",
     "MVSDataset",
-    "SyntheticMVSDataset",
     "as_cameras",
     "as_casmvsnet",
     "collate_mvs",

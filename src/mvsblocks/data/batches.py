@@ -1,6 +1,6 @@
 """Batches of the MVS datasets in either camera form, and the adapters between the two.
 
-The datasets (:class:`~mvsblocks.data.MVSDataset`, :class:`~mvsblocks.data.SyntheticMVSDataset`) give
+The datasets (:class:`~mvsblocks.data.MVSDataset`, :class:`~mvsblocks.synthetic.SyntheticMVSDataset`) give
 their cameras in one of :data:`CAMERA_FORMS`:
 
 - ``"casmvsnet"`` (the default, the drop-in form): ``item["proj_matrices"]`` is the CasMVSNet dict
@@ -13,7 +13,7 @@ Every block and :class:`~mvsblocks.models.DDRNet` take :class:`Cameras`; :func:`
 :func:`as_cameras` convert a batch at the edge, for code written against the other form.
 
 Example:
-    >>> from mvsblocks.data import SyntheticMVSDataset
+    >>> from mvsblocks.synthetic import SyntheticMVSDataset
     >>> ds = SyntheticMVSDataset(2, num_views=2, height=32, width=64, num_depth=8, camera_form="cameras")
     >>> batch = collate_mvs([ds[0], ds[1]])
     >>> batch["cameras"].intrinsics.shape, batch["imgs"].shape

@@ -1,7 +1,7 @@
 """Items of a deterministic dataset kept in memory across epochs, up to a byte budget.
 
 A :class:`CachedDataset` wraps a dataset whose item ``i`` is always the same (e.g.
-:class:`~mvsblocks.data.SyntheticMVSDataset`, item ``i`` depends only on ``(seed, i)``): the first read
+:class:`~mvsblocks.synthetic.SyntheticMVSDataset`, item ``i`` depends only on ``(seed, i)``): the first read
 of an item renders it and stores a copy in an :class:`ItemCache`, later reads return a copy of that, so
 each index is rendered once and every read is equal (``torch.equal``) to a fresh one. Items are nested
 dicts, lists and tuples of tensors (other leaves are kept as they are).
@@ -17,7 +17,7 @@ and stores the items of each batch in the main process instead. A pickled cache 
 travels empty.
 
 Example:
-    >>> from mvsblocks.data import SyntheticMVSDataset
+    >>> from mvsblocks.synthetic import SyntheticMVSDataset
     >>> data = SyntheticMVSDataset(2, seed=0, num_views=2, height=32, width=64, num_depth=8)
     >>> cached = CachedDataset(data, ItemCache(budget_bytes=2**20))
     >>> torch.equal(cached[1]["imgs"], data[1]["imgs"]), cached.is_cached(1), cached.is_cached(0)

@@ -3,7 +3,7 @@
 Which scans and samples a folder offers is :mod:`mvsblocks.data.mvs_samples`; how each view is resized
 and cropped to the network input is :mod:`mvsblocks.data.image_fit`.
 
-Layouts (see :mod:`mvsblocks.data.io.layout` for the file names):
+Layouts (see :mod:`mvsblocks.io.layout` for the file names):
 
 - ``"dtu_train"``: the MVSNet/CasMVSNet DTU training set. Its cams describe the 1/4-resolution
   160x128 images while ``Rectified`` holds 640x512 images, so ``K`` is multiplied by
@@ -11,7 +11,7 @@ Layouts (see :mod:`mvsblocks.data.io.layout` for the file names):
   light) is one sample; ``lights=(3,)`` gives the usual validation split.
 - ``"eval"``: ``{scan}/images``, ``{scan}/cams``, ``{scan}/pair.txt`` with cams at the image resolution
   and optional ground truth in ``{scan}/depths`` and ``{scan}/masks`` (what
-  :func:`mvsblocks.data.io.write_eval_layout` and :func:`mvsblocks.data.io.import_colmap` write).
+  :func:`mvsblocks.io.write_eval_layout` and :func:`mvsblocks.io.import_colmap` write).
 
 Convention:
     View 0 is the reference, followed by the first ``num_views - 1`` source views of ``pair.txt``.
@@ -37,7 +37,6 @@ from torch.utils.data import Dataset
 
 from mvsblocks.data.batches import CAMERA_FORMS
 from mvsblocks.data.image_fit import ImageFit, fit_image, fit_map, plan_image_fit, stride_sample
-from mvsblocks.data.io import CamFile, ViewFiles, read_cam, read_image, read_mask, read_pfm
 from mvsblocks.data.mvs_samples import (
     DTU_NUM_LIGHTS,
     LAYOUTS,
@@ -50,6 +49,7 @@ from mvsblocks.data.mvs_samples import (
     sample_view_files,
 )
 from mvsblocks.geometry import Cameras, cameras_to_casmvsnet, scale_intrinsics
+from mvsblocks.io import CamFile, ViewFiles, read_cam, read_image, read_mask, read_pfm
 from mvsblocks.validation import check_choice, check_positive_int
 
 __all__ = ["DEFAULT_NUM_DEPTH", "DTU_INTERVAL_SCALE", "MVSDataset", "make_depth_values"]
@@ -90,8 +90,8 @@ class MVSDataset(Dataset):
             without one. A given value is used as is.
         interval_scale: multiplies the cam's depth interval. ``None`` (default) picks it per reference
             cam: 1.0 when the cam gives ``depth_num`` (its interval is then the exact sweep spacing, as
-            in the cams written by :func:`~mvsblocks.data.synthetic.write_synthetic_scenes`,
-            :func:`~mvsblocks.data.io.write_eval_layout` and :func:`~mvsblocks.data.io.import_colmap`),
+            in the cams written by :func:`~mvsblocks.synthetic.write_synthetic_scenes`,
+            :func:`~mvsblocks.io.write_eval_layout` and :func:`~mvsblocks.io.import_colmap`),
             else :data:`DTU_INTERVAL_SCALE` (1.06, CasMVSNet's DTU factor for the two-value DTU cams).
         lights: the DTU light indices (0..6) to sample; ``(3,)`` for validation. Ignored for eval.
         intrinsics_scale: multiplies the first two rows of every cam's ``K`` before anything else;
@@ -121,7 +121,7 @@ class MVSDataset(Dataset):
     The scene files are validated when the dataset is built, not when an item is read: every view a
     sample uses needs its image and a valid cam, reference views their ground-truth depth (DTU layout,
     or an eval scan with a ``depths/`` folder), ``pair.txt`` and list files must parse, and scan names
-    and every path must stay inside ``root`` (:mod:`mvsblocks.data.io.paths`).
+    and every path must stay inside ``root`` (:mod:`mvsblocks.io.paths`).
 
     Raises:
         FileNotFoundError: missing pair/cam/image/depth/list files (naming the scan, view and path).
@@ -133,7 +133,7 @@ class MVSDataset(Dataset):
 
     Example:
         >>> import tempfile
-        >>> from mvsblocks.data.io import write_eval_layout
+        >>> from mvsblocks.io import write_eval_layout
         >>> K = np.array([[40.0, 0, 47.5], [0, 40, 31.5], [0, 0, 1]])
         >>> E = np.stack([np.eye(4)] * 3); E[:, 0, 3] = [0.0, -1.0, -2.0]
         >>> root = tempfile.mkdtemp()

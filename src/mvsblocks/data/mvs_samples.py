@@ -1,6 +1,6 @@
 """Which samples an MVS folder offers: its scans, and per scan the (reference, sources, light) tuples of ``pair.txt``.
 
-Layouts (see :mod:`mvsblocks.data.io.layout` for the file names): ``"dtu_train"`` (one ``pair.txt`` for
+Layouts (see :mod:`mvsblocks.io.layout` for the file names): ``"dtu_train"`` (one ``pair.txt`` for
 all scans, every sample repeated per DTU light) and ``"eval"`` (one ``pair.txt`` per scan, light 0).
 """
 
@@ -12,7 +12,7 @@ from typing import List, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from mvsblocks.data.io import (
+from mvsblocks.io import (
     DataFormatError,
     ViewFiles,
     check_name,
@@ -23,7 +23,7 @@ from mvsblocks.data.io import (
     read_cam,
     read_pair,
 )
-from mvsblocks.data.io.errors import read_text_lines
+from mvsblocks.io.errors import read_text_lines
 
 __all__ = [
     "DTU_NUM_LIGHTS",
@@ -100,7 +100,7 @@ def _read_list_file(path: Path) -> List[str]:
 def resolve_scans(root: Path, layout: str, scans: ScanSpec) -> List[str]:
     """The scan names of ``scans``: a list of names, a list file, or ``None`` for every scan under ``root``.
 
-    Every name must be a plain folder name (:func:`~mvsblocks.data.io.check_name`: no separators,
+    Every name must be a plain folder name (:func:`~mvsblocks.io.check_name`: no separators,
     ``..``, NUL or leading ``.``), listed once.
 
     Args:

@@ -1,8 +1,8 @@
-"""From depth maps to a point cloud: consistency filtering, fusion and binary PLY files.
+"""From depth maps to a point cloud: consistency filtering and fusion.
 
 :func:`fuse_depth_maps` re-derives the official DDR-Net/CasMVSNet fusion (photometric confidence and
-multi-view geometric consistency, then depth averaging), streaming over the views;
-:func:`write_ply` / :func:`read_ply` write and read binary little-endian PLY point clouds.
+multi-view geometric consistency, then depth averaging), streaming over the views, into a
+:class:`mvsblocks.io.PointCloud` (written and read by :func:`mvsblocks.io.write_ply` / :func:`~mvsblocks.io.read_ply`).
 """
 
 from mvsblocks.fusion.config import FusionConfig
@@ -10,6 +10,7 @@ from mvsblocks.fusion.consistency import Consistency, consistent_depths, geometr
 from mvsblocks.fusion.fuse import (
     FilterCounts,
     FusionResult,
+    FusionView,
     check_pairs,
     check_view,
     fuse_and_count,
@@ -17,28 +18,20 @@ from mvsblocks.fusion.fuse import (
     fuse_view,
 )
 from mvsblocks.fusion.normals import depth_normals
-from mvsblocks.fusion.ply import PLY_TYPES, read_ply, write_ply
-from mvsblocks.fusion.types import FusionView, PointCloud, check_cloud, empty_cloud
 
 __all__ = [
-    "PLY_TYPES",
     "Consistency",
     "FilterCounts",
     "FusionConfig",
     "FusionResult",
     "FusionView",
-    "PointCloud",
-    "check_cloud",
     "check_pairs",
     "check_view",
     "consistent_depths",
     "depth_normals",
-    "empty_cloud",
     "fuse_and_count",
     "fuse_depth_maps",
     "fuse_view",
     "geometric_consistency",
-    "read_ply",
     "valid_depth",
-    "write_ply",
 ]

@@ -24,19 +24,39 @@ from kornia.geometry import create_meshgrid
 from mvsblocks.fusion.config import FusionConfig
 from mvsblocks.fusion.consistency import consistent_depths, valid_depth
 from mvsblocks.fusion.normals import depth_normals
-from mvsblocks.fusion.types import FusionView, PointCloud, empty_cloud
 from mvsblocks.geometry import depth_to_points
+from mvsblocks.io.ply import PointCloud, empty_cloud
 from mvsblocks.validation import check_floating, check_shape
 
 __all__ = [
     "FilterCounts",
     "FusionResult",
+    "FusionView",
     "check_pairs",
     "check_view",
     "fuse_and_count",
     "fuse_depth_maps",
     "fuse_view",
 ]
+
+
+class FusionView(NamedTuple):
+    """One view to fuse; its maps share one resolution ``(H, W)``.
+
+    Attributes:
+        depth: ``(H, W)`` float camera-z depth; ``0`` or non-finite means no depth.
+        confidence: ``(H, W)`` photometric confidence in ``[0, 1]``.
+        image: ``(3, H, W)`` float RGB in ``[0, 1]`` (the colours of the points).
+        intrinsics: ``K (3, 3)`` at ``(H, W)``, integer pixel centres (library convention).
+        extrinsics: world→camera ``(4, 4)``, OpenCV axes.
+    """
+
+    depth: torch.Tensor
+    confidence: torch.Tensor
+    image: torch.Tensor
+    intrinsics: torch.Tensor
+    extrinsics: torch.Tensor
+
 
 logger = logging.getLogger(__name__)
 
@@ -237,7 +257,7 @@ def fuse_depth_maps(
         pixel centres; extrinsics world→camera ``(4, 4)``.
 
     Example:
-        >>> from mvsblocks.data.synthetic import Plane, horizontal_rig, render_depth
+        >>> from mvsblocks.synthetic import Plane, horizontal_rig, render_depth
         >>> K, E = horizontal_rig(4, 16, 20, focal=40.0, baseline=2.0)
         >>> depth, _ = render_depth([Plane((0, 0, 100.0), (0, 0, -1.0))], K, E, 16, 20)
         >>> views = [FusionView(d, torch.ones(16, 20), torch.rand(3, 16, 20), k.float(), e.float())
@@ -259,7 +279,7 @@ def fuse_and_count(
     """:func:`fuse_depth_maps`, with the pixels each filter removed (:class:`FilterCounts`, summed over views).
 
     Example:
-        >>> from mvsblocks.data.synthetic import Plane, horizontal_rig, render_depth
+        >>> from mvsblocks.synthetic import Plane, horizontal_rig, render_depth
         >>> K, E = horizontal_rig(2, 8, 8, focal=20.0, baseline=1.0)
         >>> depth, _ = render_depth([Plane((0, 0, 50.0), (0, 0, -1.0))], K, E, 8, 8)
         >>> confidence = torch.ones(8, 8); confidence[:2] = 0.0   # two rows not trusted

@@ -21,7 +21,7 @@ from typing import Any, NamedTuple, Union
 import numpy as np
 import torch
 
-from mvsblocks.data.io.errors import DataFormatError
+from mvsblocks.io.errors import DataFormatError
 from mvsblocks.metrics.nearest import as_points, require_scipy
 
 __all__ = [

@@ -49,7 +49,7 @@ def reprojection_tolerance(
         (e.g. a point on the baseline) or the depth is not positive.
 
     Example:
-        >>> from mvsblocks.data.synthetic import horizontal_rig
+        >>> from mvsblocks.synthetic import horizontal_rig
         >>> K, E = horizontal_rig(2, 4, 6, focal=100.0, baseline=10.0)
         >>> tol = reprojection_tolerance(torch.full((4, 6), 500.0), K, E)
         >>> round(float(tol[0, 0]), 3)  # z² / (f b) = 500² / 1000
@@ -112,7 +112,7 @@ def tolerance_ms(
         unknown, or no source view sees the point (it projects outside every source image) or moves.
 
     Example:
-        >>> from mvsblocks.data.synthetic import horizontal_rig
+        >>> from mvsblocks.synthetic import horizontal_rig
         >>> K, E = horizontal_rig(2, 4, 6, focal=100.0, baseline=10.0)
         >>> proj = torch.stack([E, torch.eye(4).repeat(2, 1, 1)], dim=1)
         >>> proj[:, 1, :3, :3] = K

@@ -25,8 +25,7 @@ from typing import Any, Optional, Union
 import numpy as np
 import torch
 
-from mvsblocks.data.io import read_mask, read_pfm
-from mvsblocks.fusion import read_ply
+from mvsblocks.io import read_mask, read_pfm, read_ply
 from mvsblocks.metrics.depth import depth_errors
 from mvsblocks.metrics.dtu_files import ObservationMask, load_dtu_observation_mask, load_dtu_plane
 from mvsblocks.metrics.pointcloud import dtu_metrics, fscore
@@ -124,7 +123,7 @@ def evaluate_depth_maps(
 
     Example:
         >>> import tempfile
-        >>> from mvsblocks.data.io import write_pfm
+        >>> from mvsblocks.io import write_pfm
         >>> root = Path(tempfile.mkdtemp())
         >>> write_pfm(root / "pred" / "a.pfm", np.array([[1.0, 2.0]]))
         >>> write_pfm(root / "gt" / "a.pfm", np.array([[1.0, 3.0]]))
@@ -195,8 +194,8 @@ def evaluate_cloud(
     """DTU accuracy / completeness / overall and the F-score of a predicted cloud.
 
     Args:
-        pred_ply: the predicted cloud: a PLY path (:func:`mvsblocks.fusion.read_ply`), a
-            :class:`~mvsblocks.fusion.PointCloud` or ``(N, 3)`` points.
+        pred_ply: the predicted cloud: a PLY path (:func:`mvsblocks.io.read_ply`), a
+            :class:`~mvsblocks.io.PointCloud` or ``(N, 3)`` points.
         gt: the GT cloud, in the same forms.
         tau: the F-score threshold (scene units; mm on DTU).
         density: the DTU thinning distance of the prediction.

@@ -24,8 +24,8 @@ from typing import Optional, Union
 import numpy as np
 import torch
 
-from mvsblocks.data.io import CamFile, read_cam, read_image_size, read_mask, read_pfm
 from mvsblocks.geometry import depth_to_points, scale_intrinsics
+from mvsblocks.io import CamFile, read_cam, read_image_size, read_mask, read_pfm
 from mvsblocks.metrics.pointcloud import downsample_points
 from mvsblocks.metrics.resample import resample_to_camera
 from mvsblocks.validation import MissingPathError
@@ -153,7 +153,7 @@ def gt_cloud_from_depths(
 
     Example:
         >>> import tempfile
-        >>> from mvsblocks.data.io import write_cam, write_pfm
+        >>> from mvsblocks.io import write_cam, write_pfm
         >>> scan = Path(tempfile.mkdtemp())
         >>> write_pfm(scan / "depths" / "00000000.pfm", np.full((2, 2), 5.0))
         >>> write_cam(scan / "cams" / "00000000_cam.txt", CamFile(np.eye(4), np.eye(3), 1.0, 1.0))

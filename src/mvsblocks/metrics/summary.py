@@ -1,6 +1,6 @@
 """The console text of an evaluation: units, the thresholds used, depth and cloud metrics.
 
-:func:`summary_lines` reads the JSON-ready result of :func:`mvsblocks.evaluation.run_evaluation` (or
+:func:`summary_lines` reads the JSON-ready result of :func:`mvsblocks.apps.evaluation.run_evaluation` (or
 its ``metrics.json``); a value written as ``None`` reads ``undefined`` when its key is listed under
 ``"undefined"`` (a metric over an empty set) and ``inf`` otherwise (an error).
 """
@@ -61,7 +61,7 @@ def _cloud_lines(cloud: dict[str, Any]) -> list[str]:
 
 
 def summary_lines(result: dict[str, Any]) -> list[str]:
-    """The lines of the summary (see :func:`mvsblocks.evaluation.evaluation_summary`).
+    """The lines of the summary (see :func:`mvsblocks.apps.evaluation.evaluation_summary`).
 
     Example:
         >>> summary_lines({"reconstruction": "out"})[1:]

@@ -18,7 +18,7 @@ from typing import Any, Union
 import torch
 from torch import nn
 
-from mvsblocks.checksum import CHECKSUM_KEY, verify_checksum
+from mvsblocks.io.checksum import CHECKSUM_KEY, verify_checksum
 from mvsblocks.models.official_keys import official_to_library_keys
 
 __all__ = [

@@ -13,9 +13,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mvsblocks.option_checks import check_number
 from mvsblocks.regression.confidence import photometric_confidence
 from mvsblocks.validation import check_choice, check_dim_size, check_floating, check_shape
+from mvsblocks.validation.options import check_number
 
 __all__ = ["INPUTS", "SoftArgmin", "SoftArgminOutput", "depth_regression", "soft_argmin"]
 

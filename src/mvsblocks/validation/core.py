@@ -12,7 +12,7 @@ clauses keep working, and each carries the argument's name (``argument``), what 
   increasing, a singular matrix, a number outside its interval;
 - :class:`ChoiceError` (``ValueError``): an option that is not one of its choices;
 - :class:`DataFormatError` (``ValueError``): a malformed data file (every reader of
-  :mod:`mvsblocks.data.io` raises it, naming the file and the line);
+  :mod:`mvsblocks.io` raises it, naming the file and the line);
 - :class:`MissingPathError` (``FileNotFoundError``): an argument names a file or folder that is not there.
 
 **The switch.** Value checks (finite, positive, increasing, invertible, the camera rules) read tensor
