@@ -18,12 +18,13 @@ Convention:
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import logging
 import os
 import shutil
 from pathlib import Path
-from typing import Any, Callable, Iterable, NamedTuple, Optional
+from typing import Any, Callable, Iterable, Iterator, NamedTuple, Optional
 
 __all__ = ["INIT_ANGLES", "PHOTO_SUFFIXES", "SfmResult", "find_photos", "import_pycolmap", "run_sfm"]
 
@@ -70,6 +71,17 @@ def import_pycolmap() -> Any:
         ) from error
 
 
+@contextlib.contextmanager
+def _colmap_log_level(pycolmap: Any) -> Iterator[None]:
+    """COLMAP's own log shows its warnings and errors only, unless this module logs at DEBUG (``-v``)."""
+    before = pycolmap.logging.minloglevel
+    pycolmap.logging.minloglevel = 0 if logger.isEnabledFor(logging.DEBUG) else 1
+    try:
+        yield
+    finally:
+        pycolmap.logging.minloglevel = before
+
+
 def find_photos(folder: Path) -> list[str]:
     """The image file names directly in ``folder`` (sorted), by suffix (:data:`PHOTO_SUFFIXES`)."""
     return sorted(p.name for p in Path(folder).iterdir() if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
@@ -96,6 +108,26 @@ def _map(pycolmap: Any, database: Path, photos: Path, out: Path, angle: float) -
         return None, 0
     best = max(models.values(), key=lambda m: m.num_reg_images())
     return best, best.num_reg_images()
+
+
+def _run_steps(pycolmap: Any, steps: list, names: list[str], photos: Path, database: Path, scratch: Path, progress):
+    """Features, matching, then the mapper at each initial angle until every photo registers; the best model."""
+    best, best_count, best_angle = None, 0, None
+    for step, angle in _wrap(progress, steps, desc="structure from motion", unit="step"):
+        if step == "features":
+            extraction = pycolmap.FeatureExtractionOptions()
+            extraction.num_threads = max(1, len(os.sched_getaffinity(0)))
+            pycolmap.extract_features(
+                str(database), str(photos), image_names=names, extraction_options=extraction, device=pycolmap.Device.cpu
+            )
+        elif step == "matching":
+            pycolmap.match_exhaustive(str(database), device=pycolmap.Device.cpu)
+        elif best_count < len(names):
+            model, count = _map(pycolmap, database, photos, scratch, angle)
+            logger.info("mapper with init_min_tri_angle %g: %d of %d photos registered", angle, count, len(names))
+            if count > best_count:
+                best, best_count, best_angle = model, count, angle
+    return best, best_count, best_angle
 
 
 def run_sfm(photos: Path, work: Path, progress: Optional[Progress] = None) -> SfmResult:
@@ -131,22 +163,9 @@ def run_sfm(photos: Path, work: Path, progress: Optional[Progress] = None) -> Sf
     if database.exists():
         database.unlink()  # an interrupted run's partial database
     steps = [("features", None), ("matching", None)] + [("mapping", angle) for angle in INIT_ANGLES]
-    best, best_count, best_angle = None, 0, None
     scratch = Path(work) / "mapper"
-    for step, angle in _wrap(progress, steps, desc="structure from motion", unit="step"):
-        if step == "features":
-            extraction = pycolmap.FeatureExtractionOptions()
-            extraction.num_threads = max(1, len(os.sched_getaffinity(0)))
-            pycolmap.extract_features(
-                str(database), str(photos), image_names=names, extraction_options=extraction, device=pycolmap.Device.cpu
-            )
-        elif step == "matching":
-            pycolmap.match_exhaustive(str(database), device=pycolmap.Device.cpu)
-        elif best_count < len(names):
-            model, count = _map(pycolmap, database, photos, scratch, angle)
-            logger.info("mapper with init_min_tri_angle %g: %d of %d photos registered", angle, count, len(names))
-            if count > best_count:
-                best, best_count, best_angle = model, count, angle
+    with _colmap_log_level(pycolmap):
+        best, best_count, best_angle = _run_steps(pycolmap, steps, names, photos, database, scratch, progress)
     if best is None or best_count < 2:
         raise ValueError(
             f"structure from motion found no model in {photos}: the photos share too few matching features "
