@@ -217,3 +217,17 @@ def test_import_colmap_errors(tmp_path):
     (sparse / "cameras.txt").write_text(f"2 PINHOLE {W} {H} {F} {F} 48 32\n")
     with pytest.raises(ValueError, match=r"uses camera 1, which cameras\.txt does not define"):
         import_colmap(sparse, images, tmp_path / "out")
+
+
+def test_import_colmap_of_a_model_read_already_writes_the_same_scene(tmp_path):
+    sparse, images, _, _ = _synthetic_model(tmp_path)
+    once = import_colmap(sparse, images, tmp_path / "read", scan="toy", num_src=2, num_depth=64)
+    given = import_colmap(
+        sparse, images, tmp_path / "given", scan="toy", num_src=2, num_depth=64, model=read_colmap_model(sparse)
+    )
+    files = sorted(p.relative_to(once) for p in once.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(given) for p in given.rglob("*") if p.is_file()) and files
+    for name in files:
+        assert (once / name).read_bytes() == (given / name).read_bytes(), name
+    with pytest.raises(TypeError, match="`model` must be a ColmapModel"):
+        import_colmap(sparse, images, tmp_path / "bad", scan="toy", model={"cameras": {}})

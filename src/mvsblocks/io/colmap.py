@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import shutil
 from pathlib import Path
-from typing import Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -100,6 +100,7 @@ def import_colmap(
     theta0: float = 5.0,
     sigma_low: float = 1.0,
     sigma_high: float = 10.0,
+    model: Optional[ColmapModel] = None,
 ) -> Path:
     """Convert a COLMAP TEXT model and its images into the evaluation layout ``{out_root}/{scan}``.
 
@@ -128,6 +129,8 @@ def import_colmap(
         ignore_distortion: see :func:`colmap_intrinsics`.
         pixel_offset: see :func:`colmap_intrinsics`.
         theta0, sigma_low, sigma_high: see :func:`view_selection_scores`.
+        model: the model of ``sparse_dir`` when the caller has read it already (it is not read again);
+            ``None`` reads it with :func:`~mvsblocks.io.colmap_text.read_colmap_model`.
 
     Returns:
         The scene folder.
@@ -156,7 +159,9 @@ def import_colmap(
     if margin < 0:
         raise ValueError(f"`margin` must be >= 0, got {margin!r}")
     check_name(scan)
-    model = read_colmap_model(sparse_dir)
+    if model is not None and not isinstance(model, ColmapModel):
+        raise TypeError(f"`model` must be a ColmapModel or None, got {type(model).__name__}")
+    model = read_colmap_model(sparse_dir) if model is None else model
     image_dir = Path(image_dir)
     if not image_dir.is_dir():
         raise FileNotFoundError(f"{image_dir} is not a folder of images")

@@ -150,7 +150,7 @@ def convert_colmap(sparse_dir: Path, image_dir: Path, work: Path, num_src: int, 
         images = work / "images"
     if distorted or not (sparse_dir / "cameras.txt").is_file():
         text_dir = write_text_model(work / "sparse", model, overwrite=True)
-    scene = import_colmap(text_dir, images, work, SCENE_NAME, num_src=num_src, num_depth=num_depth)
+    scene = import_colmap(text_dir, images, work, SCENE_NAME, num_src=num_src, num_depth=num_depth, model=model)
     if distorted:
         _restore_names(scene / "image_names.txt", original)
     return ColmapScene(scene, sparse_evidences(model))
