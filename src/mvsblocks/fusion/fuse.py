@@ -15,7 +15,7 @@ the photometrically valid reference pixels are checked against the sources.
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from typing import Any, Callable, NamedTuple, Optional
 
 import torch
@@ -37,6 +37,7 @@ __all__ = [
     "fuse_and_count",
     "fuse_depth_maps",
     "fuse_view",
+    "fuse_views",
 ]
 
 
@@ -289,16 +290,55 @@ def fuse_and_count(
         32
     """
     config = _config(config)
-    check_pairs(pairs, len(views))
     parts, counts, required = [], [], set()
-    for index in _wrap(progress, range(len(views)), desc="fusion", unit="view"):
-        part, view_counts, view_required = _fuse_view(index, views, pairs, config)
-        logger.debug("view %d: %d fused points (%s)", index, part.points.shape[0], view_counts)
-        parts.append(PointCloud(*(None if t is None else t.cpu() for t in part)))
-        counts.append(view_counts)
-        required.update(view_required)
+    for result in fuse_views(views, pairs, config, progress=progress):
+        parts.append(result.cloud)
+        counts.append(result.counts)
+        required.update(result.required_views)
     total = FilterCounts(*(sum(column) for column in zip(*counts))) if counts else FilterCounts()
     if not parts:
         return FusionResult(empty_cloud(config.normals), total)
     cloud = PointCloud(*(None if parts[0][k] is None else torch.cat([p[k] for p in parts]) for k in range(3)))
     return FusionResult(cloud, total, tuple(sorted(required)))
+
+
+def fuse_views(
+    views: Sequence[FusionView],
+    pairs: Sequence[Sequence[int]],
+    config: Optional[FusionConfig] = None,
+    indices: Optional[Iterable[int]] = None,
+    progress: Optional[Progress] = None,
+) -> Iterator[FusionResult]:
+    """Fuse the reference views ``indices`` one at a time, yielding each one's :class:`FusionResult` (on the CPU).
+
+    The streaming form of :func:`fuse_and_count`: concatenating the yielded clouds of ``indices=range(V)`` in
+    order gives its cloud, and summing the counts its counts. A caller can write each part out and drop it
+    (memory flat in ``V``), or fuse a share of the references in each of several processes.
+
+    Args:
+        views, pairs, config: as for :func:`fuse_depth_maps` (``pairs`` is checked against all ``V`` views).
+        indices: the reference views to fuse, in the order yielded (default ``range(V)``).
+        progress: optional ``progress(iterable, **tqdm_kwargs)`` around the loop over ``indices``.
+
+    Example:
+        >>> from mvsblocks.synthetic import Plane, horizontal_rig, render_depth
+        >>> K, E = horizontal_rig(3, 8, 8, focal=20.0, baseline=1.0)
+        >>> depth, _ = render_depth([Plane((0, 0, 50.0), (0, 0, -1.0))], K, E, 8, 8)
+        >>> views = [FusionView(d, torch.ones(8, 8), torch.rand(3, 8, 8), k.float(), e.float())
+        ...          for d, k, e in zip(depth, K, E)]
+        >>> pairs = [[1, 2], [0, 2], [0, 1]]
+        >>> [part.cloud.points.shape[0] for part in fuse_views(views, pairs, indices=[2, 0])]
+        [56, 56]
+        >>> sum(part.counts.kept for part in fuse_views(views, pairs)) == len(fuse_depth_maps(views, pairs).points)
+        True
+    """
+    config = _config(config)
+    check_pairs(pairs, len(views))
+    indices = range(len(views)) if indices is None else list(indices)
+    bad = [i for i in indices if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < len(views)]
+    if bad:
+        raise ValueError(f"`indices` must be view indices in [0, {len(views)}), got {bad[:8]}")
+    for index in _wrap(progress, indices, desc="fusion", unit="view"):
+        part, view_counts, view_required = _fuse_view(index, views, pairs, config)
+        logger.debug("view %d: %d fused points (%s)", index, part.points.shape[0], view_counts)
+        yield FusionResult(PointCloud(*(None if t is None else t.cpu() for t in part)), view_counts, view_required)

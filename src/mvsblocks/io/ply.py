@@ -21,7 +21,16 @@ from mvsblocks.io.atomic import atomic_file
 from mvsblocks.io.errors import DataFormatError
 from mvsblocks.validation import check_floating, check_shape
 
-__all__ = ["PLY_TYPES", "PointCloud", "check_cloud", "empty_cloud", "read_ply", "write_ply"]
+__all__ = [
+    "PLY_TYPES",
+    "PointCloud",
+    "check_cloud",
+    "empty_cloud",
+    "ply_header",
+    "read_ply",
+    "vertex_records",
+    "write_ply",
+]
 
 
 class PointCloud(NamedTuple):
@@ -78,7 +87,12 @@ _MAX_HEADER = 1 << 16
 PathLike = Union[str, os.PathLike]
 
 
-def _header(count: int, with_normals: bool) -> bytes:
+def ply_header(count: int, with_normals: bool) -> bytes:
+    """The header :func:`write_ply` writes for ``count`` vertices (with ``nx ny nz`` when ``with_normals``).
+
+    With :func:`vertex_records`, for writers that stream a cloud in parts: the file :func:`write_ply` writes
+    is ``ply_header(N, normals) + vertex_records(cloud).tobytes()``.
+    """
     names = ["x", "y", "z"] + (["nx", "ny", "nz"] if with_normals else [])
     lines = ["ply", "format binary_little_endian 1.0", "comment written by mvsblocks", f"element vertex {count}"]
     lines += [f"property float {name}" for name in names]
@@ -86,7 +100,8 @@ def _header(count: int, with_normals: bool) -> bytes:
     return ("\n".join([*lines, "end_header"]) + "\n").encode("ascii")
 
 
-def _vertex_array(cloud: PointCloud) -> np.ndarray:
+def vertex_records(cloud: PointCloud) -> np.ndarray:
+    """``(N,)`` the vertex records :func:`write_ply` writes for ``cloud`` (a little-endian structured array)."""
     with_normals = cloud.normals is not None
     fields = [(n, "<f4") for n in ("x", "y", "z")] + [(n, "<f4") for n in ("nx", "ny", "nz")] * with_normals
     data = np.empty(cloud.points.shape[0], dtype=fields + [(n, "u1") for n in ("red", "green", "blue")])
@@ -124,9 +139,9 @@ def write_ply(path: PathLike, cloud: PointCloud, *, overwrite: bool = False) -> 
     for name, tensor in (("cloud.points", cloud.points), ("cloud.normals", cloud.normals)):
         if tensor is not None and not bool(torch.isfinite(tensor).all()):
             raise ValueError(f"`{name}` must be finite, but it contains NaN or inf")
-    data = _vertex_array(cloud)
+    data = vertex_records(cloud)
     with atomic_file(path, overwrite) as temporary:  # never a folder, FIFO, device node or socket
-        _write(temporary, _header(len(data), cloud.normals is not None), data)
+        _write(temporary, ply_header(len(data), cloud.normals is not None), data)
     return Path(path)
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any, Callable, Iterable, NamedTuple, Optional
+from typing import Any, Callable, Iterable, NamedTuple, Optional, Sequence
 
 import torch
 
@@ -94,8 +94,9 @@ def run_depth_stage(
     out_dir: Path,
     num_views: int,
     progress: Optional[Progress] = None,
+    pairs: Optional[Sequence[ViewPair]] = None,
 ) -> DepthStageResult:
-    """Estimate and write the depth map of every view of ``views`` that lacks one.
+    """Estimate and write the depth map of every view of ``views`` (or of ``pairs``) that lacks one.
 
     Args:
         estimate: ``estimate(batch) -> (depth, confidence)``, e.g. ``functools.partial(estimate_view,
@@ -104,12 +105,14 @@ def run_depth_stage(
         out_dir: the output folder.
         num_views: the reference plus at most ``num_views − 1`` source views per batch.
         progress: optional ``progress(iterable, **tqdm_kwargs)`` around the loop over views.
+        pairs: the reference views to do, in order (default ``views.pairs``, every view): one rank's
+            share of a sharded run (:mod:`mvsblocks.apps.reconstruct.sharding`).
 
     Returns:
         The views with depth maps; views without any source view are left out (with a warning).
     """
     done, skipped = [], 0
-    pairs: list[ViewPair] = views.pairs
+    pairs = list(views.pairs if pairs is None else pairs)
     for pair in _wrap(progress, pairs, desc="depth maps", unit="view", total=len(pairs)):
         paths = OutputPaths.of(out_dir, pair.ref_view)
         if paths.complete():

@@ -28,8 +28,9 @@ The folder's lifecycle (the caller holds its lock, :func:`mvsblocks.apps.reconst
   (:func:`mvsblocks.io.staged_dir`): a failed or interrupted run leaves the old outputs as they
   were. Only the entries listed in :data:`OWNED` are replaced; an owned entry that is a FIFO, a device
   node or a socket is refused, never replaced.
-- The lock and the writer's own temporary entries (``.{name}.{token}.partial`` / ``.old``) are not
-  "other files"; ``.partial`` ones left by a killed run are removed.
+- The lock and the writer's own temporary entries (``.{name}.{token}.partial`` / ``.old``, the part files of
+  a fusion, :mod:`mvsblocks.apps.reconstruct.fused_cloud`, included) are not "other files"; ``.partial`` ones
+  left by a killed run (or a killed rank of a sharded run) are removed.
 """
 
 from __future__ import annotations

@@ -125,6 +125,10 @@ class SceneViews:
         fitted, K = fit_image(image, torch.from_numpy(cam.intrinsic), fit)
         return FittedView(fitted, K, cam)
 
+    def fitted_size(self, view: int) -> Tuple[int, int]:
+        """``(H, W)`` of ``view`` fitted as a reference (from its image header; no pixel is read)."""
+        return self._plan(int(view), None).out_hw
+
     def cam(self, view: int) -> CamFile:
         """The cam file of ``view`` as stored (no image is read)."""
         return read_cam(self._files(view).cam)
