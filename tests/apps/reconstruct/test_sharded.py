@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import torch.multiprocessing as mp
@@ -74,11 +75,15 @@ def _rank(rank: int, world_size: int, port: int, scan: str, out: str, die_at: in
     os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), LOCAL_RANK=str(rank),
                       WORLD_SIZE=str(world_size))  # fmt: skip
     torch.set_num_threads(1)
-    from mvsblocks.apps.reconstruct import depth_stage, fused_cloud
+    from mvsblocks.apps.reconstruct import depth_stage, fused_cloud, range_pass
     from mvsblocks.io import write_image
 
-    written, fused = [], []  # what this rank did: its depth maps, its fusion references
-    write_view, fuse_views = depth_stage._write_view, fused_cloud.fuse_views
+    written, fused, probed = [], [], []  # what this rank did: its depth maps, fusion references, range probes
+    write_view, fuse_views, probe = depth_stage._write_view, fused_cloud.fuse_views, range_pass._probe
+
+    def counted_probe(views, estimator, pair, evidence, num_views):
+        probed.append(pair.ref_view)
+        return probe(views, estimator, pair, evidence, num_views)
 
     def counted_write(paths, batch, depth, confidence):
         if die_at >= 0 and rank == world_size - 1 and len(written) == die_at:  # killed while it writes a view
@@ -91,9 +96,10 @@ def _rank(rank: int, world_size: int, port: int, scan: str, out: str, die_at: in
         fused.extend(views.view_ids[i] for i in indices)
         return fuse_views(views, pairs, config, indices, progress)
 
-    depth_stage._write_view, fused_cloud.fuse_views = counted_write, counted_fusion
+    depth_stage._write_view, fused_cloud.fuse_views, range_pass._probe = counted_write, counted_fusion, counted_probe
     result = reconstruct(scan, out, dataclasses.replace(CONFIG, force=force))
-    report = {"skipped": result.skipped_views, "points": result.num_points, "written": written, "fused": fused}
+    report = {"skipped": result.skipped_views, "points": result.num_points, "written": written, "fused": fused,
+              "probed": probed}  # fmt: skip
     Path(out, f"../rank{rank}.json").write_text(json.dumps(report))
 
 
@@ -151,6 +157,31 @@ def _with_skipped(manifest: bytes, skipped: int) -> bytes:
     data = json.loads(manifest)
     data["report"]["skipped"] = skipped
     return json.dumps(data, sort_keys=True).encode()
+
+
+@pytest.mark.slow
+def test_two_ranks_on_a_colmap_model(tmp_path):
+    """Each rank converts the model itself; rank 0's ranges (sparse points, probes) reach every rank."""
+    from tests.apps.reconstruct.scene_helpers import make_scene, write_colmap
+
+    scene = make_scene(0)
+    near = scene.xyz[:, 2] < np.quantile(scene.xyz[:, 2], 0.5)  # no sparse point far away: views are probed
+    workspace = write_colmap(scene._replace(visibility=scene.visibility & near), tmp_path / "ws", binary=False)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        reconstruct(workspace, tmp_path / "one", CONFIG)
+    finally:
+        torch.set_num_threads(threads)
+    ranges = json.loads((tmp_path / "one" / "ranges.json").read_text())
+    probed = sorted(int(view) for view, entry in ranges.items() if entry["how"] == "sparse+probe")
+    assert len(probed) >= 2
+    assert _spawn(2, workspace, tmp_path / "two")
+    assert _files(tmp_path / "two") == _files(tmp_path / "one")
+    reports = [json.loads((tmp_path / f"rank{r}.json").read_text()) for r in range(2)]
+    done = reports[0]["probed"] + reports[1]["probed"]
+    assert len(set(done)) == len(done) and set(probed) <= set(done)  # each open view probed once ...
+    assert all(r["probed"] for r in reports)  # ... the probes shared by the ranks
 
 
 @pytest.mark.slow

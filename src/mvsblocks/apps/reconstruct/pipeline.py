@@ -22,7 +22,7 @@ from mvsblocks.apps.reconstruct.fused_cloud import CloudPart, fuse_share, join_p
 from mvsblocks.apps.reconstruct.fused_views import DiskViews, fusion_pairs
 from mvsblocks.apps.reconstruct.lock import lock_folder
 from mvsblocks.apps.reconstruct.out_dir import OutputPaths, check_out_dir, open_out_dir, write_report
-from mvsblocks.apps.reconstruct.range_pass import choose_ranges
+from mvsblocks.apps.reconstruct.range_pass import choose_ranges, probe_ranges, views_to_probe
 from mvsblocks.apps.reconstruct.sfm import run_sfm
 from mvsblocks.apps.reconstruct.sharding import Ranks, balanced_shares, open_ranks
 from mvsblocks.apps.reconstruct.sources import COLMAP, PHOTOS, SceneInput, detect_input
@@ -125,9 +125,10 @@ def reconstruct(
 
     Under ``torchrun`` (``RANK``/``WORLD_SIZE`` set; :mod:`mvsblocks.apps.reconstruct.sharding`) the ranks share
     the work and write the same files as one process, byte for byte: rank 0 holds the lock, writes the manifest,
-    ``ranges.json`` and ``pair.txt``; each rank writes the depth maps of its share of the missing views (balanced
-    by pixels and views read; on CUDA each rank uses ``cuda:LOCAL_RANK``) and fuses its share of the reference
-    views into a part file, which rank 0 joins into ``fused.ply``. Every rank returns the same result. A rerun
+    ``ranges.json`` and ``pair.txt``; each rank probes its share of the open views for the range pass, writes
+    the depth maps of its share of the missing views (balanced by pixels and views read; on CUDA each rank
+    uses ``cuda:LOCAL_RANK``) and fuses its share of the reference views into a part file, which rank 0 joins
+    into ``fused.ply``. Every rank returns the same result. A rerun
     with any number of ranks resumes, a killed rank's views included.
 
     Raises:
@@ -163,7 +164,9 @@ def reconstruct(
         run = _Run(ranks, stack, out_dir, source, config, estimator, progress if ranks.is_main else None)
         opened = ranks.main_only(run.open)
         ranks.each(lambda: run.read_scene(opened))
-        plan = ranks.main_only(run.plan)
+        probing = ranks.main_only(run.plan_probes)
+        probes = ranks.each(lambda: run.probe(probing))
+        plan = ranks.main_only(lambda: run.plan(probes))
         stage = ranks.each(lambda: run.depth(plan))
         fusion = ranks.main_only(lambda: run.plan_fusion(plan, stage))
         parts = ranks.each(lambda: run.fuse(fusion))
@@ -241,10 +244,25 @@ class _Run:
         if self.scene is None:
             self._read(opened.source)
 
-    def plan(self) -> _Plan:
+    def plan_probes(self) -> list[list[int]]:
+        """Rank 0: each rank's share of the views the range pass probes (none when ``ranges.json`` is reused)."""
+        scene = self.scene
+        wanted = views_to_probe(scene.path, scene.evidence, self.config, self.estimator, self.target)
+        return [[wanted[i] for i in share] for share in balanced_shares([1] * len(wanted), self.ranks.world_size)]
+
+    def probe(self, probing: list[list[int]]) -> dict[int, Optional[tuple[float, float]]]:
+        """Every rank: the low-resolution probes of its share of the open views (:func:`probe_ranges`)."""
+        mine = probing[self.ranks.rank]
+        if not mine:
+            return {}
+        return probe_ranges(self.scene.path, self.scene.evidence, self.config, self.estimator, mine, self.progress)
+
+    def plan(self, probes: list[dict[int, Optional[tuple[float, float]]]]) -> _Plan:
         """Rank 0: the range pass (``ranges.json``), ``pair.txt``, and each rank's share of the missing views."""
         views, target, config = self.views, self.target, self.config
-        self.ranges = choose_ranges(self.scene.path, self.scene.evidence, config, self.estimator, target, self.progress)
+        made = {view: extent for share in probes for view, extent in share.items()}
+        self.ranges = choose_ranges(self.scene.path, self.scene.evidence, config, self.estimator, target,
+                                    self.progress, made)  # fmt: skip
         sweeps = {view: (r.lo, r.hi) for view, r in self.ranges.items() if r.how != "cams"}
         if not (target / "pair.txt").exists():
             write_pair(target / "pair.txt", views.pairs)

@@ -4,6 +4,8 @@ Before the depth maps, each view gets its range (rules in :mod:`~mvsblocks.apps.
 ``depth_range`` when given; an evaluation-layout scan's own cams otherwise; for a COLMAP model the
 sparse range, widened by a low-resolution probe of the depth estimator where the points leave the view
 open. The choices are written to ``{out}/ranges.json`` (atomically), so a resumed run reuses them.
+:func:`choose_ranges` makes the probes itself, or takes those several ranks made of their shares of
+:func:`views_to_probe` (:func:`probe_ranges`).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from mvsblocks.apps.reconstruct.estimators import estimate_view
 from mvsblocks.apps.reconstruct.views import SceneViews
 from mvsblocks.io import atomic_file
 
-__all__ = ["RANGES", "choose_ranges", "read_ranges"]
+__all__ = ["RANGES", "choose_ranges", "probe_ranges", "read_ranges", "views_to_probe"]
 
 logger = logging.getLogger(__name__)
 
@@ -73,6 +75,54 @@ def _from_json(entry: dict) -> ViewRange:
     return ViewRange(float(lo), float(hi), str(entry["how"]), None, None if probe is None else tuple(probe))
 
 
+def _probe_views(scene_dir: Path, config: ReconstructConfig, estimator: DepthEstimator) -> SceneViews:
+    size = min(config.max_size, PROBE_SIZE)
+    return SceneViews(scene_dir, size, estimator.size_multiple, estimator.stage_scales, config.num_depth,
+                      cache_size=2 * config.num_views + 2)  # fmt: skip
+
+
+def _reusable(out_dir: Path, views: SceneViews) -> Optional[dict[int, dict]]:
+    earlier = read_ranges(out_dir)
+    return earlier if earlier is not None and set(earlier) == set(views.view_ids) else None
+
+
+def views_to_probe(
+    scene_dir: Path,
+    evidence: Optional[Mapping[int, SparseEvidence]],
+    config: ReconstructConfig,
+    estimator: DepthEstimator,
+    out_dir: Path,
+) -> list[int]:
+    """The views :func:`choose_ranges` would probe, in ``pair.txt`` order (none when ``ranges.json`` is reused).
+
+    A sharded run splits them between its ranks (:func:`probe_ranges`) and hands the results to
+    :func:`choose_ranges` (``probes=``).
+    """
+    if config.depth_range is not None or evidence is None:
+        return []
+    views = _probe_views(scene_dir, config, estimator)
+    if _reusable(out_dir, views) is not None:
+        return []
+    return [pair.ref_view for pair in views.pairs if evidence[pair.ref_view].open and pair.src_views]
+
+
+def probe_ranges(
+    scene_dir: Path,
+    evidence: Mapping[int, SparseEvidence],
+    config: ReconstructConfig,
+    estimator: DepthEstimator,
+    view_ids: list[int],
+    progress: Optional[Progress] = None,
+) -> dict[int, Optional[tuple[float, float]]]:
+    """``{view: probe extent}`` of the views ``view_ids`` (:func:`~.depth_range.probe_extent`; ``None``: untrusted)."""
+    views = _probe_views(scene_dir, config, estimator)
+    by_view = {pair.ref_view: pair for pair in views.pairs}
+    probes = {}
+    for view in _wrap(progress if view_ids else None, view_ids, desc="depth ranges", unit="view"):
+        probes[view] = _probe(views, estimator, by_view[view], evidence[view], min(PROBE_VIEWS, config.num_views))
+    return probes
+
+
 def choose_ranges(
     scene_dir: Path,
     evidence: Optional[Mapping[int, SparseEvidence]],
@@ -80,6 +130,7 @@ def choose_ranges(
     estimator: DepthEstimator,
     out_dir: Path,
     progress: Optional[Progress] = None,
+    probes: Optional[Mapping[int, Optional[tuple[float, float]]]] = None,
 ) -> dict[int, ViewRange]:
     """The range of every view of the scene in ``scene_dir`` (see the module), also written to ``ranges.json``.
 
@@ -90,20 +141,22 @@ def choose_ranges(
         estimator: the depth estimator, run at a small size on open views.
         out_dir: the output folder (``ranges.json``; an earlier run's file is reused).
         progress: optional ``progress(iterable, **tqdm_kwargs)`` around the loop, when some view is probed.
+        probes: the probes of :func:`views_to_probe`'s views, made already (:func:`probe_ranges`, e.g. by
+            several ranks); by default they are made here.
 
     Returns:
         ``{view: ViewRange}`` for every reference view of ``pair.txt``.
     """
-    size = min(config.max_size, PROBE_SIZE)
-    views = SceneViews(scene_dir, size, estimator.size_multiple, estimator.stage_scales, config.num_depth,
-                       cache_size=2 * config.num_views + 2)  # fmt: skip
-    earlier = read_ranges(out_dir)
-    if earlier is not None and set(earlier) == set(views.view_ids):
+    views = _probe_views(scene_dir, config, estimator)
+    earlier = _reusable(out_dir, views)
+    if earlier is not None:
         logger.info("reusing the depth ranges of %s", Path(out_dir) / RANGES)
         return {view: _from_json(entry) for view, entry in earlier.items()}
+    if probes is None:
+        wanted = views_to_probe(scene_dir, evidence, config, estimator, out_dir)
+        probes = probe_ranges(scene_dir, evidence, config, estimator, wanted, progress) if wanted else {}
     ranges: dict[int, ViewRange] = {}
-    probing = config.depth_range is None and evidence is not None and any(e.open for e in evidence.values())
-    for pair in _wrap(progress if probing else None, views.pairs, desc="depth ranges", unit="view"):
+    for pair in views.pairs:
         view = pair.ref_view
         if config.depth_range is not None:
             ranges[view] = ViewRange(*map(float, config.depth_range), "depth_range")
@@ -111,8 +164,7 @@ def choose_ranges(
             _, cam = views.sweep(views.cam(view))
             ranges[view] = ViewRange(float(cam.depth_min), float(cam.depth_max), "cams")
         elif evidence[view].open and pair.src_views:
-            probe = _probe(views, estimator, pair, evidence[view], min(PROBE_VIEWS, config.num_views))
-            ranges[view] = view_range(evidence[view], probe)
+            ranges[view] = view_range(evidence[view], probes[view])
         else:
             ranges[view] = view_range(evidence[view], None)
         logger.debug("view %d: depth range %.4g-%.4g (%s)", view, ranges[view].lo, ranges[view].hi, ranges[view].how)

@@ -148,6 +148,17 @@ def _device_kind(device: Optional[str]) -> Optional[str]:
     return chosen.type
 
 
+def _world_size() -> int:
+    """The size of the world this process is in: its process group's, else ``WORLD_SIZE``'s (1 when unset)."""
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_world_size()
+    value = os.environ.get("WORLD_SIZE", "").strip() or "1"
+    try:
+        return int(value)
+    except ValueError:
+        raise ValueError(f"environment variable WORLD_SIZE={value!r} is not an integer") from None
+
+
 @contextmanager
 def open_ranks(device: Optional[str]) -> Iterator[Ranks]:
     """The ranks of this run: one process, or the ``torchrun`` world the environment describes.
@@ -156,7 +167,8 @@ def open_ranks(device: Optional[str]) -> Iterator[Ranks]:
         device: the run's ``--device`` (``None``: CUDA when available, else the CPU). In one process it is
             used as given; a sharded run takes ``cpu`` or ``cuda`` (``cuda:LOCAL_RANK`` on each rank).
 
-    A process group this call creates is destroyed on exit; one the caller created is left as it is.
+    A process group this call creates is destroyed on exit (after a barrier when the ``with`` block succeeds,
+    without one when it raises); one the caller created is left as it is.
 
     Raises:
         ValueError: a sharded run given an indexed device such as ``cuda:1``, or a device it cannot use.
@@ -166,19 +178,22 @@ def open_ranks(device: Optional[str]) -> Iterator[Ranks]:
         ...     ranks.world_size, ranks.main_only(lambda: "rank 0's"), ranks.each(lambda: ranks.rank)
         (1, "rank 0's", [0])
     """
-    if int(os.environ.get("WORLD_SIZE", "1") or 1) <= 1 and not (dist.is_available() and dist.is_initialized()):
+    if _world_size() <= 1:
         yield Ranks(DistContext(0, 1, 0, resolve_device(device)))
         return
     context = setup(_device_kind(device))
-    if not context.distributed:
-        yield Ranks(context)
-        return
-    group = dist.new_group(backend="gloo", timeout=COORDINATION_TIMEOUT)
+    group = None
     try:
+        group = dist.new_group(backend="gloo", timeout=COORDINATION_TIMEOUT)
         yield Ranks(context, group)
-    finally:
-        dist.destroy_process_group(group)
-        teardown(context)
+    except BaseException:  # no barrier: another rank may be gone
+        if context.owns_group:
+            dist.destroy_process_group()
+        elif group is not None:
+            dist.destroy_process_group(group)
+        raise
+    dist.destroy_process_group(group)
+    teardown(context)
 
 
 def balanced_shares(costs: Sequence[float], parts: int) -> list[range]:
