@@ -70,8 +70,9 @@ def _files(folder: Path) -> dict[str, bytes]:
     return files
 
 
-def _rank(rank: int, world_size: int, port: int, scan: str, out: str, die_at: int, force: bool) -> None:
-    """One rank, joined as torchrun would; ``die_at``: on the last rank, exit hard at that view of its share."""
+def _rank(rank: int, world_size: int, port: int, scan: str, out: str, die_at: int, force: bool, fail: bool) -> None:
+    """One rank, joined as torchrun would; ``die_at``: on the last rank, exit hard at that view of its share
+    (``fail``: raise an error there instead)."""
     os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), LOCAL_RANK=str(rank),
                       WORLD_SIZE=str(world_size))  # fmt: skip
     torch.set_num_threads(1)
@@ -88,6 +89,8 @@ def _rank(rank: int, world_size: int, port: int, scan: str, out: str, die_at: in
     def counted_write(paths, batch, depth, confidence):
         if die_at >= 0 and rank == world_size - 1 and len(written) == die_at:  # killed while it writes a view
             write_image(paths.image, batch.reference.image.permute(1, 2, 0), overwrite=True)
+            if fail:
+                raise OSError(28, "No space left on device (simulated)")
             os._exit(3)
         written.append(int(paths.depth.stem))
         write_view(paths, batch, depth, confidence)
@@ -97,22 +100,29 @@ def _rank(rank: int, world_size: int, port: int, scan: str, out: str, die_at: in
         return fuse_views(views, pairs, config, indices, progress)
 
     depth_stage._write_view, fused_cloud.fuse_views, range_pass._probe = counted_write, counted_fusion, counted_probe
-    result = reconstruct(scan, out, dataclasses.replace(CONFIG, force=force))
+    try:
+        result = reconstruct(scan, out, dataclasses.replace(CONFIG, force=force))
+    except Exception as error:
+        Path(out, f"../rank{rank}.json").write_text(json.dumps({"error": type(error).__name__, "message": str(error)}))
+        deadline = time.monotonic() + 30  # the spawner kills the others once one fails: let them finish first
+        while rank and not Path(out, "../rank0.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        raise
     report = {"skipped": result.skipped_views, "points": result.num_points, "written": written, "fused": fused,
               "probed": probed}  # fmt: skip
     Path(out, f"../rank{rank}.json").write_text(json.dumps(report))
 
 
-def _spawn(world_size: int, scan: Path, out: Path, die_at: int = -1, force: bool = False) -> bool:
+def _spawn(world_size: int, scan: Path, out: Path, die_at: int = -1, force: bool = False, fail: bool = False) -> bool:
     """Run ``world_size`` ranks; whether they all succeeded (a rank that exits makes the others stop)."""
-    context = mp.start_processes(_rank, args=(world_size, _free_port(), str(scan), str(out), die_at, force),
+    context = mp.start_processes(_rank, args=(world_size, _free_port(), str(scan), str(out), die_at, force, fail),
                                  nprocs=world_size, join=False, start_method="spawn")  # fmt: skip
     deadline = time.monotonic() + TIMEOUT_S
     try:
         while not context.join(timeout=1):
             if time.monotonic() > deadline:
                 pytest.fail(f"the sharded reconstruction did not finish in {TIMEOUT_S} s")
-    except mp.ProcessExitedException:
+    except (mp.ProcessExitedException, mp.ProcessRaisedException):
         return False
     finally:
         for process in context.processes:
@@ -151,6 +161,20 @@ def test_two_ranks_force_over_another_run(scan, oracle, tmp_path):
     reconstruct(scan, out, dataclasses.replace(CONFIG, max_size=64))  # another run's outputs
     assert _spawn(2, scan, out, force=True)  # staged by rank 0, written by both, swapped in at the end
     assert _files(out) == oracle
+
+
+@pytest.mark.slow
+def test_an_error_on_one_rank_stops_every_rank_and_leaves_the_folder_resumable(scan, oracle, tmp_path):
+    out = tmp_path / "out"
+    assert not _spawn(2, scan, out, die_at=1, fail=True)
+    reports = [json.loads((tmp_path / f"rank{r}.json").read_text()) for r in range(2)]
+    assert reports[1]["error"] == "OSError"  # the rank that failed raises its own error ...
+    assert reports[0]["error"] == "RankFailedError" and "rank 1" in reports[0]["message"]  # ... the other names it
+    assert "No space left" in reports[0]["message"]
+    assert not (out / ".mvsblocks.lock").exists()  # rank 0 released the lock
+    assert not (out / "fused.ply").exists()
+    assert reconstruct(scan, out, CONFIG).skipped_views >= 1  # one process resumes
+    assert _files(out) == {**oracle, "reconstruct.json": _files(out)["reconstruct.json"]}
 
 
 def _with_skipped(manifest: bytes, skipped: int) -> bytes:
