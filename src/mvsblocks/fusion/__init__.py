@@ -16,6 +16,7 @@ from mvsblocks.fusion.fuse import (
     fuse_and_count,
     fuse_depth_maps,
     fuse_view,
+    fuse_views,
 )
 from mvsblocks.fusion.normals import depth_normals
 
@@ -32,6 +33,7 @@ __all__ = [
     "fuse_and_count",
     "fuse_depth_maps",
     "fuse_view",
+    "fuse_views",
     "geometric_consistency",
     "valid_depth",
 ]

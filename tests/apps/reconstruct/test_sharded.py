@@ -218,6 +218,7 @@ def test_torchrun_cli(scan, oracle, tmp_path):
     done = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT_S, env=os.environ.copy())
     assert done.returncode == 0, done.stderr[-4000:]
     assert _files(out) == oracle
+    assert done.stdout.count("fused points in") == 1, done.stdout  # rank 0 alone reports the result
 
 
 def test_one_process_ranks():

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import os
 import sys
 import weakref
 from collections.abc import Sequence
@@ -146,14 +147,19 @@ def _add_reconstruct(sub) -> None:
 
 def _reconstruct(args: argparse.Namespace) -> int:
     from mvsblocks.apps.reconstruct import ReconstructConfig, reconstruct
+    from mvsblocks.apps.reconstruct.sharding import RankFailedError
 
     config = options_from_args(ReconstructConfig, args)
-    result = reconstruct(args.input, args.out, config, progress=_progress)
-    done = len(result.depth_paths) - result.skipped_views
-    print(
-        f"{len(result.depth_paths)} depth map(s) in {result.out_dir / 'depths'} ({done} new, {result.skipped_views} "
-        f"from an earlier run); {result.num_points} fused points in {result.ply}"
-    )
+    try:
+        result = reconstruct(args.input, args.out, config, progress=_progress)
+    except RankFailedError as error:  # another rank's error, which that rank reports itself: one line here
+        return _error(args, error, str(error))
+    if os.environ.get("RANK", "0") == "0":  # under torchrun, rank 0 alone reports the result
+        done = len(result.depth_paths) - result.skipped_views
+        print(
+            f"{len(result.depth_paths)} depth map(s) in {result.out_dir / 'depths'} ({done} new, "
+            f"{result.skipped_views} from an earlier run); {result.num_points} fused points in {result.ply}"
+        )
     return 0
 
 
