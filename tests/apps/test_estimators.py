@@ -18,7 +18,7 @@ from mvsblocks.apps.reconstruct import ReconstructConfig
 from mvsblocks.apps.reconstruct.estimators import depth_estimator, estimate_view
 from mvsblocks.apps.reconstruct.views import ViewBatch
 from mvsblocks.baselines import classical_plane_sweep, plane_sweep
-from mvsblocks.geometry import Cameras, projection_matrices
+from mvsblocks.geometry import Cameras, cameras_to_casmvsnet, projection_matrices
 from mvsblocks.models import DDRNet, DDRNetConfig
 from mvsblocks.synthetic import horizontal_rig, render_plane_views
 
@@ -32,19 +32,6 @@ def plane():
     views = render_plane_views(K, E, H, W, torch.tensor([0, 0, DEPTH]), torch.tensor([0, 0, 1.0]))
     planes = (10.0 + 0.5 * torch.arange(40.0))[None]
     return views.images[None], Cameras(K[None].float(), E[None].float()), planes
-
-
-def _layout(cameras: Cameras) -> dict[str, torch.Tensor]:
-    """The CasMVSNet ``proj_matrices`` layout of full-resolution cameras (three stages, 1/4, 1/2, 1)."""
-    layout = {}
-    for k, scale in enumerate((0.25, 0.5, 1.0)):
-        K = cameras.intrinsics.clone()
-        K[..., :2, :] *= scale
-        layout[f"stage{k + 1}"] = torch.stack(
-            [cameras.extrinsics, torch.eye(4).expand_as(cameras.extrinsics).clone()], 2
-        )
-        layout[f"stage{k + 1}"][:, :, 1, :3, :3] = K
-    return layout
 
 
 def test_the_sweep_finds_the_plane_and_its_confidence_knows_the_range(plane):
@@ -79,7 +66,7 @@ def test_the_sweeps_equal_the_functions_they_wrap(plane):
 def test_a_casmvsnet_layout_gives_what_the_cameras_give(plane):
     images, cameras, planes = plane
     estimator = sweep_estimator("census-guided")
-    from_layout = estimator(images, _layout(cameras), planes)
+    from_layout = estimator(images, cameras_to_casmvsnet(cameras), planes)
     from_cameras = estimator(images, cameras, planes)
     assert torch.allclose(from_layout.depth, from_cameras.depth, atol=1e-4)
 

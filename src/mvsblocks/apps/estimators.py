@@ -34,6 +34,7 @@ Example:
 from __future__ import annotations
 
 import abc
+import inspect
 from collections.abc import Mapping
 from typing import Any, Callable, NamedTuple, Optional, Union
 
@@ -42,7 +43,7 @@ import torch
 from mvsblocks.apps.range_confidence import range_aware_confidence
 from mvsblocks.apps.weights import load_network
 from mvsblocks.baselines import classical_plane_sweep, plane_sweep, validate_sweep_options
-from mvsblocks.geometry import Cameras, casmvsnet_projection_matrices
+from mvsblocks.geometry import Cameras, stage_cameras_from_casmvsnet
 from mvsblocks.models import DDRNet, DDRNetConfig, DDRNetOutput
 
 __all__ = [
@@ -139,10 +140,8 @@ class NetworkEstimator(DepthEstimator):
 
 def _projection(cameras: CameraInput) -> torch.Tensor:
     """``(B, V, 4, 4)`` projection matrices at the images' resolution (a layout's last stage)."""
-    if isinstance(cameras, Cameras):
-        return cameras.projection_matrices().float()
-    last = sorted(cameras, key=lambda stage: int(str(stage).removeprefix("stage")))[-1]
-    return casmvsnet_projection_matrices(cameras[last]).float()
+    full = cameras if isinstance(cameras, Cameras) else stage_cameras_from_casmvsnet(cameras)[-1]
+    return full.projection_matrices().float()
 
 
 class _Sweep(DepthEstimator):
@@ -159,6 +158,14 @@ class _Sweep(DepthEstimator):
         return images, _projection(cameras).to(self.device), depth_values.to(device=self.device, dtype=torch.float32)
 
 
+#: The keyword options of :func:`~mvsblocks.baselines.classical_plane_sweep` and their defaults.
+_SWEEP_DEFAULTS = {
+    name: parameter.default
+    for name, parameter in inspect.signature(classical_plane_sweep).parameters.items()
+    if parameter.kind is inspect.Parameter.KEYWORD_ONLY
+}
+
+
 class SweepEstimator(_Sweep):
     """:func:`~mvsblocks.baselines.classical_plane_sweep` with fixed options, as an estimator.
 
@@ -166,16 +173,15 @@ class SweepEstimator(_Sweep):
         name: its name in reports.
         device: where it runs (default the CPU).
         **options: the sweep's keyword options (``cost``, ``window``, ``aggregation``, ``radius``, ``eps``,
-            ``subpixel``, ``grey``), checked here.
+            ``subpixel``, ``grey``, ``depth_chunk``), checked here.
     """
 
     def __init__(self, name: str = "plane-sweep", device: Union[str, torch.device] = "cpu", **options: Any) -> None:
         super().__init__(name, device)
-        known = {"cost", "window", "aggregation", "radius", "eps", "subpixel", "grey"}
-        unknown = sorted(set(options) - known)
+        unknown = sorted(set(options) - set(_SWEEP_DEFAULTS))
         if unknown:
-            raise TypeError(f"SweepEstimator: unknown option(s) {unknown}; valid options are {sorted(known)}")
-        checked = {"cost": "census", "window": 5, "aggregation": "guided", "radius": 4, "eps": 1e-4, **options}
+            raise TypeError(f"SweepEstimator: unknown option(s) {unknown}; valid options are {sorted(_SWEEP_DEFAULTS)}")
+        checked = {**_SWEEP_DEFAULTS, **options}
         validate_sweep_options(checked["cost"], checked["window"], checked["aggregation"], checked["radius"],
                                checked["eps"], "")  # fmt: skip
         self.options = dict(options)

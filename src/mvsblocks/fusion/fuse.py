@@ -121,6 +121,16 @@ class FilterCounts(NamedTuple):
     inconsistent: int = 0
     kept: int = 0
 
+    @classmethod
+    def total(cls, counts: Iterable[FilterCounts]) -> FilterCounts:
+        """The sum of ``counts`` field by field (all zero for none).
+
+        Example:
+            >>> FilterCounts.total([FilterCounts(4, 1, 1, 0, 2), FilterCounts(4, 0, 0, 1, 3)])
+            FilterCounts(pixels=8, no_depth=1, low_confidence=1, inconsistent=1, kept=5)
+        """
+        return cls(*(sum(column) for column in zip(*counts)))
+
     def largest_filter(self) -> tuple[str, str]:
         """``(field, flag)`` of the filter that removed the most pixels (the flag to loosen)."""
         flags = {"no_depth": "--depth-range", "low_confidence": "--conf-threshold", "inconsistent": "--min-views"}
@@ -295,7 +305,7 @@ def fuse_and_count(
         parts.append(result.cloud)
         counts.append(result.counts)
         required.update(result.required_views)
-    total = FilterCounts(*(sum(column) for column in zip(*counts))) if counts else FilterCounts()
+    total = FilterCounts.total(counts)
     if not parts:
         return FusionResult(empty_cloud(config.normals), total)
     cloud = PointCloud(*(None if parts[0][k] is None else torch.cat([p[k] for p in parts]) for k in range(3)))

@@ -97,8 +97,7 @@ def fuse_share(
     except BaseException:
         path.unlink(missing_ok=True)  # a failed share leaves no part behind
         raise
-    total = FilterCounts(*(sum(column) for column in zip(*counts))) if counts else FilterCounts()
-    return CloudPart(str(path), points, total, tuple(sorted(required)))
+    return CloudPart(str(path), points, FilterCounts.total(counts), tuple(sorted(required)))
 
 
 def join_parts(parts: Sequence[CloudPart], target: Path, normals: bool, overwrite: bool = True) -> int:

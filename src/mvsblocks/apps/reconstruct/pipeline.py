@@ -332,7 +332,7 @@ class _Run:
             report.update(points=len(read_ply(ply).points), fusion=None)
         else:
             points = join_parts(parts, ply, self.config.fusion.normals)
-            counts = FilterCounts(*(sum(column) for column in zip(*(part.counts for part in parts))))
+            counts = FilterCounts.total([part.counts for part in parts])
             required = sorted(set().union(*(part.required for part in parts)))
             logger.info("fusion: %s; consistent source views required: %s", _counts_text(counts), required)
             if not points:

@@ -86,6 +86,22 @@ def _reusable(out_dir: Path, views: SceneViews) -> Optional[dict[int, dict]]:
     return earlier if earlier is not None and set(earlier) == set(views.view_ids) else None
 
 
+def _open_views(views: SceneViews, evidence: Mapping[int, SparseEvidence]) -> list[int]:
+    return [pair.ref_view for pair in views.pairs if evidence[pair.ref_view].open and pair.src_views]
+
+
+Probes = dict[int, Optional[tuple[float, float]]]
+
+
+def _probe_all(views: SceneViews, evidence, config: ReconstructConfig, estimator: DepthEstimator,
+               view_ids: list[int], progress: Optional[Progress]) -> Probes:  # fmt: skip
+    by_view = {pair.ref_view: pair for pair in views.pairs}
+    probes = {}
+    for view in _wrap(progress if view_ids else None, view_ids, desc="depth ranges", unit="view"):
+        probes[view] = _probe(views, estimator, by_view[view], evidence[view], min(PROBE_VIEWS, config.num_views))
+    return probes
+
+
 def views_to_probe(
     scene_dir: Path,
     evidence: Optional[Mapping[int, SparseEvidence]],
@@ -101,9 +117,7 @@ def views_to_probe(
     if config.depth_range is not None or evidence is None:
         return []
     views = _probe_views(scene_dir, config, estimator)
-    if _reusable(out_dir, views) is not None:
-        return []
-    return [pair.ref_view for pair in views.pairs if evidence[pair.ref_view].open and pair.src_views]
+    return [] if _reusable(out_dir, views) is not None else _open_views(views, evidence)
 
 
 def probe_ranges(
@@ -115,12 +129,7 @@ def probe_ranges(
     progress: Optional[Progress] = None,
 ) -> dict[int, Optional[tuple[float, float]]]:
     """``{view: probe extent}`` of the views ``view_ids`` (:func:`~.depth_range.probe_extent`; ``None``: untrusted)."""
-    views = _probe_views(scene_dir, config, estimator)
-    by_view = {pair.ref_view: pair for pair in views.pairs}
-    probes = {}
-    for view in _wrap(progress if view_ids else None, view_ids, desc="depth ranges", unit="view"):
-        probes[view] = _probe(views, estimator, by_view[view], evidence[view], min(PROBE_VIEWS, config.num_views))
-    return probes
+    return _probe_all(_probe_views(scene_dir, config, estimator), evidence, config, estimator, view_ids, progress)
 
 
 def choose_ranges(
@@ -152,9 +161,9 @@ def choose_ranges(
     if earlier is not None:
         logger.info("reusing the depth ranges of %s", Path(out_dir) / RANGES)
         return {view: _from_json(entry) for view, entry in earlier.items()}
-    if probes is None:
-        wanted = views_to_probe(scene_dir, evidence, config, estimator, out_dir)
-        probes = probe_ranges(scene_dir, evidence, config, estimator, wanted, progress) if wanted else {}
+    if probes is None:  # probed here, on the views read above
+        wanted = [] if config.depth_range is not None or evidence is None else _open_views(views, evidence)
+        probes = _probe_all(views, evidence, config, estimator, wanted, progress)
     ranges: dict[int, ViewRange] = {}
     for pair in views.pairs:
         view = pair.ref_view
