@@ -40,6 +40,7 @@ def fused_cost_volume_block(
     groups: Optional[int] = None,
     align_corners: bool = True,
     planes_per_chunk: int = 1,
+    native: bool = False,
 ) -> torch.Tensor:
     """``block(cost_volume(features, proj, hypotheses))`` without the full volume (no autograd, no checks).
 
@@ -51,13 +52,14 @@ def fused_cost_volume_block(
         aggregation, groups, align_corners: as for :func:`mvsblocks.cost.cost_volume`.
         planes_per_chunk: new cost planes built per step (1, the default, keeps the window and the
             warp's temporaries smallest: 4 planes and 1).
+        native: build the planes with the one-pass kernel where it applies (see :func:`mvsblocks.cost.cost_volume`).
 
     Returns:
         ``(B, C_out, D, H, W)`` in ``torch.channels_last_3d``.
     """
     if torch.is_grad_enabled() or not can_fuse_first_block(block):
         raise RuntimeError("fused_cost_volume_block needs autograd off and a depth-local first block")
-    prepared = prepare_cost_volume(features, proj, aggregation, groups, align_corners)  # shared by every window
+    prepared = prepare_cost_volume(features, proj, aggregation, groups, align_corners, native)  # for every window
     B, _, _, H, W = features.shape
     D = hypotheses.shape[1]
     planes_per_chunk = max(1, int(planes_per_chunk))

@@ -79,12 +79,12 @@ class CostVolume(nn.Module):
     ) -> torch.Tensor:
         """The volume, in ``memory_format`` (default: ``torch.channels_last_3d`` when converted to
         ``"fast"``, else contiguous, and while ``torch.compile`` traces; see :func:`cost_volume`)."""
+        fast = self.kernels == "fast" and not torch.compiler.is_compiling()
         if memory_format is None:
-            fast = self.kernels == "fast" and not torch.compiler.is_compiling()
             memory_format = torch.channels_last_3d if fast else torch.contiguous_format
         return cost_volume(
             features, proj, hypotheses, self.aggregation, self.groups, self.depth_chunk, self.align_corners,
-            memory_format=memory_format,
+            memory_format=memory_format, native=fast,
         )  # fmt: skip
 
     def can_stream_into(self, block: object) -> bool:
@@ -123,8 +123,9 @@ class CostVolume(nn.Module):
         proj = as_projection_matrices(proj)
         validate_cost_inputs(features, proj, hypotheses, self.aggregation, self.groups)
         return fused_cost_volume_block(
-            features, proj, hypotheses, block, self.aggregation, self.groups, self.align_corners
-        )
+            features, proj, hypotheses, block, self.aggregation, self.groups, self.align_corners,
+            native=self.kernels == "fast",
+        )  # fmt: skip
 
     def extra_repr(self) -> str:
         extra = f", groups={self.groups}" if self.aggregation == "groupwise_correlation" else ""

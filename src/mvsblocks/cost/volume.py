@@ -20,6 +20,13 @@ import torch
 from mvsblocks.cost.aggregation import groupwise_correlation, variance_aggregation, visible_variance_aggregation
 from mvsblocks.cost.chunking import chunk_volumes_per_plane, depth_chunk_size
 from mvsblocks.cost.inputs import ProjectionLike, as_projection_matrices, check_groups
+from mvsblocks.cost.native.variance_function import native_variance_autograd
+from mvsblocks.cost.native.warp_variance import (
+    NativeVarianceInputs,
+    channels_last_planes,
+    native_warp_available,
+    warp_variance_,
+)
 from mvsblocks.cost.variance_function import variance_cost_volume_autograd
 from mvsblocks.cost.weighted_variance import view_weighted_variance_aggregation
 from mvsblocks.geometry.homography import sample_source_view
@@ -89,6 +96,8 @@ class PreparedCostVolume(NamedTuple):
         align_corners: the warp's pixel-centre convention.
         maps: the :class:`mvsblocks.geometry.homography_grid.GridMaps` of each source view (``V - 1``),
             without gradient, computed once for every chunk (recomputed per call when empty).
+        native: the one-pass kernel's inputs (:mod:`mvsblocks.cost.native.warp_variance`) when it builds the
+            variance in place, else ``None``.
     """
 
     features: torch.Tensor
@@ -100,6 +109,7 @@ class PreparedCostVolume(NamedTuple):
     groups: Optional[int]
     align_corners: bool
     maps: tuple[GridMaps, ...] = ()
+    native: Optional[NativeVarianceInputs] = None
 
     @property
     def out_channels(self) -> int:
@@ -145,6 +155,9 @@ class PreparedCostVolume(NamedTuple):
             yield sample_source_view(self.features[:, view], grid, self.align_corners), seen
 
     def _variance_autograd(self, hypotheses: torch.Tensor, memory_format: torch.memory_format) -> torch.Tensor:
+        if self.native is not None:
+            volume = native_variance_autograd(self.features, self.native, hypotheses)
+            return volume.to(self.dtype).contiguous(memory_format=memory_format)
         sources = [self.features[:, view] for view in range(1, self.features.shape[1])]
         grids = list(self.grids(hypotheses))
         return variance_cost_volume_autograd(self.features[:, 0], sources, grids, self.align_corners, memory_format)
@@ -175,8 +188,12 @@ class PreparedCostVolume(NamedTuple):
         return groupwise_correlation(self.ref, views, V, self.groups, out=out, inplace=inplace)
 
     def fill_(self, hypotheses: torch.Tensor, out: torch.Tensor, depth_chunk: Optional[int] = None) -> torch.Tensor:
-        """Write the volume of ``hypotheses`` into ``out`` (any layout) chunk by chunk, in place (autograd off)."""
+        """Write the volume of ``hypotheses`` into ``out`` (any layout) chunk by chunk, in place (autograd off).
+
+        With the one-pass kernel (:attr:`native`) and channels-last planes in ``out`` it is one call."""
         B, _, C, H, W = self.features.shape
+        if self.native is not None and channels_last_planes(out):
+            return warp_variance_(self.native, hypotheses, out)
         D = hypotheses.shape[1]
         per_plane = chunk_volumes_per_plane(self.aggregation, self.features.shape[1]) * C
         step = depth_chunk_size(B, per_plane, D, H, W, depth_chunk)
@@ -226,28 +243,41 @@ def _source_maps(features: torch.Tensor, src_T_ref: torch.Tensor, pixels: torch.
         )
 
 
+def _uses_native(features: torch.Tensor, aggregation: str, align_corners: bool) -> bool:
+    """The one-pass kernel builds this volume: the variance of CPU float32 (or half) features, not compiling."""
+    supported = features.device.type == "cpu" and features.dtype in (torch.float32, torch.float16, torch.bfloat16)
+    plain = aggregation == "variance" and align_corners
+    return supported and plain and not torch.compiler.is_compiling() and native_warp_available()
+
+
 def prepare_cost_volume(
     features: torch.Tensor,
     proj: torch.Tensor,
     aggregation: str = "variance",
     groups: Optional[int] = None,
     align_corners: bool = True,
+    native: bool = False,
 ) -> PreparedCostVolume:
     """The per-call state of a cost volume (no input checks; :func:`cost_volume` validates).
 
     Args:
         features: ``(B, V, C, H, W)``; view 0 is the reference.
         proj: ``(B, V, 4, 4)`` at the features' resolution.
-        aggregation, groups, align_corners: as for :func:`cost_volume`.
+        aggregation, groups, align_corners, native: as for :func:`cost_volume`.
     """
     src_T_ref = relative_projection(proj, proj[:, :1])
     differentiable = torch.is_grad_enabled() and features.requires_grad
+    one_pass = native and _uses_native(features, aggregation, align_corners)
     ref = features[:, 0, :, None].to(torch.promote_types(features.dtype, torch.float32))
-    ref_square = ref * ref if aggregation in PER_CHANNEL_AGGREGATIONS and not differentiable else None
+    in_place = aggregation in PER_CHANNEL_AGGREGATIONS and not differentiable and not one_pass
+    ref_square = ref * ref if in_place else None
     size = (features.shape[-2], features.shape[-1])
     pixels = homogeneous_pixels(size, features.device, src_T_ref.dtype)
     maps = _source_maps(features, src_T_ref, pixels)
-    return PreparedCostVolume(features, src_T_ref, ref, ref_square, pixels, aggregation, groups, align_corners, maps)
+    inputs = NativeVarianceInputs.prepare(features, maps) if one_pass else None
+    return PreparedCostVolume(
+        features, src_T_ref, ref, ref_square, pixels, aggregation, groups, align_corners, maps, inputs
+    )
 
 
 def cost_volume(
@@ -259,6 +289,7 @@ def cost_volume(
     depth_chunk: Optional[int] = None,
     align_corners: bool = True,
     memory_format: torch.memory_format = torch.contiguous_format,
+    native: bool = False,
 ) -> torch.Tensor:
     """Build the cost volume of a reference view against ``V - 1`` source views.
 
@@ -283,6 +314,13 @@ def cost_volume(
         align_corners: see :func:`mvsblocks.geometry.homography_warp`.
         memory_format: the volume's layout, ``torch.contiguous_format`` or ``torch.channels_last_3d``
             (what oneDNN convolves; written directly in that layout).
+        native: let the one-pass C++ kernel (:mod:`mvsblocks.cost.native.warp_variance`) build the
+            variance of CPU features: each sample goes straight into the running sums, no warped volume is
+            stored (without autograd when ``memory_format`` is ``channels_last_3d``; with autograd through
+            :class:`mvsblocks.cost.native.variance_function.NativeVarianceFunction`, which stores no grid).
+            Equal to this function's PyTorch path to float rounding; ignored where the kernel can't be built
+            (see :func:`mvsblocks.cost.native.native_warp_available`). The ``"fast"``
+            :class:`~mvsblocks.cost.CostVolume` sets it.
 
     Returns:
         ``(B, C, D, H, W)`` for the variances, ``(B, G, D, H, W)`` for group-wise correlation (float32
@@ -297,5 +335,5 @@ def cost_volume(
     """
     proj = as_projection_matrices(proj)
     validate_cost_inputs(features, proj, hypotheses, aggregation, groups)
-    prepared = prepare_cost_volume(features, proj, aggregation, groups, align_corners)
+    prepared = prepare_cost_volume(features, proj, aggregation, groups, align_corners, native)
     return prepared.build(hypotheses, depth_chunk, memory_format)

@@ -94,6 +94,15 @@ def _check_feature_net(feature_net: nn.Module, num_stages: int) -> None:
         )
 
 
+def _stack_buffer(feat: torch.Tensor, views: int) -> torch.Tensor:
+    """An empty ``(B, V, C, H, W)`` for ``V`` views like ``feat (B, C, H, W)``: per-view channels-last when ``feat``
+    is (the fast kernels' features, which the one-pass warp then reads without a copy), else contiguous."""
+    B, C, H, W = feat.shape
+    if feat.is_contiguous(memory_format=torch.channels_last) and not feat.is_contiguous():
+        return feat.new_empty(B, views, H, W, C).permute(0, 1, 4, 2, 3)
+    return feat.new_empty(B, views, C, H, W)
+
+
 class DDRNet(nn.Module):
     """DDR-Net (ICCV 2021), a coarse-to-fine MVS network with a learned dynamic depth range.
 
@@ -212,7 +221,7 @@ class DDRNet(nn.Module):
         for view in range(imgs.shape[1]):
             for k, feat in enumerate(self.feature(imgs[:, view])):
                 if stacked[k] is None:
-                    stacked[k] = feat.new_empty(feat.shape[0], imgs.shape[1], *feat.shape[1:])
+                    stacked[k] = _stack_buffer(feat, imgs.shape[1])
                 stacked[k][:, view] = feat
         return stacked  # type: ignore[return-value]
 
