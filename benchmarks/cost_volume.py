@@ -48,18 +48,26 @@ def naive_homo_warping(src_fea, src_proj, ref_proj, depth_values):
 
 
 def naive_cost_volume(features, proj, depth_values):
-    """The official DepthNet cost volume in eval mode."""
+    """The official DepthNet cost volume: in place in eval mode, out of place (every warped volume kept
+    for autograd) when autograd is on, as the official training branch does."""
     V, D = features.shape[1], depth_values.shape[1]
     ref = features[:, 0]
     ref_volume = ref.unsqueeze(2).repeat(1, 1, D, 1, 1)
     volume_sum = ref_volume
     volume_sq_sum = ref_volume**2
     del ref_volume
+    training = torch.is_grad_enabled() and features.requires_grad
     for v in range(1, V):
         warped = naive_homo_warping(features[:, v], proj[:, v], proj[:, 0], depth_values)
-        volume_sum += warped
-        volume_sq_sum += warped.pow_(2)
+        if training:
+            volume_sum = volume_sum + warped
+            volume_sq_sum = volume_sq_sum + warped**2
+        else:
+            volume_sum += warped
+            volume_sq_sum += warped.pow_(2)
         del warped
+    if training:
+        return volume_sq_sum / V - (volume_sum / V) ** 2
     return volume_sq_sum.div_(V).sub_(volume_sum.div_(V).pow_(2))
 
 

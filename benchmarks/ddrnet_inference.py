@@ -13,7 +13,7 @@ is timed too, and the naive path runs on it.
     python benchmarks/ddrnet_inference.py                         # 512x640 V=3 and 1184x1600 V=5
     python benchmarks/ddrnet_inference.py --cases dtu_train       # only the DTU training size
 
-Targets (issue 9): time <= 0.5x of the naive path at both sizes, peak <= 0.35x at 1184x1600 V=5.
+Targets (issue 30): time <= 0.4x of the naive path at both sizes, peak <= 0.4x at 1184x1600 V=5.
 On CUDA (``--device cuda``, the default when one is present) the allocator's peaks are reported.
 """
 
@@ -89,9 +89,10 @@ def naive_forward(model, imgs, proj_matrices, depth_values):
         features = torch.stack([f[k] for f in feats], dim=1)
         proj = casmvsnet_projection_matrices(proj_matrices[f"stage{k + 1}"])
         D, stage_size = cfg.num_hypotheses[k], features.shape[-2:]
-        if depth is None:
-            planes = torch.linspace(0, 1, D, device=imgs.device).view(1, D, 1, 1) * (dmax - dmin) + dmin
-            hyp = planes.expand(1, D, *stage_size).contiguous()
+        if depth is None:  # each batch item's own range
+            low, high = depth_values[:, :1, None, None], depth_values[:, -1:, None, None]
+            planes = torch.linspace(0, 1, D, device=imgs.device).view(1, D, 1, 1) * (high - low) + low
+            hyp = planes.expand(imgs.shape[0], D, *stage_size).contiguous()
         else:
             bounds = (dmin, dmax) if cfg.clamp_stage(k) else None
             hyp = naive_hypotheses(depth, uncertainty, D, cfg.interval_ratios[k] * interval, size, stage_size, bounds)
@@ -106,7 +107,7 @@ def naive_forward(model, imgs, proj_matrices, depth_values):
 
 
 CASES = {"dtu_train": (512, 640, 3), "dtu_test": (1184, 1600, 5)}  # (H, W, V)
-TARGETS = {"dtu_train": (0.5, None), "dtu_test": (0.5, 0.35)}  # (time x, peak x) against the naive path
+TARGETS = {"dtu_train": (0.4, None), "dtu_test": (0.4, 0.4)}  # (time x, peak x) against the naive path
 
 
 def _inputs(height, width, views, seed, device):
