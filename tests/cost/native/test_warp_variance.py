@@ -140,7 +140,6 @@ def test_run_split_covers_every_item_once():
     assert sorted(seen) == list(range(1001))
 
 
-
 def test_after_a_fork_the_pool_is_started_afresh():
     """A forked child has none of the parent's worker threads; the at-fork hook makes run_split start new ones."""
     native_build.run_split(lambda begin, end: None, 100)
