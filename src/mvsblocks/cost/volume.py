@@ -22,6 +22,7 @@ from mvsblocks.cost.chunking import chunk_volumes_per_plane, depth_chunk_size
 from mvsblocks.cost.inputs import ProjectionLike, as_projection_matrices, check_groups
 from mvsblocks.cost.native.variance_function import native_variance_autograd
 from mvsblocks.cost.native.warp_variance import (
+    NATIVE_AGGREGATIONS,
     NativeVarianceInputs,
     channels_last_planes,
     native_warp_available,
@@ -193,7 +194,7 @@ class PreparedCostVolume(NamedTuple):
         With the one-pass kernel (:attr:`native`) and channels-last planes in ``out`` it is one call."""
         B, _, C, H, W = self.features.shape
         if self.native is not None and channels_last_planes(out):
-            return warp_variance_(self.native, hypotheses, out)
+            return warp_variance_(self.native, hypotheses, out, aggregation=self.aggregation)
         D = hypotheses.shape[1]
         per_plane = chunk_volumes_per_plane(self.aggregation, self.features.shape[1]) * C
         step = depth_chunk_size(B, per_plane, D, H, W, depth_chunk)
@@ -243,11 +244,12 @@ def _source_maps(features: torch.Tensor, src_T_ref: torch.Tensor, pixels: torch.
         )
 
 
-def _uses_native(features: torch.Tensor, aggregation: str, align_corners: bool) -> bool:
-    """The one-pass kernel builds this volume: the variance of CPU float32 (or half) features, not compiling."""
+def _uses_native(features: torch.Tensor, aggregation: str, align_corners: bool, differentiable: bool) -> bool:
+    """The one-pass kernel builds this volume: CPU float32 (or half) features, not compiling, and the variance
+    (also under autograd) or the view-weighted variance (without)."""
     supported = features.device.type == "cpu" and features.dtype in (torch.float32, torch.float16, torch.bfloat16)
-    plain = aggregation == "variance" and align_corners
-    return supported and plain and not torch.compiler.is_compiling() and native_warp_available()
+    kernel = aggregation == "variance" or (aggregation in NATIVE_AGGREGATIONS and not differentiable)
+    return supported and kernel and align_corners and not torch.compiler.is_compiling() and native_warp_available()
 
 
 def prepare_cost_volume(
@@ -267,7 +269,7 @@ def prepare_cost_volume(
     """
     src_T_ref = relative_projection(proj, proj[:, :1])
     differentiable = torch.is_grad_enabled() and features.requires_grad
-    one_pass = native and _uses_native(features, aggregation, align_corners)
+    one_pass = native and _uses_native(features, aggregation, align_corners, differentiable)
     ref = features[:, 0, :, None].to(torch.promote_types(features.dtype, torch.float32))
     in_place = aggregation in PER_CHANNEL_AGGREGATIONS and not differentiable and not one_pass
     ref_square = ref * ref if in_place else None
@@ -315,8 +317,9 @@ def cost_volume(
         memory_format: the volume's layout, ``torch.contiguous_format`` or ``torch.channels_last_3d``
             (what oneDNN convolves; written directly in that layout).
         native: let the one-pass C++ kernel (:mod:`mvsblocks.cost.native.warp_variance`) build the
-            variance of CPU features: each sample goes straight into the running sums, no warped volume is
-            stored (without autograd when ``memory_format`` is ``channels_last_3d``; with autograd through
+            variance (or, without autograd, the view-weighted variance) of CPU features: each sample goes
+            straight into the running sums, no warped volume is stored (without autograd when
+            ``memory_format`` is ``channels_last_3d``; with autograd through
             :class:`mvsblocks.cost.native.variance_function.NativeVarianceFunction`, which stores no grid).
             Equal to this function's PyTorch path to float rounding; ignored where the kernel can't be built
             (see :func:`mvsblocks.cost.native.native_warp_available`). The ``"fast"``

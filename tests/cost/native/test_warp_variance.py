@@ -147,3 +147,34 @@ def test_after_a_fork_the_pool_is_started_afresh():
     seen = []
     native_build.run_split(lambda begin, end: seen.extend(range(begin, end)), 100)
     assert sorted(seen) == list(range(100))
+
+
+@pytest.mark.parametrize("V", [2, 3, 5])
+@pytest.mark.parametrize("per_pixel", [False, True])
+def test_the_view_weighted_variance_equals_the_pytorch_aggregation(V, per_pixel):
+    """Against ``view_weighted_variance_aggregation`` of ``grid_sample``'s samples, with sources that leave
+    the image (the wide rig) so that the seen counts vary from 0 to V - 1 across the volume."""
+    torch.manual_seed(V)
+    B, C, H, W, D = 2, 6, 9, 13, 5
+    features = torch.rand(B, V, C, H, W)
+    P = _rig(B=B, V=V, H=H, W=W)
+    P[:, 1:, 0, 3] += torch.linspace(-40.0, 40.0, V - 1)  # sideways: parts of every source fall outside
+    hypotheses = torch.linspace(1.0, 8.0, D)[None].repeat(B, 1)
+    if per_pixel:
+        hypotheses = hypotheses[..., None, None] * (0.8 + 0.4 * torch.rand(B, 1, H, W))
+    with torch.no_grad():
+        expected = cost_volume(features.double(), P.double(), hypotheses.double(), "view_weighted_variance")
+        prepared = prepare_cost_volume(features, P, "view_weighted_variance", native=True)
+        out = torch.full((B, C, D, H, W), float("nan")).contiguous(memory_format=torch.channels_last_3d)
+        got = warp_variance_(prepared.native, hypotheses, out, aggregation="view_weighted_variance")
+        fast = cost_volume(features, P, hypotheses, "view_weighted_variance", native=True,
+                           memory_format=torch.channels_last_3d)  # fmt: skip
+    assert torch.allclose(got.double(), expected, atol=2e-6, rtol=1e-5)
+    assert torch.equal(fast, got)
+
+
+def test_an_unknown_aggregation_is_refused_naming_it():
+    prepared = prepare_cost_volume(torch.rand(1, 2, 3, 8, 16), _rig(V=2), native=True)
+    out = torch.empty(1, 3, 2, 8, 16).contiguous(memory_format=torch.channels_last_3d)
+    with pytest.raises(ValueError, match="`aggregation`"):
+        warp_variance_(prepared.native, torch.ones(1, 2), out, aggregation="groupwise_correlation")

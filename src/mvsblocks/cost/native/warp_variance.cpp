@@ -20,8 +20,11 @@
 namespace {
 
 // Bilinear weights and corner offsets of one source view along one reference row (vectorisable).
+// `inside` (nullable): 1 where the point is in front of the source and within [-1 - 1e-6, 1 + 1e-6] on both
+// grid axes (mvsblocks.geometry.homography_grid.inside_mask), else 0.
 void row_coordinates(const float* ray, int64_t HW, const float* t, const float* depth, int64_t dep_sk, int64_t W,
-                     float half_w, float half_h, float eps, float* ix, float* iy) {
+                     float half_w, float half_h, float eps, float* ix, float* iy, float* inside = nullptr) {
+  const float edge = 1.0f + 1e-6f;
   for (int64_t w = 0; w < W; ++w) {
     const float dep = depth[w * dep_sk];
     const float pz = ray[2 * HW + w] * dep + t[2];
@@ -33,6 +36,7 @@ void row_coordinates(const float* ray, int64_t HW, const float* t, const float* 
     const float gy = front ? py / z / half_h - 1.0f : 3.0f;
     ix[w] = (gx + 1.0f) * half_w;
     iy[w] = (gy + 1.0f) * half_h;
+    if (inside != nullptr) inside[w] = (std::fabs(gx) <= edge && std::fabs(gy) <= edge) ? 1.0f : 0.0f;
   }
 }
 
@@ -227,6 +231,94 @@ extern "C" int mvs_variance_reference_grad(
       const uint8_t* u = unclamped + plane;
 #pragma omp simd
       for (int64_t i = 0; i < W * C; ++i) o[i] = o[i] + (r[i] - m[i]) * (u[i] ? g[i] : 0.0f);
+    }
+  }
+  return 0;
+}
+
+// The view-weighted variance (mvsblocks.cost.view_weighted_variance_aggregation) in one pass, without
+// autograd: per pixel every source's sample is kept (S C floats), each seeing source weighted by
+// exp(-(e_v - e_best) / (T mean e)) renormalised to the count of seeing sources, e_v = mean_c (x_v - x_0)^2.
+// A source sees a sample in front of it (z > eps) with both grid coordinates within [-1 - 1e-6, 1 + 1e-6].
+extern "C" int mvs_warp_view_weighted_rows(
+    const float* ref, int64_t ref_sb,
+    const float* const* src, int64_t src_sb,
+    const float* const* rays, int64_t rays_sb,
+    const float* trans,
+    const float* depth, int64_t dep_sb, int64_t dep_sd, int64_t dep_sk,
+    float* out, int64_t out_sb, int64_t out_sd,
+    int64_t S, int64_t C, int64_t H, int64_t W, int64_t Hs, int64_t Ws, int64_t D,
+    float half_w, float half_h, float eps, float temperature, int64_t row_begin, int64_t row_end) {
+  const int64_t HW = H * W;
+  const float views = static_cast<float>(S + 1);
+  const float tiny = 1.17549435e-38f;  // torch.finfo(float32).tiny
+  std::vector<float> buffer(S * C + C + 3 * S * W + 2 * S, 0.0f);
+  float* xs = buffer.data();
+  const float* zeros = xs + S * C;
+  float* ix = xs + S * C + C;
+  float* iy = ix + S * W;
+  float* inside = iy + S * W;
+  float* errors = inside + S * W;
+  float* weights = errors + S;
+  for (int64_t row = row_begin; row < row_end; ++row) {
+    const int64_t b = row / (D * H), d = (row / H) % D, h = row % H;
+    const float* dep = depth + b * dep_sb + d * dep_sd + h * W * dep_sk;
+    for (int64_t s = 0; s < S; ++s) {
+      row_coordinates(rays[s] + b * rays_sb + h * W, HW, trans + (b * S + s) * 3, dep, dep_sk, W, half_w, half_h,
+                      eps, ix + s * W, iy + s * W, inside + s * W);
+    }
+    const float* r = ref + b * ref_sb + h * W * C;
+    float* o = out + b * out_sb + d * out_sd + h * W * C;
+    for (int64_t w = 0; w < W; ++w) {
+      const float* x0 = r + w * C;
+      float count = 0.0f;
+      for (int64_t s = 0; s < S; ++s) {
+        float* x = xs + s * C;
+        sample(corners_of(ix[s * W + w], iy[s * W + w], Hs, Ws, C), src[s] + b * src_sb, zeros, C, x);
+        float e = 0.0f;
+        for (int64_t c = 0; c < C; ++c) e += (x[c] - x0[c]) * (x[c] - x0[c]);
+        errors[s] = e / static_cast<float>(C);
+        count += inside[s * W + w];
+      }
+      float error_sum = 0.0f, best = INFINITY;
+      for (int64_t s = 0; s < S; ++s) {
+        if (inside[s * W + w] > 0.5f) {
+          error_sum += errors[s];
+          best = errors[s] < best ? errors[s] : best;
+        }
+      }
+      const float mean_error = error_sum / (count > 1.0f ? count : 1.0f);
+      float scale = temperature * mean_error;
+      scale = scale > tiny ? scale : tiny;
+      float raw_sum = 0.0f;
+      for (int64_t s = 0; s < S; ++s) {
+        const float sees = inside[s * W + w];
+        const float shifted = sees > 0.5f ? errors[s] - (count > 0.5f ? best : 0.0f) : 0.0f;
+        weights[s] = sees * std::exp(-shifted / scale);
+        raw_sum += weights[s];
+      }
+      const float norm = count / (raw_sum > tiny ? raw_sum : tiny);
+      for (int64_t s = 0; s < S; ++s) weights[s] = weights[s] * norm;
+      float* oc = o + w * C;
+      for (int64_t c = 0; c < C; ++c) {
+        float total = x0[c], square = x0[c] * x0[c], weighted = x0[c], weighted_square = x0[c] * x0[c];
+        for (int64_t s = 0; s < S; ++s) {
+          const float x = xs[s * C + c], sq = x * x;
+          total = total + x;
+          square = square + sq;
+          weighted = weighted + weights[s] * x;
+          weighted_square = weighted_square + weights[s] * sq;
+        }
+        float variance;
+        if (count > 0.5f) {
+          const float mean = weighted / (count + 1.0f);
+          variance = weighted_square / (count + 1.0f) - mean * mean;
+        } else {
+          const float mean = total / views;
+          variance = square / views - mean * mean;
+        }
+        oc[c] = variance < 0.0f ? 0.0f : variance;
+      }
     }
   }
   return 0;

@@ -1,4 +1,4 @@
-"""The variance cost volume in one pass over the sources (C++, no autograd): warp and aggregate at once.
+"""The variance cost volume in one pass over the sources (C++): warp and aggregate at once, and its gradient.
 
 :func:`warp_variance_` writes ``Var`` of the reference and every source view sampled at every
 hypothesis straight into its output: each sample is added into the pixel's running sum and sum of
@@ -9,8 +9,12 @@ It reads the features channels-last (one contiguous ``C``-vector per bilinear co
 Its arithmetic is the official code's, operation by operation (see the source's header): the same grid,
 ``grid_sample``'s bilinear weights and sum order, the out-of-place variance formula; it equals
 :func:`mvsblocks.cost.cost_volume` (PyTorch's ``grid_sample`` path, the reference it is tested against) to
-float rounding. Where no C++ compiler is available :func:`native_warp_available` is ``False`` and the cost
-volume keeps its PyTorch path; ``MVSBLOCKS_NATIVE_KERNELS=0`` turns the kernel off.
+float rounding. With ``aggregation="view_weighted_variance"`` it builds
+:func:`mvsblocks.cost.view_weighted_variance_aggregation` the same way (each pixel's samples of every source
+kept in a small buffer for the weights). :func:`warp_variance_backward` is the variance's gradient for
+training (see :mod:`mvsblocks.cost.native.variance_function`). Where no C++ compiler is available
+:func:`native_warp_available` is ``False`` and the cost volume keeps its PyTorch path;
+``MVSBLOCKS_NATIVE_KERNELS=0`` turns the kernel off.
 """
 
 from __future__ import annotations
@@ -23,8 +27,10 @@ from typing import NamedTuple, Optional
 import torch
 
 from mvsblocks.cost.native.build import load_kernel_library, run_split
+from mvsblocks.cost.weighted_variance import VIEW_TEMPERATURE
 
 __all__ = [
+    "NATIVE_AGGREGATIONS",
     "SOURCE",
     "NativeVarianceInputs",
     "channels_last_planes",
@@ -43,7 +49,12 @@ _ARGTYPES = {
     "mvs_warp_variance_backward": [_PTR, _I64, _PTR, _I64, _PTR, _PTR, _I64, _I64, _I64, _PTR, _PTR, _PTR, _I64,
                                    _I64, _PTR, _I64, *([_I64] * 8), _F32, _F32, _F32, _I64, _I64],
     "mvs_variance_reference_grad": [_PTR, _I64, _PTR, _PTR, _PTR, _I64, _I64, _PTR, _I64, *([_I64] * 4), _I64, _I64],
+    "mvs_warp_view_weighted_rows": [_PTR, _I64, _PTR, _I64, _PTR, _I64, _PTR, _PTR, _I64, _I64, _I64, _PTR, _I64,
+                                    _I64, *([_I64] * 7), _F32, _F32, _F32, _F32, _I64, _I64],
 }  # fmt: skip
+
+#: the aggregations the kernel builds (``view_weighted_variance`` without autograd only)
+NATIVE_AGGREGATIONS = ("variance", "view_weighted_variance")
 
 
 def _function(name: str = "mvs_warp_variance_rows"):
@@ -131,6 +142,8 @@ def warp_variance_(
     eps: float = 1e-6,
     mean: Optional[torch.Tensor] = None,
     unclamped: Optional[torch.Tensor] = None,
+    aggregation: str = "variance",
+    temperature: float = VIEW_TEMPERATURE,
 ) -> torch.Tensor:
     """Write the variance volume of ``hypotheses`` into ``out``; returns ``out`` (no autograd, CPU float32).
 
@@ -142,13 +155,19 @@ def warp_variance_(
         eps: the minimal depth in front of a source camera (as :func:`mvsblocks.geometry.homography_grid`).
         mean, unclamped: float32 and bool tensors laid out like ``out`` that receive the mean over the views
             and where the variance was not negative before the clamp (training keeps both for its backward,
-            :mod:`mvsblocks.cost.native.variance_function`); both or neither.
+            :mod:`mvsblocks.cost.native.variance_function`); both or neither, and only for the variance.
+        aggregation: ``"variance"`` or ``"view_weighted_variance"``
+            (:func:`mvsblocks.cost.view_weighted_variance_aggregation`, with ``temperature``).
 
     Raises:
         RuntimeError: the kernel is unavailable (check :func:`native_warp_available` first).
         ValueError: ``out`` is not float32 on the CPU with channels-last planes of the right shape.
     """
-    function = _function()
+    if aggregation not in NATIVE_AGGREGATIONS or (aggregation != "variance" and mean is not None):
+        raise ValueError(f"`aggregation` must be one of {NATIVE_AGGREGATIONS} (mean and mask: variance only), "
+                         f"got {aggregation!r}")  # fmt: skip
+    weighted = aggregation == "view_weighted_variance"
+    function = _function("mvs_warp_view_weighted_rows" if weighted else "mvs_warp_variance_rows")
     if function is None:
         raise RuntimeError("the native warp kernel is unavailable here; use mvsblocks.cost.cost_volume")
     B, V, C, H, W = inputs.features.shape
@@ -169,12 +188,16 @@ def warp_variance_(
     features, rays, trans = inputs.features, inputs.rays, inputs.translation
     sources = (_PTR * S)(*[features[:, v].data_ptr() for v in range(1, V)])
     ray_pointers = (_PTR * S)(*[r.data_ptr() for r in rays])
-    fixed = (
+    common = (
         features.data_ptr(), features.stride(0), sources, features.stride(0), ray_pointers, rays[0].stride(0),
         trans.data_ptr(), depth.data_ptr(), dep_sb, dep_sd, dep_sk, out.data_ptr(), out.stride(0), out.stride(2),
-        None if mean is None else mean.data_ptr(), None if unclamped is None else unclamped.data_ptr(),
-        S, C, H, W, Hs, Ws, D, inputs.half_size[0], inputs.half_size[1], eps,
     )  # fmt: skip
+    sizes = (S, C, H, W, Hs, Ws, D, inputs.half_size[0], inputs.half_size[1], eps)
+    if weighted:
+        fixed = (*common, *sizes, temperature)
+    else:
+        masks = (None if mean is None else mean.data_ptr(), None if unclamped is None else unclamped.data_ptr())
+        fixed = (*common, *masks, *sizes)
     with torch.profiler.record_function("native warp+variance"):
         run_split(lambda begin, end: function(*fixed, begin, end), B * D * H, min_per_thread=8)
     return out
