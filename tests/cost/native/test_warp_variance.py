@@ -178,3 +178,14 @@ def test_an_unknown_aggregation_is_refused_naming_it():
     out = torch.empty(1, 3, 2, 8, 16).contiguous(memory_format=torch.channels_last_3d)
     with pytest.raises(ValueError, match="`aggregation`"):
         warp_variance_(prepared.native, torch.ones(1, 2), out, aggregation="groupwise_correlation")
+
+
+@pytest.mark.parametrize(
+    "hypotheses",
+    [torch.ones(1, 2), torch.ones(2, 2, 8, 15), torch.ones(2, 2, 7, 16), torch.ones(2, 0), torch.ones(2, 2, 1)],
+)
+def test_hypotheses_of_the_wrong_shape_are_refused_naming_them(hypotheses):
+    prepared = prepare_cost_volume(torch.rand(2, 2, 3, 8, 16), _rig(B=2, V=2), native=True)
+    out = torch.empty(2, 3, hypotheses.shape[1], 8, 16).contiguous(memory_format=torch.channels_last_3d)
+    with pytest.raises(ValueError, match="`hypotheses`"):
+        warp_variance_(prepared.native, hypotheses, out)

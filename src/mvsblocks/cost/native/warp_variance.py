@@ -123,8 +123,15 @@ def channels_last_planes(volume: torch.Tensor) -> bool:
     return (C == 1 or volume.stride(1) == 1) and (W == 1 or volume.stride(4) == C) and volume.stride(3) == W * C
 
 
-def _depth_strides(hypotheses: torch.Tensor, size: tuple[int, int]) -> tuple[torch.Tensor, int, int, int]:
+def _depth_strides(hypotheses: torch.Tensor, batch: int, size: tuple[int, int]) -> tuple[torch.Tensor, int, int, int]:
     """Hypotheses as float32 with ``(b, d, k)`` strides: ``k`` is 0 for planes ``(B, D)``."""
+    planes = hypotheses.dim() == 2 and hypotheses.shape[0] == batch
+    per_pixel = (
+        hypotheses.dim() == 4 and tuple(hypotheses.shape[::2]) == (batch, size[0]) and hypotheses.shape[3] == size[1]
+    )
+    if not (planes or per_pixel) or hypotheses.shape[1] < 1 or hypotheses.device.type != "cpu":
+        raise ValueError(f"`hypotheses` must be CPU (B, D) or (B, D, H, W) with (B, H, W)={(batch, *size)}, got "
+                         f"{tuple(hypotheses.shape)} on {hypotheses.device}")  # fmt: skip
     depth = hypotheses.detach().float()
     if depth.dim() == 2:
         return depth, depth.stride(0), depth.stride(1), 0
@@ -184,7 +191,7 @@ def warp_variance_(
             f"`out` must be a CPU float32 (B, C, D, H, W)={(B, C, D, H, W)} tensor with channels-last planes, got "
             f"{out.dtype} {tuple(out.shape)} with strides {out.stride()}"
         )
-    depth, dep_sb, dep_sd, dep_sk = _depth_strides(hypotheses, (H, W))
+    depth, dep_sb, dep_sd, dep_sk = _depth_strides(hypotheses, B, (H, W))
     features, rays, trans = inputs.features, inputs.rays, inputs.translation
     sources = (_PTR * S)(*[features[:, v].data_ptr() for v in range(1, V)])
     ray_pointers = (_PTR * S)(*[r.data_ptr() for r in rays])
@@ -235,7 +242,7 @@ def warp_variance_backward(
     if not same or not channels_last_planes(grad) or tuple(grad.shape) != (B, C, D, H, W):
         raise ValueError(f"`grad`, `mean` and `unclamped` must be (B, C, D, H, W)={(B, C, D, H, W)} with the same "
                          f"channels-last planes, got {tuple(grad.shape)} {grad.stride()}")  # fmt: skip
-    depth, dep_sb, dep_sd, dep_sk = _depth_strides(hypotheses, (H, W))
+    depth, dep_sb, dep_sd, dep_sk = _depth_strides(hypotheses, B, (H, W))
     features, rays, trans = inputs.features, inputs.rays, inputs.translation
     grads = torch.zeros(B, V, H, W, C).permute(0, 1, 4, 2, 3)
     masks = (grad.data_ptr(), mean.data_ptr(), unclamped.data_ptr(), grad.stride(0), grad.stride(2))
