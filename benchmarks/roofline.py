@@ -97,7 +97,7 @@ def phases(prof, shapes) -> dict:
     return dict(rows)
 
 
-def table(rows, rates, wall) -> list[dict]:
+def table(rows, rates) -> list[dict]:
     out = []
     for (stage, phase), row in sorted(rows.items(), key=lambda item: (item[0][0] != "features", item[0])):
         entry = {"stage": stage, "phase": phase, "seconds": round(row["seconds"], 3), "calls": row["calls"]}
@@ -122,7 +122,7 @@ def main() -> None:
     args = parser.parse_args()
     rates = machine_rates()
     prof, wall, shapes = profile_forward(args.size, args.views, args.seed)
-    rows = table(phases(prof, shapes), rates, wall)
+    rows = table(phases(prof, shapes), rates)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; {args.size[0]}x{args.size[1]} V={args.views}")
     print(f"machine: sgemm {rates['sgemm_gflops']:.0f} GFLOP/s, bf16 GEMM {rates['bf16_gemm_gflops']:.0f} GFLOP/s, "
           f"copy {rates['copy_gbs']:.0f} GB/s; one forward {wall:.2f} s (profiled)\n")  # fmt: skip

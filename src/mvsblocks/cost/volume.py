@@ -157,8 +157,8 @@ class PreparedCostVolume(NamedTuple):
 
     def _variance_autograd(self, hypotheses: torch.Tensor, memory_format: torch.memory_format) -> torch.Tensor:
         if self.native is not None:
-            volume = native_variance_autograd(self.features, self.native, hypotheses)
-            return volume.to(self.dtype).contiguous(memory_format=memory_format)
+            volume = native_variance_autograd(self.features, self.native, hypotheses)  # float32, channels-last
+            return volume.contiguous(memory_format=memory_format)
         sources = [self.features[:, view] for view in range(1, self.features.shape[1])]
         grids = list(self.grids(hypotheses))
         return variance_cost_volume_autograd(self.features[:, 0], sources, grids, self.align_corners, memory_format)

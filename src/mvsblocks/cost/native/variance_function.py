@@ -42,9 +42,8 @@ class NativeVarianceFunction(torch.autograd.Function):
     def backward(ctx, grad: torch.Tensor):
         unclamped, mean, hypotheses = ctx.saved_tensors
         scale = 2.0 / ctx.inputs.features.shape[1]  # applied to the reduced gradients, not to the volume
-        grad = grad.float().contiguous(memory_format=torch.channels_last_3d)
-        if grad.stride() != mean.stride():
-            grad = grad.clone(memory_format=torch.channels_last_3d)  # e.g. an expanded gradient
+        if grad.dtype != mean.dtype or grad.stride() != mean.stride():  # the kernel reads it in the mean's layout
+            grad = torch.empty_like(mean).copy_(grad)
         grads = warp_variance_backward(ctx.inputs, hypotheses, grad, mean, unclamped).mul_(scale)
         return grads.to(ctx.dtype), None, None
 

@@ -118,19 +118,29 @@ void row_scatter(const float* base, float* grad_base, int64_t Hs, int64_t Ws, in
   }
 }
 
-}  // namespace
+// One cost volume's inputs and output (the layouts of the file's header), shared by its row kernels.
+struct Sweep {
+  const float* ref;
+  int64_t ref_sb;
+  const float* const* src;
+  int64_t src_sb;
+  const float* const* rays;
+  int64_t rays_sb;
+  const float* trans;
+  const float* depth;
+  int64_t dep_sb, dep_sd, dep_sk;
+  float* out;
+  int64_t out_sb, out_sd;
+  int64_t S, C, H, W, Hs, Ws, D;
+  float half_w, half_h, eps;
 
-extern "C" int mvs_warp_variance_rows(
-    const float* ref, int64_t ref_sb,
-    const float* const* src, int64_t src_sb,
-    const float* const* rays, int64_t rays_sb,
-    const float* trans,
-    const float* depth, int64_t dep_sb, int64_t dep_sd, int64_t dep_sk,
-    float* out, int64_t out_sb, int64_t out_sd, float* mean_out, uint8_t* unclamped,
-    int64_t S, int64_t C, int64_t H, int64_t W, int64_t Hs, int64_t Ws, int64_t D,
-    float half_w, float half_h, float eps, int64_t row_begin, int64_t row_end) {
-  // mean_out and unclamped (nullable, the strides of out): also write the mean and where the variance was
-  // not negative before the clamp (training keeps both for its backward)
+  // Rows [row_begin, row_end) of the volume (row = (b D + d) H + h): the variance (with, for training, the
+  // mean and the clamp mask), or the view-weighted variance (see its definition).
+  void variance_rows(float* mean_out, uint8_t* unclamped, int64_t row_begin, int64_t row_end) const;
+  void view_weighted_rows(float temperature, int64_t row_begin, int64_t row_end) const;
+};
+
+void Sweep::variance_rows(float* mean_out, uint8_t* unclamped, int64_t row_begin, int64_t row_end) const {
   const int64_t HW = H * W;
   const float views = static_cast<float>(S + 1);
   std::vector<float> buffer(2 * W * C + 2 * C + 2 * W, 0.0f);
@@ -175,80 +185,13 @@ extern "C" int mvs_warp_variance_rows(
       }
     }
   }
-  return 0;
-}
-
-// d Var / d source: for each (source view, batch item) in [item_begin, item_end) (item = s * B + b), every
-// sample's (x - mean) g scattered into grad_src[s] (channels-last, zero-initialised, not scaled by 2 / V),
-// g the incoming gradient where the clamp passed it (unclamped), else 0. Items own disjoint outputs.
-extern "C" int mvs_warp_variance_backward(
-    const float* const* src, int64_t src_sb,
-    const float* const* rays, int64_t rays_sb,
-    const float* trans,
-    const float* depth, int64_t dep_sb, int64_t dep_sd, int64_t dep_sk,
-    const float* grad, const float* mean, const uint8_t* unclamped, int64_t g_sb, int64_t g_sd,
-    float* const* grad_src, int64_t gs_sb,
-    int64_t B, int64_t S, int64_t C, int64_t H, int64_t W, int64_t Hs, int64_t Ws, int64_t D,
-    float half_w, float half_h, float eps, int64_t item_begin, int64_t item_end) {
-  const int64_t HW = H * W;
-  std::vector<float> buffer(3 * C + 2 * W, 0.0f);
-  const float* zeros = buffer.data();
-  float* sink = buffer.data() + C;
-  float* centred = sink + C;
-  float* ix = centred + C;
-  float* iy = ix + W;
-  for (int64_t item = item_begin; item < item_end; ++item) {
-    const int64_t s = item / B, b = item % B;
-    for (int64_t d = 0; d < D; ++d) {
-      for (int64_t h = 0; h < H; ++h) {
-        const float* dep = depth + b * dep_sb + d * dep_sd + h * W * dep_sk;
-        row_coordinates(rays[s] + b * rays_sb + h * W, HW, trans + (b * S + s) * 3, dep, dep_sk, W, half_w, half_h,
-                        eps, ix, iy);
-        const int64_t plane = b * g_sb + d * g_sd + h * W * C;
-        row_scatter(src[s] + b * src_sb, grad_src[s] + b * gs_sb, Hs, Ws, C, W, ix, iy, zeros, sink, centred,
-                    grad + plane, mean + plane, unclamped + plane);
-      }
-    }
-  }
-  return 0;
-}
-
-// d Var / d reference: for each (batch item, row) in [row_begin, row_end) (row = b * H + h), the sum over
-// the hypotheses of (ref - mean) g (g masked as above) into grad_ref (channels-last rows, not scaled).
-extern "C" int mvs_variance_reference_grad(
-    const float* ref, int64_t ref_sb,
-    const float* grad, const float* mean, const uint8_t* unclamped, int64_t g_sb, int64_t g_sd,
-    float* grad_ref, int64_t gr_sb, int64_t C, int64_t H, int64_t W, int64_t D, int64_t row_begin, int64_t row_end) {
-  for (int64_t row = row_begin; row < row_end; ++row) {
-    const int64_t b = row / H, h = row % H;
-    const float* r = ref + b * ref_sb + h * W * C;
-    float* o = grad_ref + b * gr_sb + h * W * C;
-    for (int64_t i = 0; i < W * C; ++i) o[i] = 0.0f;
-    for (int64_t d = 0; d < D; ++d) {
-      const int64_t plane = b * g_sb + d * g_sd + h * W * C;
-      const float* g = grad + plane;
-      const float* m = mean + plane;
-      const uint8_t* u = unclamped + plane;
-#pragma omp simd
-      for (int64_t i = 0; i < W * C; ++i) o[i] = o[i] + (r[i] - m[i]) * (u[i] ? g[i] : 0.0f);
-    }
-  }
-  return 0;
 }
 
 // The view-weighted variance (mvsblocks.cost.view_weighted_variance_aggregation) in one pass, without
 // autograd: per pixel every source's sample is kept (S C floats), each seeing source weighted by
 // exp(-(e_v - e_best) / (T mean e)) renormalised to the count of seeing sources, e_v = mean_c (x_v - x_0)^2.
 // A source sees a sample in front of it (z > eps) with both grid coordinates within [-1 - 1e-6, 1 + 1e-6].
-extern "C" int mvs_warp_view_weighted_rows(
-    const float* ref, int64_t ref_sb,
-    const float* const* src, int64_t src_sb,
-    const float* const* rays, int64_t rays_sb,
-    const float* trans,
-    const float* depth, int64_t dep_sb, int64_t dep_sd, int64_t dep_sk,
-    float* out, int64_t out_sb, int64_t out_sd,
-    int64_t S, int64_t C, int64_t H, int64_t W, int64_t Hs, int64_t Ws, int64_t D,
-    float half_w, float half_h, float eps, float temperature, int64_t row_begin, int64_t row_end) {
+void Sweep::view_weighted_rows(float temperature, int64_t row_begin, int64_t row_end) const {
   const int64_t HW = H * W;
   const float views = static_cast<float>(S + 1);
   const float tiny = 1.17549435e-38f;  // torch.finfo(float32).tiny
@@ -319,6 +262,87 @@ extern "C" int mvs_warp_view_weighted_rows(
         }
         oc[c] = variance < 0.0f ? 0.0f : variance;
       }
+    }
+  }
+}
+
+}  // namespace
+
+// The variance (weighted = 0) or the view-weighted variance (weighted = 1, with `temperature`) of rows
+// [row_begin, row_end) into out. mean_out and unclamped (nullable, the strides of out, variance only): also
+// write the mean and where the variance was not negative before the clamp (training keeps both).
+extern "C" int mvs_warp_variance_rows(
+    const float* ref, int64_t ref_sb,
+    const float* const* src, int64_t src_sb,
+    const float* const* rays, int64_t rays_sb,
+    const float* trans,
+    const float* depth, int64_t dep_sb, int64_t dep_sd, int64_t dep_sk,
+    float* out, int64_t out_sb, int64_t out_sd, float* mean_out, uint8_t* unclamped,
+    int64_t S, int64_t C, int64_t H, int64_t W, int64_t Hs, int64_t Ws, int64_t D,
+    float half_w, float half_h, float eps, int64_t weighted, float temperature, int64_t row_begin, int64_t row_end) {
+  const Sweep p = {ref, ref_sb, src, src_sb, rays, rays_sb, trans, depth, dep_sb, dep_sd, dep_sk,
+                   out, out_sb, out_sd, S, C, H, W, Hs, Ws, D, half_w, half_h, eps};
+  if (weighted) {
+    p.view_weighted_rows(temperature, row_begin, row_end);
+  } else {
+    p.variance_rows(mean_out, unclamped, row_begin, row_end);
+  }
+  return 0;
+}
+
+// d Var / d source: for each (source view, batch item) in [item_begin, item_end) (item = s * B + b), every
+// sample's (x - mean) g scattered into grad_src[s] (channels-last, zero-initialised, not scaled by 2 / V),
+// g the incoming gradient where the clamp passed it (unclamped), else 0. Items own disjoint outputs.
+extern "C" int mvs_warp_variance_backward(
+    const float* const* src, int64_t src_sb,
+    const float* const* rays, int64_t rays_sb,
+    const float* trans,
+    const float* depth, int64_t dep_sb, int64_t dep_sd, int64_t dep_sk,
+    const float* grad, const float* mean, const uint8_t* unclamped, int64_t g_sb, int64_t g_sd,
+    float* const* grad_src, int64_t gs_sb,
+    int64_t B, int64_t S, int64_t C, int64_t H, int64_t W, int64_t Hs, int64_t Ws, int64_t D,
+    float half_w, float half_h, float eps, int64_t item_begin, int64_t item_end) {
+  const int64_t HW = H * W;
+  std::vector<float> buffer(3 * C + 2 * W, 0.0f);
+  const float* zeros = buffer.data();
+  float* sink = buffer.data() + C;
+  float* centred = sink + C;
+  float* ix = centred + C;
+  float* iy = ix + W;
+  for (int64_t item = item_begin; item < item_end; ++item) {
+    const int64_t s = item / B, b = item % B;
+    for (int64_t d = 0; d < D; ++d) {
+      for (int64_t h = 0; h < H; ++h) {
+        const float* dep = depth + b * dep_sb + d * dep_sd + h * W * dep_sk;
+        row_coordinates(rays[s] + b * rays_sb + h * W, HW, trans + (b * S + s) * 3, dep, dep_sk, W, half_w, half_h,
+                        eps, ix, iy);
+        const int64_t plane = b * g_sb + d * g_sd + h * W * C;
+        row_scatter(src[s] + b * src_sb, grad_src[s] + b * gs_sb, Hs, Ws, C, W, ix, iy, zeros, sink, centred,
+                    grad + plane, mean + plane, unclamped + plane);
+      }
+    }
+  }
+  return 0;
+}
+
+// d Var / d reference: for each (batch item, row) in [row_begin, row_end) (row = b * H + h), the sum over
+// the hypotheses of (ref - mean) g (g masked as above) into grad_ref (channels-last rows, not scaled).
+extern "C" int mvs_variance_reference_grad(
+    const float* ref, int64_t ref_sb,
+    const float* grad, const float* mean, const uint8_t* unclamped, int64_t g_sb, int64_t g_sd,
+    float* grad_ref, int64_t gr_sb, int64_t C, int64_t H, int64_t W, int64_t D, int64_t row_begin, int64_t row_end) {
+  for (int64_t row = row_begin; row < row_end; ++row) {
+    const int64_t b = row / H, h = row % H;
+    const float* r = ref + b * ref_sb + h * W * C;
+    float* o = grad_ref + b * gr_sb + h * W * C;
+    for (int64_t i = 0; i < W * C; ++i) o[i] = 0.0f;
+    for (int64_t d = 0; d < D; ++d) {
+      const int64_t plane = b * g_sb + d * g_sd + h * W * C;
+      const float* g = grad + plane;
+      const float* m = mean + plane;
+      const uint8_t* u = unclamped + plane;
+#pragma omp simd
+      for (int64_t i = 0; i < W * C; ++i) o[i] = o[i] + (r[i] - m[i]) * (u[i] ? g[i] : 0.0f);
     }
   }
   return 0;

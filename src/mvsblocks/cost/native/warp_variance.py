@@ -45,12 +45,10 @@ SOURCE = Path(__file__).with_name("warp_variance.cpp")
 _I64, _F32, _PTR = ctypes.c_int64, ctypes.c_float, ctypes.c_void_p
 _ARGTYPES = {
     "mvs_warp_variance_rows": [_PTR, _I64, _PTR, _I64, _PTR, _I64, _PTR, _PTR, _I64, _I64, _I64, _PTR, _I64, _I64,
-                               _PTR, _PTR, *([_I64] * 7), _F32, _F32, _F32, _I64, _I64],
+                               _PTR, _PTR, *([_I64] * 7), _F32, _F32, _F32, _I64, _F32, _I64, _I64],
     "mvs_warp_variance_backward": [_PTR, _I64, _PTR, _I64, _PTR, _PTR, _I64, _I64, _I64, _PTR, _PTR, _PTR, _I64,
                                    _I64, _PTR, _I64, *([_I64] * 8), _F32, _F32, _F32, _I64, _I64],
     "mvs_variance_reference_grad": [_PTR, _I64, _PTR, _PTR, _PTR, _I64, _I64, _PTR, _I64, *([_I64] * 4), _I64, _I64],
-    "mvs_warp_view_weighted_rows": [_PTR, _I64, _PTR, _I64, _PTR, _I64, _PTR, _PTR, _I64, _I64, _I64, _PTR, _I64,
-                                    _I64, *([_I64] * 7), _F32, _F32, _F32, _F32, _I64, _I64],
 }  # fmt: skip
 
 #: the aggregations the kernel builds (``view_weighted_variance`` without autograd only)
@@ -98,17 +96,21 @@ class NativeVarianceInputs(NamedTuple):
     def prepare(cls, features: torch.Tensor, maps: tuple) -> NativeVarianceInputs:
         """From ``features (B, V, C, H, W)`` (view 0 the reference) and the ``V - 1`` sources' grid maps."""
         features = features.detach().float()
-        if not _views_channels_last(features):
+        if not _channels_innermost(features, 2):  # every view (B, C, H, W) channels-last
             features = features.permute(0, 1, 3, 4, 2).contiguous().permute(0, 1, 4, 2, 3)
         rays = tuple(m.rays.detach().float().contiguous() for m in maps)
         translation = torch.stack([m.translation.detach().float()[..., 0] for m in maps], 1).contiguous()
         return cls(features, rays, translation, maps[0].half_size)
 
 
-def _views_channels_last(features: torch.Tensor) -> bool:
-    """Every view of ``features (B, V, C, H, W)`` is channels-last (the kernel's layout)."""
-    C, W = features.shape[2], features.shape[4]
-    return (C == 1 or features.stride(2) == 1) and (W == 1 or features.stride(4) == C) and features.stride(3) == W * C
+def _channels_innermost(tensor: torch.Tensor, channel_dim: int) -> bool:
+    """Whether ``tensor (..., H, W)`` with channels at ``channel_dim`` stores each ``(H, W, C)`` plane channels-last."""
+    C, W = tensor.shape[channel_dim], tensor.shape[-1]
+    return (
+        (C == 1 or tensor.stride(channel_dim) == 1)
+        and (W == 1 or tensor.stride(-1) == C)
+        and tensor.stride(-2) == W * C
+    )
 
 
 def channels_last_planes(volume: torch.Tensor) -> bool:
@@ -119,8 +121,7 @@ def channels_last_planes(volume: torch.Tensor) -> bool:
         >>> channels_last_planes(v), channels_last_planes(v.contiguous(memory_format=torch.channels_last_3d))
         (False, True)
     """
-    C, W = volume.shape[1], volume.shape[4]
-    return (C == 1 or volume.stride(1) == 1) and (W == 1 or volume.stride(4) == C) and volume.stride(3) == W * C
+    return _channels_innermost(volume, 1)
 
 
 def _depth_strides(hypotheses: torch.Tensor, batch: int, size: tuple[int, int]) -> tuple[torch.Tensor, int, int, int]:
@@ -173,8 +174,7 @@ def warp_variance_(
     if aggregation not in NATIVE_AGGREGATIONS or (aggregation != "variance" and mean is not None):
         raise ValueError(f"`aggregation` must be one of {NATIVE_AGGREGATIONS} (mean and mask: variance only), "
                          f"got {aggregation!r}")  # fmt: skip
-    weighted = aggregation == "view_weighted_variance"
-    function = _function("mvs_warp_view_weighted_rows" if weighted else "mvs_warp_variance_rows")
+    function = _function()
     if function is None:
         raise RuntimeError("the native warp kernel is unavailable here; use mvsblocks.cost.cost_volume")
     B, V, C, H, W = inputs.features.shape
@@ -195,16 +195,13 @@ def warp_variance_(
     features, rays, trans = inputs.features, inputs.rays, inputs.translation
     sources = (_PTR * S)(*[features[:, v].data_ptr() for v in range(1, V)])
     ray_pointers = (_PTR * S)(*[r.data_ptr() for r in rays])
-    common = (
+    fixed = (
         features.data_ptr(), features.stride(0), sources, features.stride(0), ray_pointers, rays[0].stride(0),
         trans.data_ptr(), depth.data_ptr(), dep_sb, dep_sd, dep_sk, out.data_ptr(), out.stride(0), out.stride(2),
+        None if mean is None else mean.data_ptr(), None if unclamped is None else unclamped.data_ptr(),
+        S, C, H, W, Hs, Ws, D, inputs.half_size[0], inputs.half_size[1], eps,
+        int(aggregation == "view_weighted_variance"), temperature,
     )  # fmt: skip
-    sizes = (S, C, H, W, Hs, Ws, D, inputs.half_size[0], inputs.half_size[1], eps)
-    if weighted:
-        fixed = (*common, *sizes, temperature)
-    else:
-        masks = (None if mean is None else mean.data_ptr(), None if unclamped is None else unclamped.data_ptr())
-        fixed = (*common, *masks, *sizes)
     with torch.profiler.record_function("native warp+variance"):
         run_split(lambda begin, end: function(*fixed, begin, end), B * D * H, min_per_thread=8)
     return out
